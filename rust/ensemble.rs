@@ -1,0 +1,930 @@
+//! The reward-model ensemble: N small MLPs `R_θn(s⁰, ξ)` trained together.
+//!
+//! Each member is an MLP with LeakyReLU hidden layers and a scalar output, Xavier-uniform
+//! weights and zero biases (as the authors initialise them), trained by Adam on the mean
+//! squared error. Members differ only by their initial weights and by the minibatches they
+//! draw, which is what makes the ensemble an approximate posterior for Thompson sampling.
+//!
+//! All parameters of one member live in one flat `Vec<f32>` (per layer: the weight matrix,
+//! `fan_in × fan_out` row-major, then the bias), so Adam is a single loop and the state
+//! serialises as plain vectors. Minibatch products go through `matrixmultiply`'s SGEMM
+//! (runtime-dispatched SIMD kernels); members train in parallel with rayon, each with its
+//! own seeded RNG, so results do not depend on the number of threads.
+
+use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_finite, invalid, Result};
+
+/// Settings of an ensemble. Defaults are the authors' (REFERENCE.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnsembleConfig {
+    /// Number of members N.
+    pub n_members: usize,
+    /// Width of each hidden layer.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Minibatch size each member draws per step.
+    pub batch_size: usize,
+    /// Slope of LeakyReLU for negative inputs.
+    pub leaky_slope: f32,
+    /// Adam β₁.
+    pub beta1: f32,
+    /// Adam β₂.
+    pub beta2: f32,
+    /// Adam ε.
+    pub eps: f32,
+}
+
+impl Default for EnsembleConfig {
+    fn default() -> Self {
+        Self {
+            n_members: 10,
+            hidden: vec![128, 128],
+            lr: 1e-3,
+            batch_size: 30,
+            leaky_slope: 0.01,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+impl EnsembleConfig {
+    /// Checks every setting, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        if self.n_members == 0 {
+            return Err(invalid("n_members", "expected at least 1 member"));
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(invalid(
+                "hidden",
+                format!(
+                    "expected one or more positive layer widths, got {:?}",
+                    self.hidden
+                ),
+            ));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(invalid(
+                "lr",
+                format!("expected a positive learning rate, got {}", self.lr),
+            ));
+        }
+        if self.batch_size == 0 {
+            return Err(invalid("batch_size", "expected a positive minibatch size"));
+        }
+        if !(self.leaky_slope.is_finite() && self.leaky_slope >= 0.0 && self.leaky_slope < 1.0) {
+            return Err(invalid(
+                "leaky_slope",
+                format!("expected a slope in [0, 1), got {}", self.leaky_slope),
+            ));
+        }
+        let betas_ok = |b: f32| b.is_finite() && (0.0..1.0).contains(&b);
+        if !betas_ok(self.beta1) || !betas_ok(self.beta2) {
+            return Err(invalid(
+                "betas",
+                format!(
+                    "expected Adam betas in [0, 1), got ({}, {})",
+                    self.beta1, self.beta2
+                ),
+            ));
+        }
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return Err(invalid(
+                "eps",
+                format!("expected a positive Adam epsilon, got {}", self.eps),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One MLP with its Adam state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Member {
+    params: Vec<f32>,
+    adam_m: Vec<f32>,
+    adam_v: Vec<f32>,
+    adam_t: u64,
+}
+
+/// Layer sizes `[input, hidden…, 1]` and where each layer's weights and bias start.
+#[derive(Debug, Clone, PartialEq)]
+struct Layout {
+    dims: Vec<usize>,
+    /// Offset of layer `l`'s weights; its bias follows at `w + dims[l] * dims[l + 1]`.
+    offsets: Vec<usize>,
+    n_params: usize,
+}
+
+impl Layout {
+    fn new(input_dim: usize, hidden: &[usize]) -> Self {
+        let mut dims = Vec::with_capacity(hidden.len() + 2);
+        dims.push(input_dim);
+        dims.extend_from_slice(hidden);
+        dims.push(1);
+        let mut offsets = Vec::with_capacity(dims.len() - 1);
+        let mut n = 0;
+        for l in 0..dims.len() - 1 {
+            offsets.push(n);
+            n += dims[l] * dims[l + 1] + dims[l + 1];
+        }
+        Self {
+            dims,
+            offsets,
+            n_params: n,
+        }
+    }
+
+    fn n_layers(&self) -> usize {
+        self.dims.len() - 1
+    }
+
+    /// `(weights, bias)` ranges of layer `l` inside the flat parameter vector.
+    fn ranges(&self, l: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (fi, fo) = (self.dims[l], self.dims[l + 1]);
+        let w = self.offsets[l];
+        (w..w + fi * fo, w + fi * fo..w + fi * fo + fo)
+    }
+}
+
+/// N reward models trained together.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ensemble {
+    config: EnsembleConfig,
+    input_dim: usize,
+    members: Vec<Member>,
+    /// Adam steps taken so far, per member (a reset member starts again at 0).
+    train_steps: u64,
+}
+
+/// `c = a · b (+ c if accumulate)`, `a` is `m × k`, `b` is `k × n`, row-major, either of
+/// them optionally stored transposed.
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    let (rsa, csa) = if a_t { (1, m) } else { (k, 1) };
+    let (rsb, csb) = if b_t { (1, k) } else { (n, 1) };
+    let beta = if accumulate { 1.0 } else { 0.0 };
+    // SAFETY: the slices hold at least the elements the strides address (asserted above
+    // in debug builds, guaranteed by the callers' buffer sizes), and `c` does not alias.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            rsa as isize,
+            csa as isize,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// Dot product with eight independent accumulators so the compiler can vectorise it.
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    let mut s: f32 = acc.iter().sum();
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `y += alpha * x`.
+#[inline]
+fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+fn xavier_params(layout: &Layout, rng: &mut Pcg64) -> Vec<f32> {
+    let mut p = vec![0.0f32; layout.n_params];
+    for l in 0..layout.n_layers() {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let bound = (6.0 / (fi + fo) as f64).sqrt();
+        let (w, _b) = layout.ranges(l);
+        for v in &mut p[w] {
+            *v = rng.random_range(-bound..bound) as f32;
+        }
+    }
+    p
+}
+
+impl Member {
+    fn new(layout: &Layout, rng: &mut Pcg64) -> Self {
+        Self {
+            params: xavier_params(layout, rng),
+            adam_m: vec![0.0; layout.n_params],
+            adam_v: vec![0.0; layout.n_params],
+            adam_t: 0,
+        }
+    }
+}
+
+/// Buffers one member needs for a minibatch step, reused across its steps.
+struct Workspace {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    /// Pre-activations per layer (`batch × dims[l + 1]`).
+    z: Vec<Vec<f32>>,
+    /// Activations per hidden layer (`batch × dims[l + 1]`), the input for layer `l + 1`.
+    a: Vec<Vec<f32>>,
+    dz: Vec<f32>,
+    da: Vec<f32>,
+    grad: Vec<f32>,
+}
+
+impl Workspace {
+    fn new(layout: &Layout, batch: usize) -> Self {
+        let nl = layout.n_layers();
+        let widest = *layout.dims.iter().max().unwrap_or(&1);
+        Self {
+            x: vec![0.0; batch * layout.dims[0]],
+            y: vec![0.0; batch],
+            z: (0..nl)
+                .map(|l| vec![0.0; batch * layout.dims[l + 1]])
+                .collect(),
+            a: (0..nl)
+                .map(|l| vec![0.0; batch * layout.dims[l + 1]])
+                .collect(),
+            dz: vec![0.0; batch * widest],
+            da: vec![0.0; batch * widest],
+            grad: vec![0.0; layout.n_params],
+        }
+    }
+}
+
+/// Forward pass of one member over `b` rows of `x`, filling `ws.z` and `ws.a`.
+fn forward_batch(
+    layout: &Layout,
+    params: &[f32],
+    slope: f32,
+    x: &[f32],
+    b: usize,
+    ws: &mut Workspace,
+) {
+    let nl = layout.n_layers();
+    for l in 0..nl {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let bias = &params[br];
+        {
+            let z = &mut ws.z[l][..b * fo];
+            for row in z.chunks_exact_mut(fo) {
+                row.copy_from_slice(bias);
+            }
+        }
+        let input: &[f32] = if l == 0 { x } else { &ws.a[l - 1][..b * fi] };
+        gemm(
+            b,
+            fi,
+            fo,
+            input,
+            false,
+            &params[wr],
+            false,
+            &mut ws.z[l][..b * fo],
+            true,
+        );
+        if l + 1 < nl {
+            let a = &mut ws.a[l][..b * fo];
+            for (ai, &zi) in a.iter_mut().zip(ws.z[l][..b * fo].iter()) {
+                *ai = if zi > 0.0 { zi } else { slope * zi };
+            }
+        }
+    }
+}
+
+/// One Adam step of one member on the minibatch already in `ws.x`, `ws.y`. Returns the
+/// minibatch loss before the step.
+fn train_step(
+    layout: &Layout,
+    cfg: &EnsembleConfig,
+    m: &mut Member,
+    b: usize,
+    ws: &mut Workspace,
+) -> f32 {
+    let nl = layout.n_layers();
+    let x = std::mem::take(&mut ws.x);
+    forward_batch(layout, &m.params, cfg.leaky_slope, &x, b, ws);
+    // d(mean squared error)/d(prediction), as torch's MSELoss(reduction="mean").
+    let mut loss = 0.0f32;
+    let out = &ws.z[nl - 1][..b];
+    for i in 0..b {
+        let e = out[i] - ws.y[i];
+        loss += e * e;
+        ws.dz[i] = 2.0 * e / b as f32;
+    }
+    loss /= b as f32;
+    ws.grad.fill(0.0);
+    for l in (0..nl).rev() {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let input: &[f32] = if l == 0 { &x } else { &ws.a[l - 1][..b * fi] };
+        let dz = &ws.dz[..b * fo];
+        // dW = inputᵀ · dZ
+        gemm(
+            fi,
+            b,
+            fo,
+            input,
+            true,
+            dz,
+            false,
+            &mut ws.grad[wr.clone()],
+            false,
+        );
+        // db = Σ_rows dZ
+        let gb = &mut ws.grad[br];
+        for row in dz.chunks_exact(fo) {
+            axpy(1.0, row, gb);
+        }
+        if l > 0 {
+            // dA_prev = dZ · Wᵀ, then dZ_prev = dA_prev ⊙ leaky'(Z_prev)
+            gemm(
+                b,
+                fo,
+                fi,
+                dz,
+                false,
+                &m.params[wr],
+                true,
+                &mut ws.da[..b * fi],
+                false,
+            );
+            let zp = &ws.z[l - 1][..b * fi];
+            for i in 0..b * fi {
+                ws.dz[i] = if zp[i] > 0.0 {
+                    ws.da[i]
+                } else {
+                    cfg.leaky_slope * ws.da[i]
+                };
+            }
+        }
+    }
+    ws.x = x;
+    // Adam, bias-corrected as torch.optim.Adam.
+    m.adam_t += 1;
+    let t = m.adam_t as i32;
+    let bc1 = 1.0 - cfg.beta1.powi(t);
+    let bc2 = 1.0 - cfg.beta2.powi(t);
+    let step = cfg.lr / bc1;
+    let bc2_sqrt = bc2.sqrt();
+    for (((p, mm), vv), &g) in m
+        .params
+        .iter_mut()
+        .zip(m.adam_m.iter_mut())
+        .zip(m.adam_v.iter_mut())
+        .zip(ws.grad.iter())
+    {
+        *mm = cfg.beta1 * *mm + (1.0 - cfg.beta1) * g;
+        *vv = cfg.beta2 * *vv + (1.0 - cfg.beta2) * g * g;
+        *p -= step * *mm / (vv.sqrt() / bc2_sqrt + cfg.eps);
+    }
+    loss
+}
+
+/// Value and input gradient of one member at one input, using the buffers of `sc`.
+fn value_and_input_grad(
+    params: &[f32],
+    slope: f32,
+    x: &[f32],
+    sc: &mut Scratch,
+    want_grad: bool,
+) -> f32 {
+    let layout = &sc.layout;
+    let nl = layout.n_layers();
+    // Forward: z_l = b_l + Σ_i a_i W_l[i, :] (row axpy form, contiguous rows).
+    sc.act.clear();
+    sc.act.extend_from_slice(x);
+    for l in 0..nl {
+        let fo = layout.dims[l + 1];
+        let (wr, br) = layout.ranges(l);
+        let w = &params[wr];
+        let z = &mut sc.zs[l];
+        z.copy_from_slice(&params[br]);
+        for (i, &ai) in sc.act.iter().enumerate() {
+            if ai != 0.0 {
+                axpy(ai, &w[i * fo..(i + 1) * fo], z);
+            }
+        }
+        if l + 1 < nl {
+            sc.act.clear();
+            sc.act
+                .extend(z.iter().map(|&v| if v > 0.0 { v } else { slope * v }));
+        }
+    }
+    let value = sc.zs[nl - 1][0];
+    if want_grad {
+        // Backward from the scalar output: d/dz_L = 1; dA_prev[i] = W[i, :] · dZ.
+        sc.dz.clear();
+        sc.dz.push(1.0);
+        for l in (0..nl).rev() {
+            let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+            let (wr, _) = layout.ranges(l);
+            let w = &params[wr];
+            sc.da.clear();
+            sc.da
+                .extend((0..fi).map(|i| dot(&w[i * fo..(i + 1) * fo], &sc.dz)));
+            if l > 0 {
+                for (d, &z) in sc.da.iter_mut().zip(sc.zs[l - 1].iter()) {
+                    if z <= 0.0 {
+                        *d *= slope;
+                    }
+                }
+            }
+            std::mem::swap(&mut sc.dz, &mut sc.da);
+        }
+        // sc.dz now holds d(value)/d(input).
+    }
+    value
+}
+
+/// Which model(s) a prediction uses: one member, or the ensemble mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Head {
+    Member(usize),
+    Mean,
+}
+
+impl Ensemble {
+    /// A fresh ensemble over inputs of `input_dim` features.
+    pub fn new(config: EnsembleConfig, input_dim: usize, rng: &mut Pcg64) -> Result<Self> {
+        config.validate()?;
+        if input_dim == 0 {
+            return Err(invalid("input_dim", "expected at least 1 input feature"));
+        }
+        let layout = Layout::new(input_dim, &config.hidden);
+        let members = (0..config.n_members)
+            .map(|_| Member::new(&layout, rng))
+            .collect();
+        Ok(Self {
+            config,
+            input_dim,
+            members,
+            train_steps: 0,
+        })
+    }
+
+    fn layout(&self) -> Layout {
+        Layout::new(self.input_dim, &self.config.hidden)
+    }
+
+    pub fn config(&self) -> &EnsembleConfig {
+        &self.config
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.input_dim
+    }
+
+    pub fn n_members(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Number of `train` steps taken so far (each step updates every member once).
+    pub fn train_steps(&self) -> u64 {
+        self.train_steps
+    }
+
+    /// Whether every member's vectors have the sizes the configuration implies (a check
+    /// for states read from bytes).
+    pub fn is_consistent(&self) -> bool {
+        let n = self.n_params();
+        self.config.validate().is_ok()
+            && self.members.len() == self.config.n_members
+            && self
+                .members
+                .iter()
+                .all(|m| m.params.len() == n && m.adam_m.len() == n && m.adam_v.len() == n)
+    }
+
+    /// Parameters per member.
+    pub fn n_params(&self) -> usize {
+        self.layout().n_params
+    }
+
+    /// Re-initialises member `k`: fresh Xavier weights, zero biases, fresh Adam state.
+    pub fn reset_member(&mut self, k: usize, rng: &mut Pcg64) -> Result<()> {
+        if k >= self.members.len() {
+            return Err(invalid(
+                "member",
+                format!(
+                    "expected a member index below {}, got {k}",
+                    self.members.len()
+                ),
+            ));
+        }
+        let layout = self.layout();
+        self.members[k] = Member::new(&layout, rng);
+        Ok(())
+    }
+
+    fn check_inputs(&self, name: &str, x: &[f32], n: usize) -> Result<()> {
+        if x.len() != n * self.input_dim {
+            return Err(invalid(
+                name,
+                format!(
+                    "expected {n} rows of {} features ({} values), got {} values",
+                    self.input_dim,
+                    n * self.input_dim,
+                    x.len()
+                ),
+            ));
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(
+                name,
+                format!("expected finite values, got {} at flat index {i}", x[i]),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Trains every member for `steps` Adam steps, each step on a minibatch of
+    /// `batch_size` rows drawn without replacement from `x` (all rows when there are fewer).
+    /// `x` is `n × input_dim` row-major, `y` has `n` targets. Returns the mean minibatch
+    /// loss of the last step over members.
+    pub fn train(&mut self, x: &[f32], y: &[f32], steps: usize, rng: &mut Pcg64) -> Result<f32> {
+        let n = y.len();
+        if n == 0 {
+            return Err(invalid("y", "expected at least one training sample"));
+        }
+        self.check_inputs("x", x, n)?;
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(
+                "y",
+                format!("expected finite targets, got {} at index {i}", y[i]),
+            ));
+        }
+        if steps == 0 {
+            return Ok(f32::NAN);
+        }
+        let layout = self.layout();
+        let cfg = &self.config;
+        let b = cfg.batch_size.min(n);
+        let d = self.input_dim;
+        let seeds: Vec<u64> = (0..self.members.len()).map(|_| rng.random()).collect();
+        let losses: Vec<f32> = self
+            .members
+            .par_iter_mut()
+            .zip(seeds)
+            .map(|(m, seed)| {
+                let mut mrng = Pcg64::seed_from_u64(seed);
+                let mut ws = Workspace::new(&layout, b);
+                let mut last = 0.0;
+                for _ in 0..steps {
+                    if b == n {
+                        ws.x[..n * d].copy_from_slice(x);
+                        ws.y[..n].copy_from_slice(y);
+                    } else {
+                        for (r, idx) in sample(&mut mrng, n, b).into_iter().enumerate() {
+                            ws.x[r * d..(r + 1) * d].copy_from_slice(&x[idx * d..(idx + 1) * d]);
+                            ws.y[r] = y[idx];
+                        }
+                    }
+                    last = train_step(&layout, cfg, m, b, &mut ws);
+                }
+                last
+            })
+            .collect();
+        self.train_steps += steps as u64;
+        Ok(losses.iter().sum::<f32>() / losses.len() as f32)
+    }
+
+    /// Predictions of every member for `n` rows: `n_members × n`, member-major.
+    pub fn predict_members(&self, x: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.check_inputs("x", x, n)?;
+        let layout = self.layout();
+        let out: Vec<Vec<f32>> = self
+            .members
+            .par_iter()
+            .map(|m| {
+                let mut preds = Vec::with_capacity(n);
+                let chunk = 256;
+                let mut ws = Workspace::new(&layout, chunk.min(n).max(1));
+                for start in (0..n).step_by(chunk) {
+                    let rows = chunk.min(n - start);
+                    let xs = &x[start * self.input_dim..(start + rows) * self.input_dim];
+                    forward_batch(
+                        &layout,
+                        &m.params,
+                        self.config.leaky_slope,
+                        xs,
+                        rows,
+                        &mut ws,
+                    );
+                    preds.extend_from_slice(&ws.z[layout.n_layers() - 1][..rows]);
+                }
+                preds
+            })
+            .collect();
+        Ok(out.concat())
+    }
+
+    /// Predictions of one head for `n` rows.
+    pub fn predict(&self, head: Head, x: &[f32], n: usize) -> Result<Vec<f32>> {
+        match head {
+            Head::Member(k) => {
+                self.check_member(k)?;
+                self.check_inputs("x", x, n)?;
+                let mut sc = Scratch::new(self);
+                let d = self.input_dim;
+                Ok((0..n)
+                    .map(|r| {
+                        let xr = &x[r * d..(r + 1) * d];
+                        value_and_input_grad(
+                            &self.members[k].params,
+                            self.config.leaky_slope,
+                            xr,
+                            &mut sc,
+                            false,
+                        )
+                    })
+                    .collect())
+            }
+            Head::Mean => {
+                let all = self.predict_members(x, n)?;
+                let nm = self.members.len() as f32;
+                Ok((0..n)
+                    .map(|r| (0..self.members.len()).map(|k| all[k * n + r]).sum::<f32>() / nm)
+                    .collect())
+            }
+        }
+    }
+
+    fn check_member(&self, k: usize) -> Result<()> {
+        if k >= self.members.len() {
+            return Err(invalid(
+                "member",
+                format!(
+                    "expected a member index below {}, got {k}",
+                    self.members.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Value of `head` at one input and its gradient with respect to that input
+    /// (written into `grad`, `input_dim` entries). No validation: the hot path of the
+    /// maximiser; the public checked form is [`Ensemble::value_and_gradient`].
+    pub(crate) fn value_grad_unchecked(
+        &self,
+        head: Head,
+        x: &[f32],
+        grad: &mut [f32],
+        sc: &mut Scratch,
+    ) -> f32 {
+        let slope = self.config.leaky_slope;
+        match head {
+            Head::Member(k) => {
+                let v = value_and_input_grad(&self.members[k].params, slope, x, sc, true);
+                grad.copy_from_slice(&sc.dz);
+                v
+            }
+            Head::Mean => {
+                let nm = self.members.len() as f32;
+                grad.fill(0.0);
+                let mut v = 0.0;
+                for m in &self.members {
+                    v += value_and_input_grad(&m.params, slope, x, sc, true);
+                    axpy(1.0 / nm, &sc.dz, grad);
+                }
+                v / nm
+            }
+        }
+    }
+
+    /// Checked value and input gradient of `head` at one input.
+    pub fn value_and_gradient(&self, head: Head, x: &[f32]) -> Result<(f32, Vec<f32>)> {
+        if let Head::Member(k) = head {
+            self.check_member(k)?;
+        }
+        self.check_inputs("x", x, 1)?;
+        let mut g = vec![0.0; self.input_dim];
+        let mut sc = Scratch::new(self);
+        let v = self.value_grad_unchecked(head, x, &mut g, &mut sc);
+        Ok((v, g))
+    }
+}
+
+/// Reusable buffers for single-input evaluations of one ensemble's members.
+pub struct Scratch {
+    layout: Layout,
+    zs: Vec<Vec<f32>>,
+    act: Vec<f32>,
+    dz: Vec<f32>,
+    da: Vec<f32>,
+}
+
+impl Scratch {
+    /// Whether these buffers were made for an ensemble shaped like `e`.
+    pub fn fits(&self, e: &Ensemble) -> bool {
+        let d = &self.layout.dims;
+        d[0] == e.input_dim && d[1..d.len() - 1] == e.config.hidden[..]
+    }
+
+    /// Buffers sized for `e`.
+    pub fn new(e: &Ensemble) -> Self {
+        let layout = e.layout();
+        let zs = (0..layout.n_layers())
+            .map(|l| vec![0.0; layout.dims[l + 1]])
+            .collect();
+        Self {
+            layout,
+            zs,
+            act: Vec::new(),
+            dz: Vec::new(),
+            da: Vec::new(),
+        }
+    }
+}
+
+/// Checks a flat `f64` matrix and converts it to `f32`.
+pub fn to_f32(name: &str, x: &[f64]) -> Result<Vec<f32>> {
+    check_finite(name, x)?;
+    Ok(x.iter().map(|&v| v as f32).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ens(input_dim: usize, seed: u64) -> (Ensemble, Pcg64) {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let e = Ensemble::new(EnsembleConfig::default(), input_dim, &mut rng).unwrap();
+        (e, rng)
+    }
+
+    #[test]
+    fn xavier_init_respects_bounds_and_zero_biases() {
+        let (e, _) = ens(4, 0);
+        let layout = e.layout();
+        for m in &e.members {
+            for l in 0..layout.n_layers() {
+                let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+                let bound = (6.0 / (fi + fo) as f32).sqrt();
+                let (w, b) = layout.ranges(l);
+                assert!(m.params[w].iter().all(|v| v.abs() <= bound));
+                assert!(m.params[b].iter().all(|&v| v == 0.0));
+            }
+        }
+        assert_ne!(e.members[0].params, e.members[1].params);
+    }
+
+    #[test]
+    fn input_gradient_matches_finite_differences() {
+        let (mut e, mut rng) = ens(5, 1);
+        // Train a little so biases are not zero and some units are negative.
+        let x: Vec<f32> = (0..200)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+            .collect();
+        let y: Vec<f32> = (0..40).map(|i| (i as f32 / 10.0).sin()).collect();
+        e.train(&x, &y, 50, &mut rng).unwrap();
+        let p = [0.3f32, -0.2, 0.7, 0.1, -0.5];
+        for head in [Head::Member(3), Head::Mean] {
+            let (_, g) = e.value_and_gradient(head, &p).unwrap();
+            for i in 0..5 {
+                let h = 1e-2f32;
+                let mut a = p;
+                let mut b = p;
+                a[i] += h;
+                b[i] -= h;
+                let fa = e.predict(head, &a, 1).unwrap()[0] as f64;
+                let fb = e.predict(head, &b, 1).unwrap()[0] as f64;
+                let fd = (fa - fb) / (2.0 * h as f64);
+                assert!(
+                    (fd - g[i] as f64).abs() < 2e-2 * (1.0 + fd.abs()),
+                    "head {head:?} dim {i}: fd {fd} analytic {}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn batched_and_single_predictions_agree() {
+        let (e, _) = ens(3, 2);
+        let x: Vec<f32> = (0..30).map(|i| (i as f32 * 0.1).cos()).collect();
+        let all = e.predict_members(&x, 10).unwrap();
+        for k in 0..e.n_members() {
+            let single = e.predict(Head::Member(k), &x, 10).unwrap();
+            for r in 0..10 {
+                assert!((single[r] - all[k * 10 + r]).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn training_fits_a_smooth_function() {
+        let (mut e, mut rng) = ens(2, 3);
+        let n = 300;
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for _ in 0..n {
+            let a: f32 = rng.random_range(-1.0..1.0);
+            let b: f32 = rng.random_range(-1.0..1.0);
+            x.extend([a, b]);
+            y.push((2.0 * a).sin() + b * b);
+        }
+        let before = e.train(&x, &y, 1, &mut rng).unwrap();
+        let after = (0..20)
+            .map(|_| e.train(&x, &y, 100, &mut rng).unwrap())
+            .last()
+            .unwrap();
+        assert!(after < 0.02, "loss {before} -> {after}");
+        let mean = e.predict(Head::Mean, &x, n).unwrap();
+        let mse: f32 = mean
+            .iter()
+            .zip(&y)
+            .map(|(p, t)| (p - t).powi(2))
+            .sum::<f32>()
+            / n as f32;
+        assert!(mse < 0.02, "mean mse {mse}");
+    }
+
+    #[test]
+    fn reset_member_gives_fresh_weights_and_adam_state() {
+        let (mut e, mut rng) = ens(2, 4);
+        let x = vec![0.1f32, 0.2, 0.3, 0.4];
+        e.train(&x, &[1.0, 2.0], 5, &mut rng).unwrap();
+        assert_eq!(e.members[1].adam_t, 5);
+        let before = e.members[1].params.clone();
+        e.reset_member(1, &mut rng).unwrap();
+        assert_ne!(e.members[1].params, before);
+        assert_eq!(e.members[1].adam_t, 0);
+        assert!(e.members[1].adam_m.iter().all(|&v| v == 0.0));
+        assert_eq!(e.members[0].adam_t, 5);
+        assert!(e.reset_member(10, &mut rng).is_err());
+    }
+
+    #[test]
+    fn training_is_deterministic_and_thread_count_independent() {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (mut e, mut rng) = ens(3, 5);
+                let x: Vec<f32> = (0..300).map(|i| (i as f32 * 0.37).sin()).collect();
+                let y: Vec<f32> = (0..100).map(|i| (i as f32 * 0.11).cos()).collect();
+                e.train(&x, &y, 30, &mut rng).unwrap();
+                e
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn bad_inputs_are_rejected_with_the_argument_name() {
+        let (mut e, mut rng) = ens(2, 6);
+        let err = e
+            .train(&[0.0, 1.0, 2.0], &[1.0, 2.0], 1, &mut rng)
+            .unwrap_err();
+        assert!(err.to_string().starts_with("x:"), "{err}");
+        let err = e.train(&[0.0, 1.0], &[f32::NAN], 1, &mut rng).unwrap_err();
+        assert!(err.to_string().starts_with("y:"), "{err}");
+        let cfg = EnsembleConfig {
+            hidden: vec![],
+            ..Default::default()
+        };
+        let err = Ensemble::new(cfg, 2, &mut rng).unwrap_err();
+        assert!(err.to_string().starts_with("hidden:"), "{err}");
+    }
+}

@@ -1,0 +1,4 @@
+pub mod bandit;
+pub mod ensemble;
+pub mod error;
+pub mod maximize;
