@@ -1,0 +1,318 @@
+"""The Python face of the Rust engine: numpy in and out, errors that name the argument."""
+
+import pickle
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from waypoint_rl import FORMAT_VERSION, Ensemble, SequentialBandit
+
+
+def small_bandit(**overrides) -> SequentialBandit:
+    kwargs = dict(
+        num_waypoints=2,
+        episodes_per_waypoint=[20, 20],
+        random_episodes=5,
+        thompson_episodes=30,
+        noise_episodes=30,
+        n_members=3,
+        hidden=[16, 16],
+        min_samples=4,
+        train_steps=10,
+        seed=1,
+    )
+    kwargs.update(overrides)
+    return SequentialBandit(
+        [0.0, -1.0], [1.0, 1.0], [-0.5, -0.5, 0.0, -1.0], [0.5, 0.5, 0.3, 1.0], **kwargs
+    )
+
+
+def reward(context: np.ndarray, trajectory: np.ndarray) -> float:
+    target = np.array([context[0] - 0.5, 0.2 * context[1], 0.1, 1.0])
+    return float(-np.sum((trajectory - target) ** 2))
+
+
+def run(bandit: SequentialBandit, episodes: int, seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    plans = []
+    for _ in range(episodes):
+        context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
+        trajectory = bandit.plan(context)
+        bandit.observe(context, trajectory, reward(context, trajectory))
+        plans.append(trajectory)
+    return plans
+
+
+def test_plan_returns_float64_waypoints_inside_the_box_one_per_learned_waypoint():
+    bandit = small_bandit()
+    trajectory = bandit.plan(np.array([0.5, 0.0]))
+    assert trajectory.dtype == np.float64 and trajectory.shape == (1, 4)
+    plans = run(bandit, 25, seed=0)
+    assert bandit.current_waypoint == 1 and bandit.episode_in_waypoint == 5
+    assert plans[-1].shape == (2, 4)
+    low, high = np.array([-0.5, -0.5, 0.0, -1.0]), np.array([0.5, 0.5, 0.3, 1.0])
+    for p in plans:
+        assert np.all(p >= low) and np.all(p <= high)
+
+
+def test_lists_and_integer_arrays_are_accepted_as_array_likes():
+    bandit = small_bandit()
+    trajectory = bandit.plan([1, 0])
+    bandit.observe([1, 0], trajectory.tolist(), 1)
+    assert bandit.total_episodes == 1
+
+
+def test_learner_finishes_every_waypoint_and_then_plans_greedily():
+    bandit = small_bandit()
+    run(bandit, 40, seed=1)
+    assert bandit.done and bandit.current_waypoint == 2
+    assert bandit.next_phase == "done"
+    a = bandit.plan([0.5, 0.5], explore=False)
+    b = bandit.plan([0.5, 0.5])
+    assert a.shape == b.shape == (2, 4)
+    assert bandit.last_phase == "done"
+
+
+def test_same_seed_same_plans_different_seed_different_plans():
+    a = run(small_bandit(seed=4), 30, seed=3)
+    b = run(small_bandit(seed=4), 30, seed=3)
+    c = run(small_bandit(seed=5), 30, seed=3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_bytes_round_trip_continues_exactly_as_never_stopping():
+    straight = small_bandit()
+    expected = run(straight, 30, seed=7)
+    first = small_bandit()
+    rng = np.random.default_rng(7)
+    got = []
+    for i in range(30):
+        if i == 22:
+            first = SequentialBandit.from_bytes(first.to_bytes())
+        context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
+        trajectory = first.plan(context)
+        first.observe(context, trajectory, reward(context, trajectory))
+        got.append(trajectory)
+    assert all(np.array_equal(x, y) for x, y in zip(expected, got, strict=True))
+    assert first.to_bytes() == straight.to_bytes()
+
+
+def test_pickle_uses_the_byte_format():
+    bandit = small_bandit()
+    run(bandit, 8, seed=2)
+    clone = pickle.loads(pickle.dumps(bandit))
+    assert clone.to_bytes() == bandit.to_bytes()
+    assert clone.config() == bandit.config()
+
+
+def test_foreign_truncated_and_corrupted_bytes_raise_value_error():
+    data = small_bandit().to_bytes()
+    assert data[:8] == b"WPRLBNDT" and int.from_bytes(data[8:12], "little") == FORMAT_VERSION
+    with pytest.raises(ValueError, match="magic"):
+        SequentialBandit.from_bytes(b"\x80\x04\x95 a pickle, not a bandit state at all")
+    with pytest.raises(ValueError, match="truncated"):
+        SequentialBandit.from_bytes(data[:-10])
+    corrupt = bytearray(data)
+    corrupt[len(corrupt) // 2] ^= 0xFF
+    with pytest.raises(ValueError, match="checksum"):
+        SequentialBandit.from_bytes(bytes(corrupt))
+    with pytest.raises(TypeError):
+        SequentialBandit.from_bytes("not bytes")
+
+
+@pytest.mark.parametrize(
+    ("call", "exc", "name"),
+    [
+        (lambda b: b.plan([0.5]), ValueError, "context"),
+        (lambda b: b.plan([[0.5, 0.1]]), ValueError, "context"),
+        (lambda b: b.plan([0.5, np.nan]), ValueError, "context"),
+        (lambda b: b.plan(["a", "b"]), (TypeError, ValueError), "context"),
+        (lambda b: b.observe([0.5, 0.1], np.zeros((1, 3)), 1.0), ValueError, "trajectory"),
+        (lambda b: b.observe([0.5, 0.1], np.zeros(4), 1.0), ValueError, "trajectory"),
+        (lambda b: b.observe([0.5, 0.1], np.full((1, 4), np.inf), 1.0), ValueError, "trajectory"),
+        (lambda b: b.observe([0.5, 0.1], np.zeros((1, 4)), float("nan")), ValueError, "ret"),
+        (lambda b: b.observe([0.5, 0.1], np.zeros((1, 4)), "x"), TypeError, "ret"),
+        (
+            lambda b: b.add_samples(np.zeros((3, 2)), np.zeros((2, 1, 4)), np.zeros(3)),
+            ValueError,
+            "trajectories",
+        ),
+        (
+            lambda b: b.add_samples(np.zeros((3, 5)), np.zeros((3, 1, 4)), np.zeros(3)),
+            ValueError,
+            "contexts",
+        ),
+        (
+            lambda b: b.predict_return([0.5, 0.1], np.zeros((1, 4)), waypoint=5),
+            ValueError,
+            "waypoint",
+        ),
+        (lambda b: b.dataset_size(-1), ValueError, "waypoint"),
+    ],
+)
+def test_bad_inputs_raise_errors_that_name_the_argument(call, exc, name):
+    bandit = small_bandit()
+    with pytest.raises(exc, match=name):
+        call(bandit)
+    assert bandit.total_episodes == 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"num_waypoints": 0}, "num_waypoints"),
+        ({"episodes_per_waypoint": [10]}, "episodes_per_waypoint"),
+        ({"episodes_per_waypoint": [10, 0]}, "episodes_per_waypoint"),
+        ({"episodes_per_waypoint": "many"}, "episodes_per_waypoint"),
+        ({"n_members": 0}, "n_members"),
+        ({"hidden": [0]}, "hidden"),
+        ({"hidden": []}, "hidden"),
+        ({"lr": -1.0}, "lr"),
+        ({"lr": float("nan")}, "lr"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"n_starts": 0}, "n_starts"),
+        ({"noise_prob": 2.0}, "noise_prob"),
+        ({"reset_prob": -0.1}, "reset_prob"),
+        ({"start_sigma": float("inf")}, "start_sigma"),
+        ({"gripper_index": 4}, "gripper_index"),
+        ({"gripper_index": -1}, "gripper_index"),
+        ({"random_episodes": 50, "thompson_episodes": 10}, "thompson_episodes"),
+        ({"return_scale": 0.0}, "return_scale"),
+        ({"seed": -3}, "seed"),
+        ({"train_steps": -1}, "train_steps"),
+    ],
+)
+def test_bad_settings_raise_value_error_naming_the_setting(kwargs, name):
+    with pytest.raises((ValueError, TypeError), match=name):
+        small_bandit(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [
+        (([0.0], [1.0, 2.0], [-1.0], [1.0]), "context_high"),
+        (([0.0], [1.0], [-1.0, 0.0], [1.0]), "waypoint_high"),
+        (([0.0], [1.0], [1.0], [-1.0]), "waypoint_high"),
+        (([0.0], [1.0], [], []), "waypoint_low"),
+        (([2.0], [1.0], [-1.0], [1.0]), "context_high"),
+        (([np.nan], [1.0], [-1.0], [1.0]), "context_low"),
+        (([[0.0]], [[1.0]], [-1.0], [1.0]), "context_low"),
+    ],
+)
+def test_bad_bounds_raise_value_error_naming_the_bound(args, name):
+    with pytest.raises(ValueError, match=name):
+        SequentialBandit(*args)
+
+
+def test_context_free_bandit_is_supported():
+    bandit = SequentialBandit([], [], [-1.0], [1.0], num_waypoints=1, n_members=2, hidden=[8])
+    trajectory = bandit.plan(np.zeros(0))
+    bandit.observe(np.zeros(0), trajectory, 1.0)
+    assert trajectory.shape == (1, 1)
+
+
+def test_config_reports_the_authors_defaults():
+    cfg = SequentialBandit([0.0], [1.0], [-1.0] * 4, [1.0] * 4).config()
+    assert cfg["n_members"] == 10 and cfg["hidden"] == [128, 128]
+    assert cfg["episodes_per_waypoint"] == [200, 200] and cfg["num_waypoints"] == 2
+    phases = (cfg["random_episodes"], cfg["thompson_episodes"], cfg["noise_episodes"])
+    assert phases == (75, 100, 175)
+    assert cfg["train_steps"] == 100 and cfg["batch_size"] == 30 and cfg["n_starts"] == 5
+    assert cfg["reset_prob"] == 0.05 and abs(cfg["lr"] - 1e-3) < 1e-9
+
+
+def test_predict_return_has_one_value_per_member_in_return_units():
+    bandit = small_bandit(return_scale=0.01)
+    run(bandit, 15, seed=5)
+    preds = bandit.predict_return([0.5, 0.0], np.zeros((1, 4)))
+    assert preds.shape == (3,) and np.all(np.isfinite(preds))
+    assert bandit.dataset_size() == 15
+
+
+class TestEnsemble:
+    def test_fits_data_and_gradient_matches_finite_differences(self):
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-1, 1, (200, 3))
+        y = np.sin(2 * x[:, 0]) + x[:, 1] * x[:, 2]
+        ens = Ensemble(3, n_members=4, hidden=[64, 64], seed=0)
+        first = ens.train(x, y, steps=1)
+        for _ in range(15):
+            last = ens.train(x, y, steps=100)
+        assert last < 0.1 * first
+        assert ens.train_steps == 1501
+        p = np.array([0.2, -0.3, 0.5])
+        for member in (None, 2):
+            value, grad = ens.value_and_gradient(p, member=member)
+            assert grad.shape == (3,)
+            h = 1e-2
+            for i in range(3):
+                e = np.eye(3)[i] * h
+                fd = (ens.predict([p + e], member)[0] - ens.predict([p - e], member)[0]) / (2 * h)
+                assert abs(fd - grad[i]) < 2e-2 * (1 + abs(fd))
+            assert abs(value - ens.predict([p], member)[0]) < 1e-5
+
+    def test_mean_is_the_average_of_members(self):
+        ens = Ensemble(2, n_members=5, hidden=[8], seed=3)
+        x = np.random.default_rng(1).normal(size=(7, 2))
+        members = ens.predict_members(x)
+        assert members.shape == (5, 7)
+        np.testing.assert_allclose(ens.predict(x), members.mean(axis=0), rtol=1e-5, atol=1e-6)
+
+    def test_reset_member_changes_only_that_member(self):
+        ens = Ensemble(2, n_members=3, hidden=[8], seed=3)
+        x = np.ones((1, 2))
+        before = ens.predict_members(x)
+        ens.reset_member(1)
+        after = ens.predict_members(x)
+        assert before[0, 0] == after[0, 0] and before[2, 0] == after[2, 0]
+        assert before[1, 0] != after[1, 0]
+
+    @pytest.mark.parametrize(
+        ("call", "name"),
+        [
+            (lambda e: e.train(np.zeros((4, 3)), np.zeros(4)), "x"),
+            (lambda e: e.train(np.zeros((4, 2)), np.zeros(3)), "y"),
+            (lambda e: e.train(np.zeros((4, 2)), np.full(4, np.nan)), "y"),
+            (lambda e: e.predict(np.zeros((2, 2)), member=9), "member"),
+            (lambda e: e.value_and_gradient(np.zeros(3)), "x"),
+            (lambda e: e.reset_member(3), "member"),
+        ],
+    )
+    def test_bad_inputs_name_the_argument(self, call, name):
+        with pytest.raises(ValueError, match=name):
+            call(Ensemble(2, n_members=3, hidden=[8]))
+
+    def test_bad_settings_name_the_setting(self):
+        with pytest.raises(ValueError, match="input_dim"):
+            Ensemble(0)
+        with pytest.raises(ValueError, match="lr"):
+            Ensemble(2, lr=0.0)
+
+
+def test_gil_is_released_while_training():
+    """Another Python thread keeps running while the engine trains."""
+    ens = Ensemble(8, n_members=10, hidden=[128, 128], seed=0)
+    x = np.random.default_rng(0).normal(size=(300, 8))
+    y = x.sum(axis=1)
+    ticks = 0
+    stop = threading.Event()
+
+    def count():
+        nonlocal ticks
+        while not stop.is_set():
+            ticks += 1
+            time.sleep(0.001)
+
+    t = threading.Thread(target=count)
+    t.start()
+    start = time.perf_counter()
+    ens.train(x, y, steps=300)
+    elapsed = time.perf_counter() - start
+    stop.set()
+    t.join()
+    # With the GIL held the counter thread could not tick at all during train().
+    assert elapsed > 0.02
+    assert ticks >= 5
