@@ -87,11 +87,7 @@ def true_return(contexts: np.ndarray, trajectories: np.ndarray) -> np.ndarray:
         target2 = w1[:, :3] + np.array([0.1, 0.0, 0.2])
         d2 = np.sum((w2[:, :3] - target2) ** 2, axis=1)
         grasp = 1.0 / (1.0 + np.exp(-4.0 * w1[:, 3]))
-        ret = (
-            ret
-            + 2.0 * grasp * np.exp(-d2 / (2 * 0.15**2))
-            - 0.25 * np.tanh(2.0 * w2[:, 3])
-        )
+        ret = ret + 2.0 * grasp * np.exp(-d2 / (2 * 0.15**2)) - 0.25 * np.tanh(2.0 * w2[:, 3])
     return ret
 
 
@@ -154,9 +150,7 @@ class TorchSlsqpAgent:
     def _new_ensemble(self) -> None:
         in_dim = self.c + (self.current_waypoint + 1) * self.d
         self.models = [self._make_mlp(in_dim) for _ in range(N_MEMBERS)]
-        self.optims = [
-            self.torch.optim.Adam(m.parameters(), lr=LR) for m in self.models
-        ]
+        self.optims = [self.torch.optim.Adam(m.parameters(), lr=LR) for m in self.models]
         self.contexts: list[np.ndarray] = []
         self.trajs: list[np.ndarray] = []
         self.returns: list[float] = []
@@ -168,9 +162,7 @@ class TorchSlsqpAgent:
         self._new_ensemble()
 
     # ---- data
-    def add_samples(
-        self, contexts: np.ndarray, trajs: np.ndarray, returns: np.ndarray
-    ) -> None:
+    def add_samples(self, contexts: np.ndarray, trajs: np.ndarray, returns: np.ndarray) -> None:
         for c, t, r in zip(contexts, trajs, returns, strict=True):
             self.contexts.append(np.asarray(c, dtype=np.float64))
             self.trajs.append(np.asarray(t, dtype=np.float64).reshape(-1, self.d))
@@ -219,9 +211,7 @@ class TorchSlsqpAgent:
         nfev = {"frozen": 0, "current": 0}
 
         def prefix() -> np.ndarray:
-            parts = [c_norm] + [
-                normalise(w, WAYPOINT_LOW, WAYPOINT_HIGH) for w in planned
-            ]
+            parts = [c_norm] + [normalise(w, WAYPOINT_LOW, WAYPOINT_HIGH) for w in planned]
             return np.concatenate(parts)
 
         with torch.no_grad():
@@ -231,9 +221,7 @@ class TorchSlsqpAgent:
                 def mean_objective(
                     x: np.ndarray, pre: np.ndarray = pre, models: Any = models
                 ) -> float:
-                    inp = np.concatenate(
-                        [pre, normalise(x, WAYPOINT_LOW, WAYPOINT_HIGH)]
-                    )
+                    inp = np.concatenate([pre, normalise(x, WAYPOINT_LOW, WAYPOINT_HIGH)])
                     t = torch.tensor(inp, dtype=torch.float32)
                     return -torch.stack([m(t) for m in models]).mean().item()
 
@@ -257,15 +245,11 @@ class TorchSlsqpAgent:
     # ---- learning
     def observe(self, context: np.ndarray, traj: np.ndarray, ret: float) -> None:
         torch = self.torch
-        self.add_samples(
-            np.asarray(context)[None], np.asarray(traj)[None], np.array([ret])
-        )
+        self.add_samples(np.asarray(context)[None], np.asarray(traj)[None], np.array([ret]))
         n = len(self.returns)
         if n <= MIN_SAMPLES:
             return
-        x_all = torch.from_numpy(
-            self._inputs(np.stack(self.contexts), np.stack(self.trajs))
-        )
+        x_all = torch.from_numpy(self._inputs(np.stack(self.contexts), np.stack(self.trajs)))
         y_all = torch.tensor(self.returns, dtype=torch.float32).unsqueeze(1)
         loss_fn = torch.nn.MSELoss()
         for model, opt in zip(self.models, self.optims, strict=True):
@@ -378,9 +362,7 @@ class Side:
         t0 = time.perf_counter()
         traj = self.agent.plan(context)
         t1 = time.perf_counter()
-        ret = float(
-            noisy_return(context[None], np.asarray(traj)[None], self.env_rng)[0]
-        )
+        ret = float(noisy_return(context[None], np.asarray(traj)[None], self.env_rng)[0])
         t2 = time.perf_counter()
         self.agent.observe(context, traj, ret)
         t3 = time.perf_counter()
@@ -409,7 +391,7 @@ def versions() -> dict[str, str]:
         from importlib.metadata import version
 
         out["waypoint_rl"] = version("waypoint_rl")
-    except Exception:  # noqa: BLE001 - not installed yet is a valid state to report
+    except Exception:  # not installed yet is a valid state to report
         out["waypoint_rl"] = "not installed"
     return out
 
@@ -424,16 +406,10 @@ def fmt_x(x: float | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--sizes", default="30,300,1000", help="waypoint-2 dataset sizes"
-    )
+    parser.add_argument("--sizes", default="30,300,1000", help="waypoint-2 dataset sizes")
     parser.add_argument("--reps", type=int, default=5, help="timed interactions, Rust")
-    parser.add_argument(
-        "--torch-reps", type=int, default=3, help="timed interactions, torch"
-    )
-    parser.add_argument(
-        "--warmup", type=int, default=1, help="untimed interactions per side"
-    )
+    parser.add_argument("--torch-reps", type=int, default=3, help="timed interactions, torch")
+    parser.add_argument("--warmup", type=int, default=1, help="untimed interactions per side")
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
@@ -448,27 +424,17 @@ def main(argv: list[str] | None = None) -> int:
         default=40,
         help="waypoint-1 samples before its episodes",
     )
-    parser.add_argument(
-        "--json", type=str, default=None, help="write results as JSON here"
-    )
-    parser.add_argument(
-        "--quick", action="store_true", help="size 30, 1 rep: smoke test"
-    )
-    parser.add_argument(
-        "--skip-rust", action="store_true", help="time the torch side only"
-    )
-    parser.add_argument(
-        "--skip-torch", action="store_true", help="time the Rust side only"
-    )
+    parser.add_argument("--json", type=str, default=None, help="write results as JSON here")
+    parser.add_argument("--quick", action="store_true", help="size 30, 1 rep: smoke test")
+    parser.add_argument("--skip-rust", action="store_true", help="time the torch side only")
+    parser.add_argument("--skip-torch", action="store_true", help="time the Rust side only")
     args = parser.parse_args(argv)
 
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     if args.quick:
         sizes, args.reps, args.torch_reps = [30], 1, 1
     if args.pretrain_episodes < 1:
-        parser.error(
-            "--pretrain-episodes must be >= 1 (the Rust side freezes on an observe)"
-        )
+        parser.error("--pretrain-episodes must be >= 1 (the Rust side freezes on an observe)")
 
     # Thread counts: RAYON_NUM_THREADS must be in the environment before _core is imported.
     os.environ["RAYON_NUM_THREADS"] = str(args.threads)
@@ -478,11 +444,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_rust:
         from waypoint_rl._core import SequentialBandit  # noqa: F401 - fail early if missing
 
-    sides = [
-        s
-        for s, skip in (("torch", args.skip_torch), ("rust", args.skip_rust))
-        if not skip
-    ]
+    sides = [s for s, skip in (("torch", args.skip_torch), ("rust", args.skip_rust)) if not skip]
     config = {
         "sizes": sizes,
         "rust_reps": args.reps,
@@ -516,9 +478,7 @@ def main(argv: list[str] | None = None) -> int:
         "sides": sides,
     }
     vers = versions()
-    print(
-        "# waypoint_rl agent speed: one interaction (plan + observe), learning waypoint 2 of 2"
-    )
+    print("# waypoint_rl agent speed: one interaction (plan + observe), learning waypoint 2 of 2")
     print(f"command: {' '.join([sys.executable, *sys.argv])}")
     print("config: " + json.dumps(config))
     print("versions: " + json.dumps(vers))
@@ -528,8 +488,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[int, dict[str, Any]] = {}
     for size in sizes:
         prepared = {
-            s: Side(s, size, args.seed, args.pretrain_episodes, args.wp1_prefill)
-            for s in sides
+            s: Side(s, size, args.seed, args.pretrain_episodes, args.wp1_prefill) for s in sides
         }
         reps = {"torch": args.torch_reps, "rust": args.reps}
         for s in sides:
@@ -547,8 +506,7 @@ def main(argv: list[str] | None = None) -> int:
         row["meets_20x"] = None if speedup is None else bool(speedup >= TARGET_SPEEDUP)
         results[size] = row
         print(
-            f"size {size}: torch {fmt(t_torch)} s, rust {fmt(t_rust)} s, "
-            f"speed-up {fmt(speedup, 3)}"
+            f"size {size}: torch {fmt(t_torch)} s, rust {fmt(t_rust)} s, speed-up {fmt(speedup, 3)}"
         )
         sys.stdout.flush()
     wall = time.perf_counter() - wall0
@@ -557,9 +515,7 @@ def main(argv: list[str] | None = None) -> int:
         return row.get(side, {}).get(key)
 
     print()
-    print(
-        "| dataset size | torch+SLSQP s/interaction | rust s/interaction | speed-up |"
-    )
+    print("| dataset size | torch+SLSQP s/interaction | rust s/interaction | speed-up |")
     print("|---:|---:|---:|---:|")
     for size, row in results.items():
         print(
@@ -570,35 +526,27 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(
         "| dataset size | torch plan s | torch observe s | rust plan s | rust observe s "
-        "| torch nfev/plan (frozen wp1 + current wp2) | torch s per SLSQP eval |"
+        "| torch SLSQP nfev/plan (frozen wp1 + current wp2) |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|")
     for size, row in results.items():
         nf = get(row, "torch", "median_nfev_frozen")
         nc = get(row, "torch", "median_nfev_current")
-        tp = get(row, "torch", "median_plan_s")
-        per_eval = (
-            tp / (nf + nc)
-            if tp and nf is not None and nc is not None and nf + nc
-            else None
-        )
         nfev_str = "n/a" if nf is None or nc is None else f"{nf:.0f} + {nc:.0f}"
         print(
-            f"| {size} | {fmt(tp)} | {fmt(get(row, 'torch', 'median_observe_s'))} "
+            f"| {size} | {fmt(get(row, 'torch', 'median_plan_s'))} "
+            f"| {fmt(get(row, 'torch', 'median_observe_s'))} "
             f"| {fmt(get(row, 'rust', 'median_plan_s'))} "
-            f"| {fmt(get(row, 'rust', 'median_observe_s'))} | {nfev_str} | {fmt(per_eval, 3)} |"
+            f"| {fmt(get(row, 'rust', 'median_observe_s'))} | {nfev_str} |"
         )
     print()
     for size, row in results.items():
-        verdict = {True: "meets", False: "MISSES", None: "cannot check"}[
-            row["meets_20x"]
-        ]
+        verdict = {True: "meets", False: "MISSES", None: "cannot check"}[row["meets_20x"]]
         print(
-            f"size {size}: {verdict} the {TARGET_SPEEDUP:.0f}x target (speed-up {fmt_x(row['speedup'])})"
+            f"size {size}: {verdict} the {TARGET_SPEEDUP:.0f}x target "
+            f"(speed-up {fmt_x(row['speedup'])})"
         )
-    print(
-        f"medians over the timed reps; warm-up excluded; benchmark wall time {wall:.1f} s"
-    )
+    print(f"medians over the timed reps; warm-up excluded; benchmark wall time {wall:.1f} s")
 
     if args.json:
         payload = {

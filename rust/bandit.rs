@@ -366,9 +366,10 @@ pub struct SequentialBandit {
     /// Interactions observed in all.
     total_episodes: u64,
     rng: Pcg64,
-    /// Separate stream for greedy (evaluation) plans, so evaluating never changes learning.
-    eval_rng: Pcg64,
 }
+
+/// Salt of the seed of greedy plans' start perturbations (see [`SequentialBandit::plan`]).
+const GREEDY_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
 
 fn normalize(v: f64, lo: f64, hi: f64) -> f64 {
     if hi > lo {
@@ -387,7 +388,6 @@ impl SequentialBandit {
     pub fn new(config: BanditConfig) -> Result<Self> {
         config.validate()?;
         let mut rng = Pcg64::seed_from_u64(config.seed);
-        let eval_rng = Pcg64::seed_from_u64(config.seed ^ 0x9E37_79B9_7F4A_7C15);
         let dim = config.context_dim() + config.waypoint_dim();
         let ensemble = Ensemble::new(config.ensemble.clone(), dim, &mut rng)?;
         Ok(Self {
@@ -398,7 +398,6 @@ impl SequentialBandit {
             episode: 0,
             total_episodes: 0,
             rng,
-            eval_rng,
         })
     }
 
@@ -551,23 +550,27 @@ impl SequentialBandit {
     ///
     /// With `explore`, the current waypoint follows the schedule (random, Thompson, mean
     /// with noise, mean); without it, every waypoint comes from its ensemble mean (the
-    /// greedy plan, for evaluation; it draws from a separate random stream, so it never
-    /// changes what the learner does next). Returns `current_waypoint + 1` waypoints while
-    /// learning and all `num_waypoints` once done.
+    /// greedy plan, for evaluation: a pure function of the learner and the context — its
+    /// maximiser starts are drawn from a fixed seed — so it never changes what the learner
+    /// does next and the same context always gets the same plan). Returns
+    /// `current_waypoint + 1` waypoints while learning and all `num_waypoints` once done.
     pub fn plan(&mut self, context: &[f64], explore: bool) -> Result<Plan> {
-        let ctx = self.normalized_context(context)?;
-        let mut rng = if explore {
-            self.rng.clone()
-        } else {
-            self.eval_rng.clone()
-        };
-        let out = self.plan_with(&ctx, explore, &mut rng);
         if explore {
+            let ctx = self.normalized_context(context)?;
+            let mut rng = self.rng.clone();
+            let plan = self.plan_with(&ctx, true, &mut rng)?;
             self.rng = rng;
+            Ok(plan)
         } else {
-            self.eval_rng = rng;
+            self.plan_greedy(context)
         }
-        out
+    }
+
+    /// The greedy plan of [`SequentialBandit::plan`] (`explore = false`), from `&self`.
+    pub fn plan_greedy(&self, context: &[f64]) -> Result<Plan> {
+        let ctx = self.normalized_context(context)?;
+        let mut rng = Pcg64::seed_from_u64(self.config.seed ^ GREEDY_SALT);
+        self.plan_with(&ctx, false, &mut rng)
     }
 
     fn plan_with(&self, ctx: &[f32], explore: bool, rng: &mut Pcg64) -> Result<Plan> {
@@ -1078,9 +1081,7 @@ mod tests {
         }
         assert_eq!(plans[..45], all[..45]);
         assert_eq!(plans, all);
-        let mut straight_state = straight.clone();
-        straight_state.eval_rng = resumed.eval_rng.clone();
-        assert_eq!(straight_state, resumed);
+        assert_eq!(straight, resumed);
     }
 
     #[test]
@@ -1093,7 +1094,20 @@ mod tests {
         run(&mut b, 40, 4);
         assert_eq!(b.ensembles[0], frozen);
         let after = b.plan(&[0.4], false).unwrap().trajectory[..2].to_vec();
-        assert!(sq(&before, &after).sqrt() < 1e-3, "{before:?} -> {after:?}");
+        assert_eq!(before, after);
+    }
+
+    #[test]
+    fn greedy_plans_are_a_pure_function_of_learner_and_context() {
+        let mut b = SequentialBandit::new(config(1, 2, 2, vec![40, 40], 2)).unwrap();
+        run(&mut b, 60, 5);
+        let before = b.clone();
+        let p1 = b.plan(&[0.1], false).unwrap();
+        let p2 = b.plan(&[0.1], false).unwrap();
+        let p3 = b.plan(&[-0.6], false).unwrap();
+        assert_eq!(p1, p2);
+        assert_ne!(p1.trajectory, p3.trajectory);
+        assert_eq!(b, before);
     }
 
     #[test]

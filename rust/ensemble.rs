@@ -8,9 +8,12 @@
 //! All parameters of one member live in one flat `Vec<f32>` (per layer: the weight matrix,
 //! `fan_in × fan_out` row-major, then the bias), so Adam is a single loop and the state
 //! serialises as plain vectors. Minibatch products go through `matrixmultiply`'s SGEMM
-//! (runtime-dispatched SIMD kernels); members train in parallel with rayon, each with its
-//! own seeded RNG, so results do not depend on the number of threads.
+//! (runtime-dispatched SIMD kernels); the single-input pass the maximiser calls thousands of
+//! times per plan is also compiled for AVX2 / AVX / NEON and picked at run time
+//! (`multiversion`). Members train in parallel with rayon, each with its own seeded RNG, so
+//! results do not depend on the number of threads.
 
+use multiversion::multiversion;
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -205,7 +208,7 @@ fn gemm(
 }
 
 /// Dot product with eight independent accumulators so the compiler can vectorise it.
-#[inline]
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     let ca = a.chunks_exact(8);
@@ -224,7 +227,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// `y += alpha * x`.
-#[inline]
+#[inline(always)]
 fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
@@ -301,25 +304,20 @@ fn forward_batch(
     for l in 0..nl {
         let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
         let (wr, br) = layout.ranges(l);
-        let bias = &params[br];
-        {
-            let z = &mut ws.z[l][..b * fo];
+        let (w, bias) = (&params[wr], &params[br]);
+        let input: &[f32] = if l == 0 { x } else { &ws.a[l - 1][..b * fi] };
+        let z = &mut ws.z[l][..b * fo];
+        if fo == 1 {
+            // The scalar output: one dot product per row (a GEMM with n = 1 wastes its kernel).
+            for (zr, row) in z.iter_mut().zip(input.chunks_exact(fi)) {
+                *zr = bias[0] + dot(row, w);
+            }
+        } else {
             for row in z.chunks_exact_mut(fo) {
                 row.copy_from_slice(bias);
             }
+            gemm(b, fi, fo, input, false, w, false, z, true);
         }
-        let input: &[f32] = if l == 0 { x } else { &ws.a[l - 1][..b * fi] };
-        gemm(
-            b,
-            fi,
-            fo,
-            input,
-            false,
-            &params[wr],
-            false,
-            &mut ws.z[l][..b * fo],
-            true,
-        );
         if l + 1 < nl {
             let a = &mut ws.a[l][..b * fo];
             for (ai, &zi) in a.iter_mut().zip(ws.z[l][..b * fo].iter()) {
@@ -350,42 +348,38 @@ fn train_step(
         ws.dz[i] = 2.0 * e / b as f32;
     }
     loss /= b as f32;
-    ws.grad.fill(0.0);
     for l in (0..nl).rev() {
         let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
         let (wr, br) = layout.ranges(l);
         let input: &[f32] = if l == 0 { &x } else { &ws.a[l - 1][..b * fi] };
         let dz = &ws.dz[..b * fo];
-        // dW = inputᵀ · dZ
-        gemm(
-            fi,
-            b,
-            fo,
-            input,
-            true,
-            dz,
-            false,
-            &mut ws.grad[wr.clone()],
-            false,
-        );
-        // db = Σ_rows dZ
-        let gb = &mut ws.grad[br];
-        for row in dz.chunks_exact(fo) {
+        let (gw, gb) = ws.grad[wr.start..br.end].split_at_mut(wr.len());
+        // dW = inputᵀ · dZ and db = Σ_rows dZ
+        gb.copy_from_slice(&dz[..fo]);
+        for row in dz[fo..].chunks_exact(fo) {
             axpy(1.0, row, gb);
+        }
+        if fo == 1 {
+            gw.fill(0.0);
+            for (row, &d) in input.chunks_exact(fi).zip(dz) {
+                axpy(d, row, gw);
+            }
+        } else {
+            gemm(fi, b, fo, input, true, dz, false, gw, false);
         }
         if l > 0 {
             // dA_prev = dZ · Wᵀ, then dZ_prev = dA_prev ⊙ leaky'(Z_prev)
-            gemm(
-                b,
-                fo,
-                fi,
-                dz,
-                false,
-                &m.params[wr],
-                true,
-                &mut ws.da[..b * fi],
-                false,
-            );
+            let w = &m.params[wr];
+            let da = &mut ws.da[..b * fi];
+            if fo == 1 {
+                for (row, &d) in da.chunks_exact_mut(fi).zip(dz) {
+                    for (r, &wi) in row.iter_mut().zip(w) {
+                        *r = d * wi;
+                    }
+                }
+            } else {
+                gemm(b, fo, fi, dz, false, w, true, da, false);
+            }
             let zp = &ws.z[l - 1][..b * fi];
             for i in 0..b * fi {
                 ws.dz[i] = if zp[i] > 0.0 {
@@ -397,28 +391,35 @@ fn train_step(
         }
     }
     ws.x = x;
-    // Adam, bias-corrected as torch.optim.Adam.
     m.adam_t += 1;
+    adam_update(cfg, m, &ws.grad);
+    loss
+}
+
+/// One Adam update of `m` with gradient `grad`, bias-corrected as `torch.optim.Adam`:
+/// `p -= lr / (1 - β₁ᵗ) · m / (sqrt(v) / sqrt(1 - β₂ᵗ) + ε)`. (The division by
+/// `sqrt(1 - β₂ᵗ)` is a multiplication by its inverse here: it differs from torch by at most
+/// an ulp and spares one of the two divisions that bound this loop.)
+fn adam_update(cfg: &EnsembleConfig, m: &mut Member, grad: &[f32]) {
     let t = m.adam_t as i32;
-    let bc1 = 1.0 - cfg.beta1.powi(t);
-    let bc2 = 1.0 - cfg.beta2.powi(t);
-    let step = cfg.lr / bc1;
-    let bc2_sqrt = bc2.sqrt();
+    let step = cfg.lr / (1.0 - cfg.beta1.powi(t));
+    let inv_bc2_sqrt = 1.0 / (1.0 - cfg.beta2.powi(t)).sqrt();
+    let (b1, b2, eps) = (cfg.beta1, cfg.beta2, cfg.eps);
     for (((p, mm), vv), &g) in m
         .params
         .iter_mut()
         .zip(m.adam_m.iter_mut())
         .zip(m.adam_v.iter_mut())
-        .zip(ws.grad.iter())
+        .zip(grad)
     {
-        *mm = cfg.beta1 * *mm + (1.0 - cfg.beta1) * g;
-        *vv = cfg.beta2 * *vv + (1.0 - cfg.beta2) * g * g;
-        *p -= step * *mm / (vv.sqrt() / bc2_sqrt + cfg.eps);
+        *mm = b1 * *mm + (1.0 - b1) * g;
+        *vv = b2 * *vv + (1.0 - b2) * g * g;
+        *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
     }
-    loss
 }
 
 /// Value and input gradient of one member at one input, using the buffers of `sc`.
+#[multiversion(targets("x86_64+avx2+fma", "x86_64+avx", "aarch64+neon"))]
 fn value_and_input_grad(
     params: &[f32],
     slope: f32,
@@ -437,10 +438,23 @@ fn value_and_input_grad(
         let w = &params[wr];
         let z = &mut sc.zs[l];
         z.copy_from_slice(&params[br]);
-        for (i, &ai) in sc.act.iter().enumerate() {
-            if ai != 0.0 {
-                axpy(ai, &w[i * fo..(i + 1) * fo], z);
+        let fi = sc.act.len();
+        // Four weight rows per pass over z: a quarter of the loads and stores of z.
+        let mut i = 0;
+        while i + 4 <= fi {
+            let a = &sc.act[i..i + 4];
+            let rows = &w[i * fo..(i + 4) * fo];
+            let (r0, rest) = rows.split_at(fo);
+            let (r1, rest) = rest.split_at(fo);
+            let (r2, r3) = rest.split_at(fo);
+            let (a0, a1, a2, a3) = (a[0], a[1], a[2], a[3]);
+            for ((((zo, &w0), &w1), &w2), &w3) in z.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+                *zo += a0 * w0 + a1 * w1 + a2 * w2 + a3 * w3;
             }
+            i += 4;
+        }
+        for (k, &ai) in sc.act[i..].iter().enumerate() {
+            axpy(ai, &w[(i + k) * fo..(i + k + 1) * fo], z);
         }
         if l + 1 < nl {
             sc.act.clear();
@@ -458,8 +472,13 @@ fn value_and_input_grad(
             let (wr, _) = layout.ranges(l);
             let w = &params[wr];
             sc.da.clear();
-            sc.da
-                .extend((0..fi).map(|i| dot(&w[i * fo..(i + 1) * fo], &sc.dz)));
+            if fo == 1 {
+                let d0 = sc.dz[0];
+                sc.da.extend(w.iter().map(|&wi| wi * d0));
+            } else {
+                sc.da
+                    .extend((0..fi).map(|i| dot(&w[i * fo..(i + 1) * fo], &sc.dz)));
+            }
             if l > 0 {
                 for (d, &z) in sc.da.iter_mut().zip(sc.zs[l - 1].iter()) {
                     if z <= 0.0 {

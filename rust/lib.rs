@@ -2,6 +2,9 @@
 //! every decision lives in the modules below; this file converts arguments, releases the
 //! GIL around the work, and turns engine errors into precise Python exceptions.
 
+// Index loops over several parallel buffers read more clearly than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bandit;
 pub mod ensemble;
 pub mod error;
@@ -310,7 +313,7 @@ impl PyBandit {
         num_waypoints=2, episodes_per_waypoint=None,
         random_episodes=75, thompson_episodes=100, noise_episodes=175,
         n_members=10, hidden=vec![128, 128], lr=1e-3, batch_size=30, train_steps=100, min_samples=30,
-        n_starts=5, random_starts=0, start_sigma=0.2, max_iter=100,
+        n_starts=5, random_starts=0, start_sigma=0.2, max_iter=100, ftol=1e-6,
         noise_prob=0.5, noise_sigma=0.1, gripper_index=None, gripper_flip_prob=0.5,
         reset_prob=0.05, reset_until=100, return_scale=1.0, seed=0
     ))]
@@ -335,6 +338,7 @@ impl PyBandit {
         random_starts: i64,
         start_sigma: f64,
         max_iter: i64,
+        ftol: f64,
         noise_prob: f64,
         noise_sigma: f64,
         gripper_index: Option<i64>,
@@ -369,6 +373,7 @@ impl PyBandit {
         c.random_starts = count("random_starts", random_starts, 0)?;
         c.start_sigma = start_sigma;
         c.maximize.max_iter = count("max_iter", max_iter, 1)?;
+        c.maximize.ftol = ftol;
         c.noise_prob = noise_prob;
         c.noise_sigma = noise_sigma;
         c.gripper_index = gripper_index
@@ -575,6 +580,7 @@ impl PyBandit {
         d.set_item("random_starts", c.random_starts)?;
         d.set_item("start_sigma", c.start_sigma)?;
         d.set_item("max_iter", c.maximize.max_iter)?;
+        d.set_item("ftol", c.maximize.ftol)?;
         d.set_item("noise_prob", c.noise_prob)?;
         d.set_item("noise_sigma", c.noise_sigma)?;
         d.set_item("gripper_index", c.gripper_index)?;

@@ -24,6 +24,8 @@ pub struct MaximizeConfig {
     /// Stop when the projected gradient's largest entry falls below this.
     pub gtol: f64,
     /// Stop when an iteration improves the objective by less than `ftol · max(1, |f|)`.
+    /// The default, 1e-6, is scipy SLSQP's and sits at the resolution of a float32 network:
+    /// smaller improvements are rounding noise.
     pub ftol: f64,
     /// Number of correction pairs kept by L-BFGS.
     pub memory: usize,
@@ -34,7 +36,7 @@ impl Default for MaximizeConfig {
         Self {
             max_iter: 100,
             gtol: 1e-5,
-            ftol: 1e-9,
+            ftol: 1e-6,
             memory: 6,
         }
     }
@@ -326,7 +328,7 @@ mod tests {
     }
 
     #[test]
-    fn finds_interior_maximum_of_a_concave_quadratic() {
+    fn finds_interior_maximum_of_a_concave_quadratic_to_tight_tolerances() {
         let c = [0.3, -0.4, 0.1];
         let f = |x: &[f64], g: &mut [f64]| {
             let mut v = 0.0;
@@ -342,11 +344,39 @@ mod tests {
             &[vec![0.9, 0.9, -0.9]],
             &[-1.0; 3],
             &[1.0; 3],
-            &MaximizeConfig::default(),
+            &MaximizeConfig {
+                ftol: 1e-14,
+                ..Default::default()
+            },
         )
         .unwrap();
         for i in 0..3 {
             assert!((m.x[i] - c[i]).abs() < 1e-5, "{:?}", m.x);
+        }
+    }
+
+    #[test]
+    fn default_tolerances_land_within_a_millimetre_of_the_optimum() {
+        // 1e-3 in normalised units is 0.5 mm on a ±0.5 m box.
+        let c = [0.3, -0.4, 0.1];
+        let f = |x: &[f64], g: &mut [f64]| {
+            let mut v = 0.0;
+            for i in 0..3 {
+                v -= (x[i] - c[i]).powi(2);
+                g[i] = -2.0 * (x[i] - c[i]);
+            }
+            v
+        };
+        let m = maximize(
+            &f,
+            &[vec![-0.9, 0.9, 0.9]],
+            &[-1.0; 3],
+            &[1.0; 3],
+            &MaximizeConfig::default(),
+        )
+        .unwrap();
+        for i in 0..3 {
+            assert!((m.x[i] - c[i]).abs() < 1e-3, "{:?}", m.x);
         }
     }
 

@@ -100,6 +100,15 @@ def test_bytes_round_trip_continues_exactly_as_never_stopping():
     assert first.to_bytes() == straight.to_bytes()
 
 
+def test_greedy_plan_is_deterministic_and_does_not_disturb_learning():
+    a, b = small_bandit(), small_bandit()
+    run(a, 25, seed=6)
+    run(b, 25, seed=6)
+    first = a.plan([0.3, -0.2], explore=False)
+    np.testing.assert_array_equal(first, a.plan([0.3, -0.2], explore=False))
+    assert a.to_bytes() == b.to_bytes()
+
+
 def test_pickle_uses_the_byte_format():
     bandit = small_bandit()
     run(bandit, 8, seed=2)

@@ -70,6 +70,7 @@ class SequentialBandit:
         random_starts: int = 0,
         start_sigma: float = 0.2,
         max_iter: int = 100,
+        ftol: float = 1e-6,
         noise_prob: float = 0.5,
         noise_sigma: float = 0.1,
         gripper_index: int | None = None,

@@ -1,0 +1,58 @@
+# One-command set-up on a fresh machine (Rust, Python 3.11 and pip are all it needs):
+#   make run    build everything into .venv and run the main job on its embedded default
+#   make test   build everything into .venv and run every test (Rust and Python)
+# Versions are pinned by constraints.txt.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
+# The engine trains members in parallel with rayon; cap it like the rest of the machine.
+export RAYON_NUM_THREADS ?= 2
+
+.PHONY: venv build run test test-rust test-python lint fmt bench-speed clean
+
+$(VENV)/.base: constraints.txt pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) maturin numpy pytest ruff
+	touch $@
+
+venv: $(VENV)/.base
+
+build: venv
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q
+
+run: build
+	$(VENV)/bin/waypoint-rl demo
+
+test-rust:
+	cargo test --all-targets
+
+test-python: build
+	$(PY) -m pytest -q
+
+test: test-rust test-python
+
+lint: venv
+	cargo fmt --all -- --check
+	cargo clippy --all-targets -- -D warnings
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+fmt: venv
+	cargo fmt --all
+	$(VENV)/bin/ruff format .
+
+# torch (~6 GB with its CUDA wheels, it runs on the CPU here) and scipy, for the reference
+# implementation the speed benchmark compares against. Installed once per environment.
+$(VENV)/.bench: $(VENV)/.base
+	$(PIP) torch scipy
+	touch $@
+
+bench-speed: build $(VENV)/.bench
+	mkdir -p benchmarks/results
+	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000 --json benchmarks/results/agent_speed.json \
+		| tee benchmarks/results/agent_speed.txt
+
+clean:
+	rm -rf $(VENV) target
