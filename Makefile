@@ -14,7 +14,7 @@ export RAYON_NUM_THREADS ?= 2
 
 $(VENV)/.base: constraints.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PIP) maturin numpy pytest ruff
+	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco
 	touch $@
 
 venv: $(VENV)/.base

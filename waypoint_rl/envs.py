@@ -1,0 +1,403 @@
+"""Gymnasium views of a manipulation env as waypoints.
+
+:class:`WaypointEnv` — one ``step`` is one waypoint, an episode is ``num_waypoints`` of
+them; :class:`BanditEnv` — the sequential-bandit view: ``reset`` gives the context, one
+``step`` executes a whole trajectory of waypoints and returns its return.
+
+Actions are waypoints normalised to ``[-1, 1]`` per entry, so SB3 algorithms work
+unmodified; entry ``i`` maps linearly onto the robot's waypoint box::
+
+    waypoint[i] = low[i] + (action[i] + 1) / 2 * (high[i] - low[i])
+
+(``env.waypoint_low`` / ``env.waypoint_high``; ``env.to_waypoint`` / ``env.to_action``
+convert). Out-of-range actions are clipped to ``[-1, 1]``, as Gymnasium's ``ClipAction``
+would; non-finite ones raise ``ValueError``. The low-level control loop runs in Rust
+(``waypoint_rl._core.WaypointController``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import RecordConstructorArgs
+
+from waypoint_rl._core import WaypointController
+from waypoint_rl.robots import RobotInterface, robot_for
+
+
+class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
+    """A manipulation env whose actions are waypoints.
+
+    Each ``step(action)`` drives the arm towards one waypoint for ``steps_per_waypoint``
+    low-level steps (proportional control; gripper held open for the first ``open_steps``
+    steps of an episode; in the last ``grip_steps`` of each segment the arm holds still while
+    the gripper executes the waypoint's command) and returns the observation after it, the
+    summed low-level reward of the segment, and an ``info`` with ``context``, ``success``
+    (at any low-level step so far), ``low_level_steps`` (this segment),
+    ``total_low_level_steps``, ``segment_return``, ``trajectory_return``,
+    ``waypoint_index``, ``waypoint`` (workspace coordinates) and ``tracking_error`` (metres),
+    on top of the inner env's last ``info``.
+
+    The episode ends with ``terminated=True`` after ``num_waypoints`` waypoints (a fixed
+    number of waypoints is the task's horizon), or on success with
+    ``terminate_on_success=True``, or when the inner env terminates; ``truncated=True`` when
+    the inner env truncates first (e.g. Meta-World's 500-step limit) — the wrapper never
+    steps an env past its end.
+
+    Example:
+        >>> import gymnasium as gym, waypoint_rl
+        >>> env = gym.make("waypoint_rl/MetaWorld-reach-v3", seed=0)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        robot: RobotInterface | None = None,
+        *,
+        num_waypoints: int = 2,
+        steps_per_waypoint: int = 50,
+        grip_steps: int = 10,
+        open_steps: int = 10,
+        tolerance: float | None = None,
+        rot_tolerance: float = 0.05,
+        kp: float | None = None,
+        kp_rot: float | None = None,
+        terminate_on_success: bool = False,
+        robot_overrides: dict[str, Any] | None = None,
+    ) -> None:
+        RecordConstructorArgs.__init__(
+            self,
+            robot=robot,
+            num_waypoints=num_waypoints,
+            steps_per_waypoint=steps_per_waypoint,
+            grip_steps=grip_steps,
+            open_steps=open_steps,
+            tolerance=tolerance,
+            rot_tolerance=rot_tolerance,
+            kp=kp,
+            kp_rot=kp_rot,
+            terminate_on_success=terminate_on_success,
+            robot_overrides=robot_overrides,
+        )
+        gym.Wrapper.__init__(self, env)
+        if not isinstance(num_waypoints, int | np.integer) or num_waypoints < 1:
+            raise ValueError(f"num_waypoints: expected an integer >= 1, got {num_waypoints!r}")
+        if robot is None:
+            robot = robot_for(env)
+        elif not isinstance(robot, RobotInterface):
+            raise TypeError(f"robot: expected a RobotInterface or None, got {type(robot).__name__}")
+        if robot_overrides:
+            robot = robot.replace(**robot_overrides)
+        robot.check_action_space(env.action_space)
+        self.robot = robot
+        self.num_waypoints = int(num_waypoints)
+        self.terminate_on_success = bool(terminate_on_success)
+        space = env.action_space
+        self._controller = WaypointController(
+            action_low=np.asarray(space.low, dtype=np.float64),
+            action_high=np.asarray(space.high, dtype=np.float64),
+            pos_index=robot.pos_action,
+            pos_scale=robot.pos_scale,
+            rot_index=robot.rot_action,
+            rot_scale=robot.rot_scale,
+            gripper_index=robot.gripper_action,
+            gripper_open=robot.gripper_open,
+            gripper_close=robot.gripper_close,
+            absolute=robot.absolute,
+            ee_pos=(robot.ee_pos.start, robot.ee_pos.stop),
+            ee_key=robot.ee_pos.key,
+            ee_quat=None if robot.ee_quat is None else (robot.ee_quat.start, robot.ee_quat.stop),
+            ee_quat_key=None if robot.ee_quat is None else robot.ee_quat.key,
+            quat_order=robot.quat_order,
+            steps_per_waypoint=steps_per_waypoint,
+            grip_steps=grip_steps,
+            open_steps=open_steps,
+            tolerance=tolerance,
+            rot_tolerance=rot_tolerance,
+            kp=robot.kp if kp is None else kp,
+            kp_rot=robot.kp_rot if kp_rot is None else kp_rot,
+            relative_to_start=robot.relative_to_start,
+            orientation=robot.orientation,
+            gripper=robot.gripper_action is not None,
+            track_while_gripping=robot.track_while_gripping,
+            success_key=robot.success_key,
+            float32_actions=space.dtype == np.float32,
+        )
+        self.waypoint_low = np.asarray(robot.waypoint_low, dtype=np.float64)
+        self.waypoint_high = np.asarray(robot.waypoint_high, dtype=np.float64)
+        self.context_low = np.asarray(robot.context_low, dtype=np.float64)
+        self.context_high = np.asarray(robot.context_high, dtype=np.float64)
+        d = robot.waypoint_dim
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(d,), dtype=np.float32)
+        if robot.observation_space_fn is not None:
+            self.observation_space = robot.observation_space_fn(env)
+        self._obs: Any = None
+        self._context: np.ndarray | None = None
+        self._k = 0
+        self._done = True
+        self._success = False
+        self._return = 0.0
+        self._steps = 0
+
+    # -- coordinates
+    def to_waypoint(self, action: np.ndarray) -> np.ndarray:
+        """Workspace waypoint(s) of normalised action(s) (clipped to [-1, 1] first)."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return self.waypoint_low + (a + 1.0) * 0.5 * (self.waypoint_high - self.waypoint_low)
+
+    def to_action(self, waypoint: np.ndarray) -> np.ndarray:
+        """Normalised action(s) of workspace waypoint(s)."""
+        w = np.asarray(waypoint, dtype=np.float64)
+        return 2.0 * (w - self.waypoint_low) / (self.waypoint_high - self.waypoint_low) - 1.0
+
+    @property
+    def context(self) -> np.ndarray:
+        """The bandit context of the current episode (read at reset)."""
+        if self._context is None:
+            raise RuntimeError("context: call reset() first")
+        return self._context.copy()
+
+    @property
+    def low_level_steps(self) -> int:
+        """Low-level steps taken in the current episode."""
+        return self._steps
+
+    def _validate_action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action: expected shape {self.action_space.shape} (one normalised waypoint), "
+                f"got {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: expected finite values, got {a.tolist()}")
+        return a
+
+    # -- Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None and self.robot.seed_fn is not None:
+            self.robot.seed_fn(self.env, seed)
+            obs, info = self.env.reset(options=options)
+        else:
+            obs, info = self.env.reset(seed=seed, options=options)
+        self._controller.reset(obs)
+        self._obs = obs
+        self._context = self.robot.read_context(obs)
+        self._k = 0
+        self._done = False
+        self._success = False
+        self._return = 0.0
+        self._steps = 0
+        info = dict(info)
+        info.update(
+            context=self._context.copy(),
+            success=False,
+            low_level_steps=0,
+            total_low_level_steps=0,
+            trajectory_return=0.0,
+        )
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self._done:
+            raise RuntimeError(
+                "step() after the episode ended (terminated or truncated): call reset() first"
+            )
+        a = self._validate_action(action)
+        waypoint = self.to_waypoint(a)
+        obs, reward, term, trunc, inner_info, steps, success, pos_err, _ = self._controller.execute(
+            self.env, self._obs, waypoint
+        )
+        self._obs = obs
+        self._k += 1
+        self._steps += steps
+        self._return += reward
+        self._success = self._success or success
+        terminated = bool(
+            term or self._k >= self.num_waypoints or (self.terminate_on_success and self._success)
+        )
+        truncated = bool(trunc) and not terminated
+        self._done = terminated or truncated
+        info = dict(inner_info) if isinstance(inner_info, dict) else {}
+        info.update(
+            context=self._context.copy(),
+            success=self._success,
+            segment_success=bool(success),
+            low_level_steps=int(steps),
+            total_low_level_steps=self._steps,
+            segment_return=float(reward),
+            trajectory_return=self._return,
+            waypoint_index=self._k - 1,
+            waypoint=waypoint,
+            tracking_error=float(pos_err),
+        )
+        return obs, float(reward), terminated, truncated, info
+
+
+class BanditEnv(gym.Wrapper, RecordConstructorArgs):
+    """The sequential-bandit view of a :class:`WaypointEnv`.
+
+    ``reset()`` returns the context (the observation parts the robot interface names, read
+    at reset); one ``step(trajectory)`` executes the first ``k`` waypoints of a normalised
+    trajectory ``(num_waypoints, waypoint_dim)`` — ``k = num_waypoints`` unless
+    ``reset(options={"num_waypoints": k})`` asked for fewer — and ends the episode
+    (``terminated=True``) with the trajectory's return as reward. ``info`` holds
+    ``success``, ``low_level_steps``, ``segment_returns``, ``waypoints`` (workspace
+    coordinates), ``num_executed`` and ``truncated_inner`` (the inner env ran out of steps
+    before the trajectory ended).
+
+    Example:
+        >>> env = gym.make("waypoint_rl/MetaWorldBandit-reach-v3", seed=0)
+        >>> context, info = env.reset(seed=0, options={"num_waypoints": 1})
+        >>> _, ret, terminated, _, info = env.step(env.action_space.sample())
+    """
+
+    def __init__(self, env: WaypointEnv) -> None:
+        RecordConstructorArgs.__init__(self)
+        if not isinstance(env, WaypointEnv):
+            raise TypeError(
+                f"env: expected a WaypointEnv (wrap your env with WaypointEnv(env, robot) "
+                f"first), got {type(env).__name__}"
+            )
+        gym.Wrapper.__init__(self, env)
+        self.num_waypoints = env.num_waypoints
+        d = env.action_space.shape[0]
+        self.action_space = gym.spaces.Box(
+            -1.0, 1.0, shape=(self.num_waypoints, d), dtype=np.float32
+        )
+        self.observation_space = gym.spaces.Box(env.context_low, env.context_high, dtype=np.float64)
+        self.waypoint_low, self.waypoint_high = env.waypoint_low, env.waypoint_high
+        self.context_low, self.context_high = env.context_low, env.context_high
+        self._k = self.num_waypoints
+        self._context: np.ndarray | None = None
+        self._done = True
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        options = dict(options or {})
+        k = options.pop("num_waypoints", self.num_waypoints)
+        if not isinstance(k, int | np.integer) or not 1 <= k <= self.num_waypoints:
+            raise ValueError(
+                f"options['num_waypoints']: expected an integer in [1, {self.num_waypoints}], "
+                f"got {k!r}"
+            )
+        self._k = int(k)
+        _, info = self.env.reset(seed=seed, options=options or None)
+        self._context = info["context"]
+        self._done = False
+        info["num_waypoints"] = self._k
+        return self._context.copy(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._done:
+            raise RuntimeError("step() after the episode ended: call reset() first")
+        traj = np.asarray(action, dtype=np.float64)
+        d = self.action_space.shape[1]
+        if (
+            traj.ndim != 2
+            or traj.shape[1] != d
+            or not self._k <= traj.shape[0] <= self.num_waypoints
+        ):
+            raise ValueError(
+                f"action: expected a trajectory of shape ({self.num_waypoints}, {d}) (or "
+                f"({self._k}, {d}) for the {self._k} waypoints this episode executes), got "
+                f"{traj.shape}"
+            )
+        if not np.all(np.isfinite(traj)):
+            raise ValueError("action: expected finite values")
+        ret, segments, waypoints = 0.0, [], []
+        info: dict[str, Any] = {}
+        truncated_inner = False
+        for i in range(self._k):
+            _, r, term, trunc, info = self.env.step(traj[i])
+            ret += r
+            segments.append(r)
+            waypoints.append(info["waypoint"])
+            if term or trunc:
+                truncated_inner = bool(trunc) or (term and i + 1 < self._k)
+                break
+        self._done = True
+        out = {
+            "context": self._context.copy(),
+            "success": bool(info.get("success", False)),
+            "low_level_steps": int(info.get("total_low_level_steps", 0)),
+            "segment_returns": segments,
+            "waypoints": np.array(waypoints),
+            "num_executed": len(segments),
+            "truncated_inner": truncated_inner,
+        }
+        return self._context.copy(), float(ret), True, False, out
+
+
+def _split_wrapper_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    names = (
+        "robot",
+        "num_waypoints",
+        "steps_per_waypoint",
+        "grip_steps",
+        "open_steps",
+        "tolerance",
+        "rot_tolerance",
+        "kp",
+        "kp_rot",
+        "terminate_on_success",
+        "robot_overrides",
+    )
+    return {k: kwargs.pop(k) for k in names if k in kwargs}
+
+
+def make_metaworld(
+    task: str,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    render_mode: str | None = None,
+    **kwargs: Any,
+) -> WaypointEnv:
+    """Entry point of ``waypoint_rl/MetaWorld-<task>``: a Meta-World MT1 env as waypoints.
+    ``env_kwargs`` go to ``gym.make("Meta-World/MT1", …)``; the other kwargs to
+    :class:`WaypointEnv`."""
+    from waypoint_rl.robots.metaworld import make_env
+
+    wrapper = _split_wrapper_kwargs(kwargs)
+    if kwargs:
+        raise TypeError(f"unexpected keyword argument(s) {sorted(kwargs)} for {task}")
+    inner_kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        inner_kwargs["render_mode"] = render_mode
+    return WaypointEnv(make_env(task, seed=seed, **inner_kwargs), **wrapper)
+
+
+def make_metaworld_bandit(task: str, **kwargs: Any) -> BanditEnv:
+    """Entry point of ``waypoint_rl/MetaWorldBandit-<task>``."""
+    return BanditEnv(make_metaworld(task, **kwargs))
+
+
+def make_waypoint_env(
+    env_id: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    render_mode: str | None = None,
+    **kwargs: Any,
+) -> WaypointEnv:
+    """Entry point of ``waypoint_rl/Waypoint-v0``: any registered env id as waypoints,
+    e.g. ``gym.make("waypoint_rl/Waypoint-v0", env_id="MyArm-v0", robot=my_robot)``."""
+    if not isinstance(env_id, str):
+        raise TypeError(f"env_id: expected the id of a registered env, got {env_id!r}")
+    wrapper = _split_wrapper_kwargs(kwargs)
+    if kwargs:
+        raise TypeError(f"unexpected keyword argument(s) {sorted(kwargs)} for {env_id}")
+    inner_kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        inner_kwargs["render_mode"] = render_mode
+    return WaypointEnv(gym.make(env_id, **inner_kwargs), **wrapper)
+
+
+def make_bandit_env(**kwargs: Any) -> BanditEnv:
+    """Entry point of ``waypoint_rl/Bandit-v0``."""
+    return BanditEnv(make_waypoint_env(**kwargs))

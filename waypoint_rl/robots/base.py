@@ -1,0 +1,240 @@
+"""The robot interface: how to read and drive an arm, the only thing the wrapper knows of it.
+
+A :class:`RobotInterface` says where the end effector is in the observation, how the action
+vector moves the arm, which box the waypoints live in, which observation parts form the
+bandit context, and which ``info`` key reports success. The controller and the rollout loop
+(Rust) read nothing else. One module per suite in ``waypoint_rl/robots/`` builds one; for an
+env we have never seen, fill one in with :func:`waypoint_rl.robots.generic_robot`.
+
+Waypoint vector, in workspace units: ``[x, y, z]``, then a rotation vector ``[rx, ry, rz]``
+(axis × angle, radians) when ``orientation=True``, then a gripper command (> 0 closes,
+≤ 0 opens) when the arm has a gripper action. With ``relative_to_start=True`` position and
+rotation are offsets from the end-effector pose at reset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ObsPart:
+    """A slice of an observation: ``obs[start:stop]``, or ``obs[key][start:stop]`` for a
+    Dict observation.
+
+    Example:
+        >>> ObsPart(0, 3)                     # flat Box observation, entries 0, 1, 2
+        >>> ObsPart(0, 3, key="robot0_eef_pos")
+    """
+
+    start: int
+    stop: int
+    key: str | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.start, int) and isinstance(self.stop, int)):
+            raise TypeError(
+                f"ObsPart: start and stop must be ints, got {self.start!r}, {self.stop!r}"
+            )
+        if self.start < 0 or self.stop <= self.start:
+            raise ValueError(f"ObsPart: expected 0 <= start < stop, got {self.start}:{self.stop}")
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+    def read(self, obs: Any, name: str = "observation") -> np.ndarray:
+        """This part of ``obs`` as a float64 array."""
+        if self.key is not None:
+            if not isinstance(obs, Mapping) or self.key not in obs:
+                keys = list(obs.keys()) if isinstance(obs, Mapping) else type(obs).__name__
+                raise ValueError(f"{name}: the observation has no key {self.key!r} (it has {keys})")
+            obs = obs[self.key]
+        arr = np.asarray(obs, dtype=np.float64).reshape(-1)
+        if self.stop > arr.size:
+            where = "observation" if self.key is None else f"observation[{self.key!r}]"
+            raise ValueError(
+                f"{name}: slice {self.start}:{self.stop} is out of range for the {where} "
+                f"of size {arr.size}"
+            )
+        return arr[self.start : self.stop]
+
+    def space_bounds(self, space: gym.Space) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of this part in an observation space."""
+        if self.key is not None:
+            if not isinstance(space, gym.spaces.Dict) or self.key not in space.spaces:
+                raise ValueError(f"the observation space has no key {self.key!r}")
+            space = space.spaces[self.key]
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"expected a Box space for {self}, got {space}")
+        low, high = space.low.reshape(-1), space.high.reshape(-1)
+        if self.stop > low.size:
+            raise ValueError(f"slice {self.start}:{self.stop} is out of range for {space}")
+        return (
+            low[self.start : self.stop].astype(np.float64),
+            high[self.start : self.stop].astype(np.float64),
+        )
+
+
+def _tuple(name: str, values: Sequence[float] | np.ndarray) -> tuple[float, ...]:
+    arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected finite values, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class RobotInterface:
+    """How to read and drive one arm (see the module docstring for the waypoint vector).
+
+    Attributes:
+        name: a label for messages and reports.
+        ee_pos: where the end-effector position (3) is in the observation.
+        waypoint_low, waypoint_high: the waypoint box, one bound per waypoint entry.
+        context: the observation parts, read at reset, that form the bandit context.
+        context_low, context_high: known bounds of the context (used to normalise it).
+        pos_action: first of the three action dimensions that move the hand.
+        pos_scale: metres of hand motion per unit of a delta position action.
+        rot_action: first of the three rotation action dimensions (axis-angle), if any.
+        rot_scale: radians per unit of a delta rotation action.
+        gripper_action: the gripper's action dimension, if any.
+        gripper_open, gripper_close: the gripper action values that open and close it.
+        absolute: the position/rotation actions are absolute targets, not deltas.
+        ee_quat: where the end-effector quaternion (4) is, needed for orientation waypoints.
+        quat_order: ``"wxyz"`` or ``"xyzw"`` (robosuite).
+        orientation: waypoints carry a rotation vector.
+        relative_to_start: waypoints are offsets from the end-effector pose at reset.
+        kp, kp_rot: the proportional gains this arm tracks best with (fraction of the error
+            commanded per step); ``WaypointEnv(kp=…)`` overrides them.
+        track_while_gripping: keep tracking the waypoint while the gripper acts, instead of
+            a zero-motion action (needed by mocap-driven arms, whose mocap runs ahead).
+        success_key: the ``info`` key whose truthy value means success (None: never).
+        seed_fn: how to seed the inner env (``fn(env, seed)``) when it ignores
+            ``reset(seed=…)``; None means ``env.reset(seed=…)`` is enough.
+        observation_space_fn: a corrected observation space (``fn(env) -> Space``) when the
+            inner env declares a wrong one.
+    """
+
+    name: str
+    ee_pos: ObsPart
+    waypoint_low: tuple[float, ...]
+    waypoint_high: tuple[float, ...]
+    context: tuple[ObsPart, ...]
+    context_low: tuple[float, ...]
+    context_high: tuple[float, ...]
+    pos_action: int = 0
+    pos_scale: float = 1.0
+    rot_action: int | None = None
+    rot_scale: float = 1.0
+    gripper_action: int | None = None
+    gripper_open: float = -1.0
+    gripper_close: float = 1.0
+    absolute: bool = False
+    ee_quat: ObsPart | None = None
+    quat_order: str = "wxyz"
+    orientation: bool = False
+    relative_to_start: bool = False
+    kp: float = 1.0
+    kp_rot: float = 1.0
+    track_while_gripping: bool = False
+    success_key: str | None = "success"
+    seed_fn: Callable[[gym.Env, int], None] | None = field(default=None, compare=False)
+    observation_space_fn: Callable[[gym.Env], gym.Space] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("waypoint_low", "waypoint_high", "context_low", "context_high"):
+            object.__setattr__(self, name, _tuple(name, getattr(self, name)))
+        object.__setattr__(self, "context", tuple(self.context))
+        if not isinstance(self.ee_pos, ObsPart) or self.ee_pos.size != 3:
+            raise ValueError(f"ee_pos: expected an ObsPart of 3 entries, got {self.ee_pos!r}")
+        if self.ee_quat is not None and (
+            not isinstance(self.ee_quat, ObsPart) or self.ee_quat.size != 4
+        ):
+            raise ValueError(f"ee_quat: expected an ObsPart of 4 entries, got {self.ee_quat!r}")
+        if self.orientation and self.ee_quat is None:
+            raise ValueError("ee_quat: orientation waypoints need the end-effector quaternion")
+        if self.orientation and self.rot_action is None:
+            raise ValueError("rot_action: orientation waypoints need rotation action dimensions")
+        if self.quat_order not in ("wxyz", "xyzw"):
+            raise ValueError(f"quat_order: expected 'wxyz' or 'xyzw', got {self.quat_order!r}")
+        d = self.waypoint_dim
+        for name in ("waypoint_low", "waypoint_high"):
+            if len(getattr(self, name)) != d:
+                raise ValueError(
+                    f"{name}: expected {d} bounds (position 3"
+                    f"{', rotation 3' if self.orientation else ''}"
+                    f"{', gripper 1' if self.gripper_action is not None else ''}), "
+                    f"got {len(getattr(self, name))}"
+                )
+        lo, hi = np.array(self.waypoint_low), np.array(self.waypoint_high)
+        if np.any(lo >= hi):
+            i = int(np.argmax(lo >= hi))
+            raise ValueError(
+                f"waypoint_high: expected waypoint_low < waypoint_high, got {lo[i]} >= {hi[i]} "
+                f"at index {i}"
+            )
+        for part in self.context:
+            if not isinstance(part, ObsPart):
+                raise TypeError(f"context: expected ObsPart entries, got {part!r}")
+        c = self.context_dim
+        for name in ("context_low", "context_high"):
+            if len(getattr(self, name)) != c:
+                raise ValueError(
+                    f"{name}: expected {c} bounds (one per context entry), "
+                    f"got {len(getattr(self, name))}"
+                )
+        if np.any(np.array(self.context_low) > np.array(self.context_high)):
+            raise ValueError("context_high: expected context_low <= context_high")
+        for name in ("pos_scale", "rot_scale", "kp", "kp_rot"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: expected a positive finite scale, got {v}")
+
+    @property
+    def waypoint_dim(self) -> int:
+        return 3 + (3 if self.orientation else 0) + (1 if self.gripper_action is not None else 0)
+
+    @property
+    def context_dim(self) -> int:
+        return sum(p.size for p in self.context)
+
+    def replace(self, **overrides: Any) -> RobotInterface:
+        """A copy with some fields replaced (unknown names raise TypeError naming them)."""
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise TypeError(
+                f"robot overrides: unknown field(s) {unknown}; the fields are {sorted(names)}"
+            )
+        return dataclasses.replace(self, **overrides)
+
+    def read_context(self, obs: Any) -> np.ndarray:
+        """The bandit context in ``obs`` (float64, ``context_dim``)."""
+        if not self.context:
+            return np.zeros(0)
+        return np.concatenate([p.read(obs, "context") for p in self.context])
+
+    def check_action_space(self, space: gym.Space) -> None:
+        """Raises if ``space`` is not an action space this interface describes."""
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise TypeError(
+                f"{self.name}: the robot interface drives a flat Box action space, got {space}"
+            )
+        n = space.shape[0]
+        used = {"pos_action": self.pos_action + 2}
+        if self.rot_action is not None:
+            used["rot_action"] = self.rot_action + 2
+        if self.gripper_action is not None:
+            used["gripper_action"] = self.gripper_action
+        for name, last in used.items():
+            if last >= n:
+                raise ValueError(
+                    f"{name}: the interface uses action dimension {last}, but the env's action "
+                    f"space {space} has only {n}"
+                )

@@ -1,0 +1,121 @@
+"""Meta-World v3 (Sawyer arm, mocap position control): the robot interface and env maker.
+
+Facts used (Meta-World 3.1): observation (39) ``[0:3]`` hand xyz, ``[3]`` gripper
+opening, ``[4:7]`` first object's position, ``[11:14]`` second object's position (zeros when
+there is none), ``[18:36]`` the previous frame, ``[36:39]`` the goal. Action ``Box(-1, 1, (4,))``:
+xyz mocap delta of ``action_scale`` (1 cm) per unit, then gripper effort (-1 open, +1 close).
+``reset(seed=…)`` is ignored: the env is seeded through ``env.unwrapped.seed``. The declared
+observation space has stale goal bounds; the interface supplies the true ones.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from waypoint_rl.robots.base import ObsPart, RobotInterface
+
+#: The 50 Meta-World v3 tasks (checked against ``metaworld.env_dict`` by the tests).
+TASKS: tuple[str, ...] = (
+    "assembly-v3", "basketball-v3", "bin-picking-v3", "box-close-v3",
+    "button-press-topdown-v3", "button-press-topdown-wall-v3", "button-press-v3",
+    "button-press-wall-v3", "coffee-button-v3", "coffee-pull-v3", "coffee-push-v3",
+    "dial-turn-v3", "disassemble-v3", "door-close-v3", "door-lock-v3", "door-open-v3",
+    "door-unlock-v3", "drawer-close-v3", "drawer-open-v3", "faucet-close-v3",
+    "faucet-open-v3", "hammer-v3", "hand-insert-v3", "handle-press-side-v3",
+    "handle-press-v3", "handle-pull-side-v3", "handle-pull-v3", "lever-pull-v3",
+    "peg-insert-side-v3", "peg-unplug-side-v3", "pick-out-of-hole-v3", "pick-place-v3",
+    "pick-place-wall-v3", "plate-slide-back-side-v3", "plate-slide-back-v3",
+    "plate-slide-side-v3", "plate-slide-v3", "push-back-v3", "push-v3", "push-wall-v3",
+    "reach-v3", "reach-wall-v3", "shelf-place-v3", "soccer-v3", "stick-pull-v3",
+    "stick-push-v3", "sweep-into-v3", "sweep-v3", "window-close-v3", "window-open-v3",
+)  # fmt: skip
+
+
+def is_metaworld(env: gym.Env) -> bool:
+    """Whether ``env`` is (a wrapped) Meta-World Sawyer env."""
+    return type(env.unwrapped).__module__.startswith("metaworld.")
+
+
+def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
+    """The env ``gym.make("Meta-World/MT1", env_name=task, seed=seed, **kwargs)`` builds — the
+    same wrapper stack, through ``metaworld.make_mt_envs`` — without Gymnasium's make-time
+    checker wrappers (the outer ``gym.make`` of our id adds its own) and without caching the
+    MT1 spec in the wrappers, so ``env.spec`` of our id describes our id. A clear error for an
+    unknown task.
+
+    Meta-World draws MT1's 50 task variations when the env is built, from ``seed``; without a
+    seed they would differ from env to env, and ``reset(seed=…)`` could not reproduce an
+    episode across processes. So the variations are always drawn from ``seed`` (0 when it
+    is None); an env made without a seed then gets a fresh random RNG, as Gymnasium envs do.
+    """
+    if task not in TASKS:
+        import difflib
+
+        close = difflib.get_close_matches(task, TASKS, n=3)
+        hint = f"; did you mean {close}?" if close else ""
+        raise ValueError(f"task: {task!r} is not a Meta-World v3 task{hint}")
+    import metaworld
+
+    env = metaworld.make_mt_envs(task, seed=0 if seed is None else int(seed), **kwargs)
+    if seed is None:
+        env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
+    return env
+
+
+def _seed(env: gym.Env, seed: int) -> None:
+    env.unwrapped.seed(int(seed))
+
+
+#: Bounds for object positions, which Meta-World declares as ±inf (metres; far beyond the
+#: table, so no simulated object leaves them).
+_OBJECT_POS_BOUND = 10.0
+
+
+def _observation_space(env: gym.Env) -> gym.spaces.Box:
+    """Meta-World's observation space with finite object bounds (positions within
+    ±10 m, quaternions within ±1) and the goal's true bounds (the declared ones are stale)."""
+    u = env.unwrapped
+    space = u.sawyer_observation_space
+    low, high = space.low.copy(), space.high.copy()
+    for frame in (0, 18):
+        for obj in (0, 7):
+            p = frame + 4 + obj
+            low[p : p + 3], high[p : p + 3] = -_OBJECT_POS_BOUND, _OBJECT_POS_BOUND
+            low[p + 3 : p + 7], high[p + 3 : p + 7] = -1.0, 1.0
+    low[36:39], high[36:39] = u.goal_space.low, u.goal_space.high
+    return gym.spaces.Box(low, high, dtype=np.float64)
+
+
+def metaworld_robot(env: gym.Env) -> RobotInterface:
+    """The interface of a Meta-World env: waypoints ``[x, y, z, gripper]`` in the hand's
+    mocap box; context = the objects' positions and the goal at reset."""
+    u = env.unwrapped
+    hand_space = u.sawyer_observation_space
+    # Objects and goals lie in the hand's reachable space; absent objects read as zeros.
+    pos_lo = np.minimum(hand_space.low[0:3].astype(float), 0.0)
+    pos_hi = np.maximum(hand_space.high[0:3].astype(float), 0.0)
+    return RobotInterface(
+        name=f"metaworld:{getattr(u, 'env_name', type(u).__name__)}",
+        ee_pos=ObsPart(0, 3),
+        waypoint_low=(*np.asarray(u.mocap_low, dtype=float), -1.0),
+        waypoint_high=(*np.asarray(u.mocap_high, dtype=float), 1.0),
+        context=(ObsPart(4, 7), ObsPart(11, 14), ObsPart(36, 39)),
+        context_low=tuple(np.tile(pos_lo, 3)),
+        context_high=tuple(np.tile(pos_hi, 3)),
+        pos_action=0,
+        pos_scale=float(u.action_scale),
+        gripper_action=3,
+        gripper_open=-1.0,
+        gripper_close=1.0,
+        # The mocap integrates the commanded deltas while the hand lags behind it: a gain of
+        # 0.3 of the error per step settles within a few mm in 40 steps without overshoot
+        # (0.1-1.0 measured: 0.3 had the smallest final error on reach-v3).
+        kp=0.3,
+        track_while_gripping=True,
+        success_key="success",
+        seed_fn=_seed,
+        observation_space_fn=_observation_space,
+    )
