@@ -10,7 +10,7 @@ PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 # The engine trains members in parallel with rayon; cap it like the rest of the machine.
 export RAYON_NUM_THREADS ?= 2
 
-.PHONY: venv build run test test-rust test-python lint fmt bench-speed clean
+.PHONY: venv build run test test-rust test-python lint fmt bench-speed bench-wrapper clean
 
 $(VENV)/.base: constraints.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -53,6 +53,11 @@ bench-speed: build $(VENV)/.bench
 	mkdir -p benchmarks/results
 	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000 --json benchmarks/results/agent_speed.json \
 		| tee benchmarks/results/agent_speed.txt
+
+bench-wrapper: build
+	mkdir -p benchmarks/results
+	$(PY) -W ignore benchmarks/wrapper_overhead.py --json benchmarks/results/wrapper_overhead.json \
+		| tee benchmarks/results/wrapper_overhead.txt
 
 clean:
 	rm -rf $(VENV) target
