@@ -83,6 +83,10 @@ pub struct BanditConfig {
     pub reset_until: usize,
     /// Returns are multiplied by this before they become training targets.
     pub return_scale: f64,
+    /// Standardise each waypoint's targets by the mean and standard deviation of its
+    /// dataset, recomputed at every training round (argmaxes do not change; networks with
+    /// Adam at lr 1e-3 fit returns in the hundreds poorly without it).
+    pub normalize_returns: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -123,6 +127,7 @@ impl BanditConfig {
             reset_prob: 0.05,
             reset_until: 100,
             return_scale: 1.0,
+            normalize_returns: true,
             seed: 0,
         }
     }
@@ -301,6 +306,8 @@ struct Dataset {
     y: Vec<f32>,
     /// Row of the highest return so far: its last waypoint is "the best seen so far".
     best: Option<usize>,
+    /// Mean and standard deviation the ensemble's targets were last standardised with.
+    norm: (f32, f32),
 }
 
 impl Dataset {
@@ -310,7 +317,31 @@ impl Dataset {
             x: Vec::new(),
             y: Vec::new(),
             best: None,
+            norm: (0.0, 1.0),
         }
+    }
+
+    /// The targets standardised by this dataset's mean and standard deviation (recorded).
+    fn standardized(&mut self) -> Vec<f32> {
+        let n = self.y.len().max(1) as f64;
+        let mean = self.y.iter().map(|&v| v as f64).sum::<f64>() / n;
+        let var = self
+            .y
+            .iter()
+            .map(|&v| (v as f64 - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        let std = var.sqrt();
+        let std = if std > 1e-12 * mean.abs().max(1.0) {
+            std
+        } else {
+            1.0
+        };
+        self.norm = (mean as f32, std as f32);
+        self.y
+            .iter()
+            .map(|&v| ((v as f64 - mean) / std) as f32)
+            .collect()
     }
 
     fn len(&self) -> usize {
@@ -566,6 +597,20 @@ impl SequentialBandit {
         }
     }
 
+    /// A plan like [`SequentialBandit::plan`] whose random choices (member, noise, starts)
+    /// come from `seed` instead of the learner's stream: it changes nothing in the learner.
+    pub fn plan_seeded(&self, context: &[f64], explore: bool, seed: u64) -> Result<Plan> {
+        let ctx = self.normalized_context(context)?;
+        let mut rng = Pcg64::seed_from_u64(seed);
+        self.plan_with(&ctx, explore, &mut rng)
+    }
+
+    /// Restarts the learner's random stream from `seed` (data and models are kept).
+    pub fn reseed(&mut self, seed: u64) {
+        self.config.seed = seed;
+        self.rng = Pcg64::seed_from_u64(seed);
+    }
+
     /// The greedy plan of [`SequentialBandit::plan`] (`explore = false`), from `&self`.
     pub fn plan_greedy(&self, context: &[f64]) -> Result<Plan> {
         let ctx = self.normalized_context(context)?;
@@ -730,10 +775,16 @@ impl SequentialBandit {
 
     fn train_current(&mut self) -> Result<()> {
         let i = self.waypoint;
-        let ds = &self.datasets[i];
-        if ds.len() > self.config.min_samples {
-            self.ensembles[i].train(&ds.x, &ds.y, self.config.train_steps, &mut self.rng)?;
+        if self.datasets[i].len() <= self.config.min_samples {
+            return Ok(());
         }
+        let y = if self.config.normalize_returns {
+            self.datasets[i].standardized()
+        } else {
+            self.datasets[i].y.clone()
+        };
+        let ds = &self.datasets[i];
+        self.ensembles[i].train(&ds.x, &y, self.config.train_steps, &mut self.rng)?;
         Ok(())
     }
 
@@ -819,8 +870,13 @@ impl SequentialBandit {
         self.check_trajectory(trajectory, j + 1)?;
         let x = self.model_input(&ctx, trajectory, j + 1);
         let p = self.ensembles[j].predict_members(&x, 1)?;
+        let (mean, std) = if self.config.normalize_returns {
+            self.datasets[j].norm
+        } else {
+            (0.0, 1.0)
+        };
         Ok(p.iter()
-            .map(|&v| v as f64 / self.config.return_scale)
+            .map(|&v| (mean as f64 + std as f64 * v as f64) / self.config.return_scale)
             .collect())
     }
 
@@ -1108,6 +1164,41 @@ mod tests {
         assert_eq!(p1, p2);
         assert_ne!(p1.trajectory, p3.trajectory);
         assert_eq!(b, before);
+    }
+
+    #[test]
+    fn seeded_plans_leave_the_learner_unchanged_and_repeat() {
+        let mut b = SequentialBandit::new(config(1, 2, 2, vec![40, 40], 2)).unwrap();
+        run(&mut b, 50, 5);
+        let before = b.clone();
+        let a = b.plan_seeded(&[0.2], true, 7).unwrap();
+        let c = b.plan_seeded(&[0.2], true, 7).unwrap();
+        assert_eq!(a, c);
+        assert_eq!(b, before);
+    }
+
+    #[test]
+    fn returns_in_the_thousands_are_learned_once_standardised() {
+        // The one-waypoint problem with returns 5000 - 1000 * regret: without
+        // standardisation the networks would spend hundreds of episodes reaching the offset.
+        let mut b = SequentialBandit::new(config(2, 2, 1, vec![1000], 11)).unwrap();
+        let mut ctx_rng = Pcg64::seed_from_u64(99);
+        let mut regrets = Vec::new();
+        for _ in 0..120 {
+            let c: Vec<f64> = (0..2).map(|_| ctx_rng.random_range(-1.0..1.0)).collect();
+            let plan = b.plan(&c, true).unwrap();
+            let regret = sq(&plan.trajectory, &best_one(&c));
+            b.observe(&c, &plan.trajectory, 5000.0 - 1000.0 * regret).unwrap();
+            regrets.push(regret);
+        }
+        let late: f64 = regrets[90..].iter().sum::<f64>() / 30.0;
+        let random: f64 = regrets[..30].iter().sum::<f64>() / 30.0;
+        assert!(late < 0.1 * random, "random {random:.3}, late {late:.3}");
+        // Predictions come back in return units.
+        let c = [0.3, -0.2];
+        let p = b.predict_return(0, &c, &best_one(&c)).unwrap();
+        let mean = p.iter().sum::<f64>() / p.len() as f64;
+        assert!((mean - 5000.0).abs() < 150.0, "{p:?}");
     }
 
     #[test]

@@ -319,7 +319,7 @@ impl PyBandit {
         n_members=10, hidden=vec![128, 128], lr=1e-3, batch_size=30, train_steps=100, min_samples=30,
         n_starts=5, random_starts=0, start_sigma=0.2, max_iter=100, ftol=1e-6,
         noise_prob=0.5, noise_sigma=0.1, gripper_index=None, gripper_flip_prob=0.5,
-        reset_prob=0.05, reset_until=100, return_scale=1.0, seed=0
+        reset_prob=0.05, reset_until=100, return_scale=1.0, normalize_returns=true, seed=0
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -350,6 +350,7 @@ impl PyBandit {
         reset_prob: f64,
         reset_until: i64,
         return_scale: f64,
+        normalize_returns: bool,
         seed: i64,
     ) -> PyResult<Self> {
         let (cl, _) = flat("context_low", &context_low, &[None])?;
@@ -387,6 +388,7 @@ impl PyBandit {
         c.reset_prob = reset_prob;
         c.reset_until = count("reset_until", reset_until, 0)?;
         c.return_scale = return_scale;
+        c.normalize_returns = normalize_returns;
         c.seed = seed_of(seed)?;
         let inner = SequentialBandit::new(c).map_err(to_py)?;
         Ok(Self {
@@ -397,21 +399,28 @@ impl PyBandit {
 
     /// The trajectory to roll out from `context` (context_dim,): an (k, waypoint_dim)
     /// array, frozen waypoints first. `explore=False` gives the greedy plan (every
-    /// waypoint from its ensemble mean) without touching the learning random stream.
-    #[pyo3(signature = (context, explore=true))]
+    /// waypoint from its ensemble mean) without touching the learning random stream. With
+    /// `seed`, the plan's random choices come from that seed and the learner is unchanged
+    /// (a sample of the exploring policy, for evaluation).
+    #[pyo3(signature = (context, explore=true, seed=None))]
     fn plan<'py>(
         &mut self,
         py: Python<'py>,
         context: ArrayIn<'py>,
         explore: bool,
+        seed: Option<i64>,
     ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let (cv, _) = flat(
             "context",
             &context,
             &[Some(self.inner.config().context_dim())],
         )?;
+        let seed = seed.map(seed_of).transpose()?;
         let inner = &mut self.inner;
-        let plan = detached(py, move || inner.plan(&cv, explore))?;
+        let plan = detached(py, move || match seed {
+            Some(s) => inner.plan_seeded(&cv, explore, s),
+            None => inner.plan(&cv, explore),
+        })?;
         self.last_phase = plan.phase;
         let d = self.inner.config().waypoint_dim();
         array2(py, plan.trajectory, plan.num_waypoints, d)
@@ -487,6 +496,12 @@ impl PyBandit {
         };
         let p = self.inner.predict_return(j, &cv, &tv).map_err(to_py)?;
         Ok(PyArray1::from_vec(py, p))
+    }
+
+    /// Restarts the learner's random stream from `seed`; data and models are kept.
+    fn reseed(&mut self, seed: i64) -> PyResult<()> {
+        self.inner.reseed(seed_of(seed)?);
+        Ok(())
     }
 
     /// Samples in a waypoint's dataset (default: the current one).
@@ -592,6 +607,7 @@ impl PyBandit {
         d.set_item("reset_prob", c.reset_prob)?;
         d.set_item("reset_until", c.reset_until)?;
         d.set_item("return_scale", c.return_scale)?;
+        d.set_item("normalize_returns", c.normalize_returns)?;
         d.set_item("seed", c.seed)?;
         Ok(d)
     }

@@ -26,6 +26,7 @@ The engine on its own:
 from gymnasium.envs.registration import register, registry
 
 from waypoint_rl._core import FORMAT_VERSION, Ensemble, SequentialBandit, WaypointController
+from waypoint_rl.agent import ThompsonEnsemble
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart, RobotInterface, generic_robot
 from waypoint_rl.robots.metaworld import TASKS as METAWORLD_TASKS
@@ -75,6 +76,7 @@ __all__ = [
     "ObsPart",
     "RobotInterface",
     "SequentialBandit",
+    "ThompsonEnsemble",
     "WaypointController",
     "WaypointEnv",
     "__version__",

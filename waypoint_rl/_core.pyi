@@ -45,6 +45,57 @@ class Ensemble:
     def reset_member(self, member: int) -> None:
         """Re-initialise one member: fresh weights and Adam state."""
 
+class WaypointController:
+    """The controller and segment loop of the waypoint wrapper (see waypoint_rl.envs)."""
+
+    def __init__(
+        self,
+        *,
+        action_low: ArrayLike,
+        action_high: ArrayLike,
+        pos_index: int,
+        pos_scale: float,
+        rot_index: int | None = None,
+        rot_scale: float = 1.0,
+        gripper_index: int | None = None,
+        gripper_open: float = -1.0,
+        gripper_close: float = 1.0,
+        absolute: bool = False,
+        ee_pos: tuple[int, int] = (0, 3),
+        ee_key: str | None = None,
+        ee_quat: tuple[int, int] | None = None,
+        ee_quat_key: str | None = None,
+        quat_order: str = "wxyz",
+        steps_per_waypoint: int = 50,
+        grip_steps: int = 10,
+        open_steps: int = 10,
+        tolerance: float | None = None,
+        rot_tolerance: float = 0.05,
+        kp: float = 1.0,
+        kp_rot: float = 1.0,
+        relative_to_start: bool = False,
+        orientation: bool = False,
+        gripper: bool = True,
+        track_while_gripping: bool = False,
+        success_key: str | None = "success",
+        float32_actions: bool = True,
+    ) -> None: ...
+    @property
+    def waypoint_dim(self) -> int: ...
+    @property
+    def steps_per_waypoint(self) -> int: ...
+    @property
+    def episode_steps(self) -> int: ...
+    def end_effector(self, obs: Any) -> tuple[FloatArray, FloatArray | None]:
+        """End-effector position (3,) and quaternion (4,, w x y z) or None."""
+    def reset(self, obs: Any) -> None:
+        """Start an episode from its first observation."""
+    def execute(
+        self, env: Any, obs: Any, waypoint: ArrayLike
+    ) -> tuple[Any, float, bool, bool, dict[str, Any] | None, int, bool, float, float]:
+        """Execute one waypoint: (obs, reward, terminated, truncated, info, steps, success,
+        pos_error, rot_error)."""
+
 class SequentialBandit:
     """The sequential waypoint bandit of the paper (Algorithm 1)."""
 
@@ -78,10 +129,14 @@ class SequentialBandit:
         reset_prob: float = 0.05,
         reset_until: int = 100,
         return_scale: float = 1.0,
+        normalize_returns: bool = True,
         seed: int = 0,
     ) -> None: ...
-    def plan(self, context: ArrayLike, explore: bool = True) -> FloatArray:
-        """(k, waypoint_dim) trajectory for `context`; frozen waypoints first."""
+    def plan(self, context: ArrayLike, explore: bool = True, seed: int | None = None) -> FloatArray:
+        """(k, waypoint_dim) trajectory for `context`; frozen waypoints first. With `seed`,
+        the plan's random choices come from it and the learner is left unchanged."""
+    def reseed(self, seed: int) -> None:
+        """Restart the learner's random stream from `seed` (data and models are kept)."""
     def observe(self, context: ArrayLike, trajectory: ArrayLike, ret: float) -> None:
         """Record an executed trajectory and its return; train; advance the schedule."""
     def add_samples(self, contexts: ArrayLike, trajectories: ArrayLike, returns: ArrayLike) -> None:

@@ -1,0 +1,678 @@
+"""The Thompson-ensemble agent (the paper's method) with the Stable-Baselines3 surface.
+
+``ThompsonEnsemble`` wraps the Rust learner (:class:`waypoint_rl.SequentialBandit`) and
+drives a :class:`~waypoint_rl.envs.WaypointEnv` or :class:`~waypoint_rl.envs.BanditEnv`:
+every episode it reads the context at reset, plans a trajectory (frozen waypoints from their
+ensemble means, the waypoint being learned by the schedule: random, Thompson sampling, mean
+with noise, mean), executes it, and observes the return.
+
+Example:
+    >>> import gymnasium as gym, waypoint_rl
+    >>> from waypoint_rl import ThompsonEnsemble
+    >>> env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=1)
+    >>> agent = ThompsonEnsemble(env, episodes_per_waypoint=100, random_episodes=20, seed=0)
+    >>> agent.learn(total_episodes=100)
+    >>> from stable_baselines3.common.evaluation import evaluate_policy
+    >>> mean_return, std_return = evaluate_policy(agent, env, n_eval_episodes=10)
+    >>> agent.save("reach_agent.zip")
+    >>> agent = ThompsonEnsemble.load("reach_agent.zip", env=env)
+
+Saved file format (``save``/``load``): a zip archive (each member CRC-checked) holding
+``agent.json`` — format name and version, settings, the env's shape (waypoints, context
+parts and bounds), counters and package versions, plain JSON — and ``bandit.bin``, the
+learner in the engine's versioned, checksummed byte format. Loading executes nothing (no
+pickle); a truncated, corrupted or foreign file raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import tempfile
+import time
+import zipfile
+from collections import deque
+from collections.abc import Sequence
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from waypoint_rl._core import SequentialBandit
+from waypoint_rl.envs import BanditEnv, WaypointEnv
+from waypoint_rl.robots import ObsPart
+
+FORMAT = "waypoint_rl.ThompsonEnsemble"
+FORMAT_VERSION = 1
+
+#: Settings and their defaults: the authors' (REFERENCE.md, Lift), plus ours.
+DEFAULTS: dict[str, Any] = {
+    "episodes_per_waypoint": 200,
+    "random_episodes": 75,
+    "thompson_episodes": 100,
+    "noise_episodes": 175,
+    "n_members": 10,
+    "hidden": [128, 128],
+    "lr": 1e-3,
+    "batch_size": 30,
+    "train_steps": 100,
+    "min_samples": 30,
+    "n_starts": 5,
+    "random_starts": 0,
+    "start_sigma": 0.2,
+    "max_iter": 100,
+    "ftol": 1e-6,
+    "noise_prob": 0.5,
+    "noise_sigma": 0.1,
+    "gripper_flip_prob": 0.5,
+    "reset_prob": 0.05,
+    "reset_until": 100,
+    "return_scale": 1.0,
+    "normalize_returns": True,
+}
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for name in ("waypoint_rl", "numpy", "gymnasium", "metaworld", "mujoco", "stable-baselines3"):
+        with contextlib.suppress(PackageNotFoundError):
+            out[name] = version(name)
+    return out
+
+
+def _find_views(env: gym.Env) -> tuple[WaypointEnv | None, BanditEnv | None]:
+    """The outermost BanditEnv and the WaypointEnv in a wrapper chain."""
+    bandit = waypoint = None
+    e: Any = env
+    while e is not None:
+        if isinstance(e, BanditEnv) and bandit is None and waypoint is None:
+            bandit = e
+        if isinstance(e, WaypointEnv):
+            waypoint = e
+            break
+        e = getattr(e, "env", None)
+    return waypoint, bandit
+
+
+def _env_spec(env: gym.Env) -> dict[str, Any]:
+    waypoint, bandit = _find_views(env)
+    if waypoint is None:
+        raise TypeError(
+            f"env: expected a WaypointEnv or BanditEnv (e.g. gym.make('waypoint_rl/MetaWorld-"
+            f"reach-v3')), possibly wrapped, got {env!r}"
+        )
+    robot = waypoint.robot
+    return {
+        "mode": "bandit" if bandit is not None else "waypoint",
+        "num_waypoints": waypoint.num_waypoints,
+        "waypoint_dim": robot.waypoint_dim,
+        "gripper_index": None if robot.gripper_action is None else robot.waypoint_dim - 1,
+        "context": [[p.start, p.stop, p.key] for p in robot.context],
+        "context_low": list(robot.context_low),
+        "context_high": list(robot.context_high),
+        "env_id": None if env.spec is None else env.spec.id,
+    }
+
+
+class ThompsonEnsemble:
+    """The paper's agent: one waypoint at a time, Thompson sampling over reward-model
+    ensembles, earlier waypoints frozen. Settings default to the authors' (see
+    :data:`DEFAULTS` and ``SequentialBandit``); the schedule counts episodes within each
+    waypoint. ``seed=None`` draws one.
+
+    Actions it produces are the env's normalised waypoints ([-1, 1] per entry).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | str,
+        *,
+        seed: int | None = None,
+        verbose: int = 0,
+        tensorboard_log: str | os.PathLike | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        **settings: Any,
+    ) -> None:
+        unknown = sorted(set(settings) - set(DEFAULTS))
+        if unknown:
+            raise TypeError(
+                f"ThompsonEnsemble: unknown setting(s) {unknown}; the settings are "
+                f"{sorted(DEFAULTS)}"
+            )
+        if isinstance(env, str):
+            env = gym.make(env, **(env_kwargs or {}))
+        elif env_kwargs:
+            raise TypeError("env_kwargs: only used when env is an id string")
+        self._check_env_type(env)
+        self.env: gym.Env | None = env
+        self.spec = _env_spec(env)
+        self.settings = {**DEFAULTS, **settings}
+        if seed is None:
+            seed = int(np.random.SeedSequence().generate_state(1)[0]) & 0x7FFFFFFF
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer or None, got {seed!r}")
+        self.seed = int(seed)
+        self.verbose = verbose
+        self.tensorboard_log = None if tensorboard_log is None else str(tensorboard_log)
+        self.bandit = self._make_bandit()
+        self.num_timesteps = 0
+        self.num_low_level_steps = 0
+        self.episode_log: list[dict[str, Any]] = []
+        self._logger: Any = None
+        self._vec_env: Any = None
+        self._predict_rng = np.random.default_rng(self.seed)
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _check_env_type(env: Any) -> None:
+        try:
+            from stable_baselines3.common.vec_env import VecEnv
+        except ImportError:  # pragma: no cover - SB3 is a dependency
+            VecEnv = ()  # noqa: N806
+        if isinstance(env, VecEnv):
+            raise TypeError(
+                "env: ThompsonEnsemble drives one Gymnasium env (a WaypointEnv or BanditEnv), "
+                "not a VecEnv; pass the env itself"
+            )
+        if not isinstance(env, gym.Env):
+            raise TypeError(f"env: expected a Gymnasium env or an env id, got {type(env).__name__}")
+
+    def _make_bandit(self) -> SequentialBandit:
+        s, sp = self.settings, self.spec
+        d = sp["waypoint_dim"]
+        try:
+            return SequentialBandit(
+                sp["context_low"],
+                sp["context_high"],
+                [-1.0] * d,
+                [1.0] * d,
+                num_waypoints=sp["num_waypoints"],
+                gripper_index=sp["gripper_index"],
+                seed=self.seed,
+                **{k: (list(v) if k == "hidden" else v) for k, v in s.items()},
+            )
+        except (TypeError, ValueError) as e:
+            raise type(e)(f"ThompsonEnsemble: {e}") from None
+
+    # ------------------------------------------------------------------ SB3 surface
+    def get_env(self) -> Any:
+        """The training env as an SB3 ``VecEnv`` (a ``DummyVecEnv`` over the env given; the
+        agent itself steps the env directly), or None."""
+        if self.env is None:
+            return None
+        if self._vec_env is None:
+            from stable_baselines3.common.vec_env import DummyVecEnv
+
+            env = self.env
+            self._vec_env = DummyVecEnv([lambda: env])
+        return self._vec_env
+
+    def set_env(self, env: gym.Env | str) -> None:
+        """Use ``env`` from now on; it must have the same shape (waypoints, context)."""
+        if isinstance(env, str):
+            env = gym.make(env)
+        self._check_env_type(env)
+        spec = _env_spec(env)
+        for key in ("num_waypoints", "waypoint_dim", "gripper_index", "context"):
+            if spec[key] != self.spec[key]:
+                raise ValueError(
+                    f"env: its {key} is {spec[key]!r}, but the agent was built for "
+                    f"{self.spec[key]!r}"
+                )
+        self.env = env
+        self.spec = {**self.spec, "mode": spec["mode"], "env_id": spec["env_id"]}
+        self._vec_env = None
+
+    def get_vec_normalize_env(self) -> None:
+        """No observation normalisation wrapper (an SB3 callback asks)."""
+        return None
+
+    def set_random_seed(self, seed: int) -> None:
+        """Reseed the learner, the per-episode env seeds and stochastic ``predict``."""
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.bandit.reseed(self.seed)
+        self._predict_rng = np.random.default_rng(self.seed)
+
+    @property
+    def logger(self) -> Any:
+        """An SB3 ``Logger`` (stdout with ``verbose``; CSV + TensorBoard under
+        ``tensorboard_log``), configured at the first ``learn`` unless ``set_logger`` was
+        called."""
+        if self._logger is None:
+            from stable_baselines3.common.logger import configure
+
+            self._logger = configure(None, ["stdout"] if self.verbose else [])
+        return self._logger
+
+    def set_logger(self, logger: Any) -> None:
+        self._logger = logger
+
+    def dump_logs(self) -> None:
+        self.logger.dump(step=self.num_timesteps)
+
+    @property
+    def num_episodes(self) -> int:
+        """Episodes the learner has observed."""
+        return int(self.bandit.total_episodes)
+
+    @property
+    def total_episodes_planned(self) -> int:
+        """Episodes of the whole schedule (all waypoints)."""
+        return int(sum(self.bandit.config()["episodes_per_waypoint"]))
+
+    # ------------------------------------------------------------------ the bandit level
+    def plan(self, context: np.ndarray, explore: bool = True) -> np.ndarray:
+        """The trajectory (normalised waypoints) the learner would execute from ``context``."""
+        return self.bandit.plan(np.asarray(context, dtype=np.float64), explore=explore)
+
+    def observe(self, context: np.ndarray, trajectory: np.ndarray, ret: float) -> None:
+        """Record an executed trajectory and its return (for users who drive it by hand)."""
+        self.bandit.observe(np.asarray(context, dtype=np.float64), trajectory, ret)
+
+    def _episode_seed(self, episode: int) -> int:
+        """The env seed of training episode ``episode``: a pure function of (seed, episode),
+        so a resumed run replays exactly what an uninterrupted one does."""
+        return int(np.random.SeedSequence([self.seed, episode]).generate_state(1)[0])
+
+    def run_episode(self, explore: bool = True, seed: int | None = None) -> dict[str, Any]:
+        """Plan from the reset context, execute, and (if ``explore``) observe the return.
+        Returns the episode's metrics."""
+        env = self.env
+        if env is None:
+            raise RuntimeError("env: the agent has no env; call set_env(env) first")
+        episode = self.num_episodes
+        if seed is None:
+            seed = self._episode_seed(episode)
+        # While waypoint i is learned the first i + 1 are executed; once all are learned, all.
+        k = min(self.bandit.current_waypoint + 1, self.spec["num_waypoints"])
+        if self.spec["mode"] == "bandit":
+            _, info = env.reset(seed=seed, options={"num_waypoints": k})
+        else:
+            _, info = env.reset(seed=seed)
+        context = np.asarray(info["context"], dtype=np.float64)
+        phase_index = self.bandit.current_waypoint
+        trajectory = self.bandit.plan(context, explore=explore)
+        phase, member = self.bandit.last_phase, self.bandit.last_member
+        ret, steps, success, executed = 0.0, 0, False, 0
+        if self.spec["mode"] == "bandit":
+            full = np.zeros((self.spec["num_waypoints"], self.spec["waypoint_dim"]), np.float32)
+            full[: len(trajectory)] = trajectory
+            _, ret, _, _, info = env.step(full)
+            steps, success, executed = (
+                info["low_level_steps"],
+                info["success"],
+                info["num_executed"],
+            )
+            self.num_timesteps += 1
+            yield_info = [(ret, True, info)]
+        else:
+            yield_info = []
+            for j in range(len(trajectory)):
+                _, r, term, trunc, info = env.step(trajectory[j].astype(np.float32))
+                ret += r
+                executed += 1
+                self.num_timesteps += 1
+                done = term or trunc or j == len(trajectory) - 1
+                yield_info.append((r, done, info))
+                if term or trunc:
+                    break
+            steps, success = info["total_low_level_steps"], bool(info["success"])
+        self.num_low_level_steps += int(steps)
+        if explore:
+            self.bandit.observe(context, trajectory, float(ret))
+        row = {
+            "episode": episode,
+            "waypoint": phase_index + 1 if explore else self.spec["num_waypoints"],
+            "phase": phase,
+            "member": -1 if member is None else member,
+            "return": float(ret),
+            "success": bool(success),
+            "low_level_steps": int(steps),
+            "total_low_level_steps": self.num_low_level_steps,
+            "waypoints_executed": executed,
+            "seed": int(seed),
+        }
+        row["_steps"] = yield_info
+        return row
+
+    # ------------------------------------------------------------------ learning
+    def learn(
+        self,
+        total_episodes: int | None = None,
+        total_timesteps: int | None = None,
+        callback: Any = None,
+        log_interval: int = 10,
+        tb_log_name: str = "ThompsonEnsemble",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+        on_episode: Any = None,
+    ) -> ThompsonEnsemble:
+        """Learn for ``total_episodes`` episodes, or ``total_timesteps`` env steps (one per
+        waypoint on a WaypointEnv, one per trajectory on a BanditEnv), or — with neither —
+        until every waypoint is learned. ``callback``: an SB3 callback, a list of them, or a
+        function ``f(locals, globals) -> bool``; it is called after every env step and can
+        stop training by returning False. ``on_episode(row)`` sees each episode's metrics.
+        """
+        if self.env is None:
+            raise RuntimeError("env: the agent has no env; call set_env(env) first")
+        for name, v in (("total_episodes", total_episodes), ("total_timesteps", total_timesteps)):
+            if v is not None and (not isinstance(v, int | np.integer) or v < 0):
+                raise ValueError(f"{name}: expected a non-negative integer or None, got {v!r}")
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+        self._setup_logger(tb_log_name, reset_num_timesteps)
+        cb = self._init_callback(callback)
+        start_steps, start_episodes = self.num_timesteps, self.num_episodes
+        remaining_schedule = max(self.total_episodes_planned - self.num_episodes, 0)
+        if total_episodes is None and total_timesteps is None:
+            total_episodes = remaining_schedule
+        target_episodes = None if total_episodes is None else start_episodes + total_episodes
+        pbar = None
+        if progress_bar:
+            from tqdm.auto import tqdm
+
+            pbar = tqdm(total=total_episodes, unit="episode", dynamic_ncols=True)
+        recent_success: deque[bool] = deque(maxlen=20)
+        recent_return: deque[float] = deque(maxlen=20)
+        t0 = time.perf_counter()
+        cb.on_training_start(locals(), globals())
+        keep_going = True
+        try:
+            while keep_going:
+                if target_episodes is not None and self.num_episodes >= target_episodes:
+                    break
+                if (
+                    total_timesteps is not None
+                    and self.num_timesteps - start_steps >= total_timesteps
+                ):
+                    break
+                cb.on_rollout_start()
+                row = self.run_episode(explore=True)
+                steps = row.pop("_steps")
+                for r, done, info in steps:
+                    cb.update_locals(
+                        {
+                            "rewards": np.array([r]),
+                            "dones": np.array([done]),
+                            "infos": [info],
+                            "episode_row": row,
+                        }
+                    )
+                    if not cb.on_step():
+                        keep_going = False
+                cb.on_rollout_end()
+                self.episode_log.append(row)
+                recent_success.append(row["success"])
+                recent_return.append(row["return"])
+                if on_episode is not None:
+                    on_episode(row)
+                if pbar is not None:
+                    pbar.update(1)
+                    pbar.set_postfix(
+                        waypoint=f"{row['waypoint']}/{self.spec['num_waypoints']}",
+                        phase=row["phase"],
+                        success=f"{np.mean(recent_success):.0%}",
+                    )
+                done_eps = self.num_episodes - start_episodes
+                if log_interval and done_eps % log_interval == 0:
+                    log = self.logger
+                    log.record("rollout/ep_rew_mean", float(np.mean(recent_return)))
+                    log.record("rollout/success_rate", float(np.mean(recent_success)))
+                    log.record("bandit/waypoint", row["waypoint"])
+                    log.record("bandit/episode_in_waypoint", self.bandit.episode_in_waypoint)
+                    log.record("time/episodes", self.num_episodes)
+                    log.record("time/total_timesteps", self.num_timesteps)
+                    log.record("time/low_level_steps", self.num_low_level_steps)
+                    elapsed = max(time.perf_counter() - t0, 1e-9)
+                    log.record("time/episodes_per_s", done_eps / elapsed)
+                    log.dump(step=self.num_timesteps)
+        finally:
+            if pbar is not None:
+                pbar.close()
+        cb.on_training_end()
+        return self
+
+    def _setup_logger(self, tb_log_name: str, reset_num_timesteps: bool) -> None:
+        if self._logger is not None and not (self.tensorboard_log and reset_num_timesteps):
+            return
+        from stable_baselines3.common.logger import configure
+
+        formats = ["stdout"] if self.verbose else []
+        folder = None
+        if self.tensorboard_log:
+            base = Path(self.tensorboard_log)
+            base.mkdir(parents=True, exist_ok=True)
+            n = 1 + sum(1 for p in base.glob(f"{tb_log_name}_*") if p.is_dir())
+            folder = str(base / f"{tb_log_name}_{n}")
+            formats += ["csv", "tensorboard"]
+        self._logger = configure(folder, formats)
+
+    def _init_callback(self, callback: Any) -> Any:
+        from stable_baselines3.common.callbacks import (
+            BaseCallback,
+            CallbackList,
+            ConvertCallback,
+        )
+
+        if callback is None:
+            callback = CallbackList([])
+        elif isinstance(callback, list):
+            callback = CallbackList(callback)
+        elif not isinstance(callback, BaseCallback):
+            if not callable(callback):
+                raise TypeError(
+                    f"callback: expected an SB3 callback, a list of them, a function or None, "
+                    f"got {type(callback).__name__}"
+                )
+            callback = ConvertCallback(callback)
+        callback.init_callback(self)
+        return callback
+
+    # ------------------------------------------------------------------ acting
+    def _context_of(self, obs: Any) -> np.ndarray:
+        if self.spec["mode"] == "bandit":
+            return np.asarray(obs, dtype=np.float64).reshape(-1)
+        parts = [ObsPart(a, b, key) for a, b, key in self.spec["context"]]
+        if not parts:
+            return np.zeros(0)
+        return np.concatenate([p.read(obs, "observation") for p in parts])
+
+    def _is_batch(self, observation: Any) -> bool:
+        if isinstance(observation, dict):
+            first = np.asarray(next(iter(observation.values())))
+            return first.ndim >= 2
+        return np.asarray(observation).ndim >= 2
+
+    def predict(
+        self,
+        observation: Any,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The action for ``observation`` and the recurrent state, as SB3's ``predict``.
+
+        On a WaypointEnv the trajectory is planned from the context at episode start (the
+        first call, ``state=None``, or ``episode_start`` True) and returned waypoint by
+        waypoint; ``state`` carries it (an array per env: the trajectory, then the index).
+        On a BanditEnv the action is the whole trajectory. ``deterministic=True`` plans every
+        waypoint from its ensemble mean; otherwise the current waypoint is a sample of the
+        exploring policy (the learner is never changed by ``predict``). Batched observations
+        (from a VecEnv) give batched actions.
+        """
+        batch = self._is_batch(observation)
+        if isinstance(observation, dict):
+            n = len(np.asarray(next(iter(observation.values())))) if batch else 1
+            obs_list = (
+                [{k: np.asarray(v)[i] for k, v in observation.items()} for i in range(n)]
+                if batch
+                else [observation]
+            )
+        else:
+            arr = np.asarray(observation)
+            obs_list = list(arr) if batch else [arr]
+        n = len(obs_list)
+        horizon, d = self.spec["num_waypoints"], self.spec["waypoint_dim"]
+        if episode_start is None:
+            starts = np.ones(n, dtype=bool) if state is None else np.zeros(n, dtype=bool)
+        else:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.size == 1 and n > 1:
+                starts = np.repeat(starts, n)
+        if state is None:
+            state = np.zeros((n, horizon * d + 1))
+            starts = np.ones(n, dtype=bool)
+        state = np.array(state, dtype=np.float64, copy=True).reshape(n, horizon * d + 1)
+        actions = []
+        for i, obs in enumerate(obs_list):
+            if starts[i] or state[i, -1] >= horizon:
+                context = self._context_of(obs)
+                if deterministic:
+                    traj = self.bandit.plan(context, explore=False)
+                else:
+                    traj = self.bandit.plan(
+                        context, explore=True, seed=int(self._predict_rng.integers(2**62))
+                    )
+                full = np.zeros((horizon, d))
+                full[: len(traj)] = traj
+                state[i, :-1] = full.reshape(-1)
+                state[i, -1] = 0
+            full = state[i, :-1].reshape(horizon, d)
+            if self.spec["mode"] == "bandit":
+                actions.append(full.astype(np.float32))
+            else:
+                idx = int(state[i, -1])
+                actions.append(full[min(idx, horizon - 1)].astype(np.float32))
+                state[i, -1] = idx + 1
+        out = np.stack(actions)
+        if not batch:
+            return out[0], state
+        return out, state
+
+    # ------------------------------------------------------------------ persistence
+    def _metadata(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "saved_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "versions": _versions(),
+            "settings": self.settings,
+            "spec": self.spec,
+            "seed": self.seed,
+            "num_timesteps": self.num_timesteps,
+            "num_low_level_steps": self.num_low_level_steps,
+            "num_episodes": self.num_episodes,
+            "predict_rng": self._predict_rng.bit_generator.state,
+        }
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the agent to ``path`` (``.zip`` is appended if missing), atomically: the file
+        is written beside the target, synced, then renamed over it, so a crash mid-save
+        leaves any existing file intact. Returns the path written."""
+        path = Path(path)
+        if path.suffix != ".zip":
+            path = path.with_name(path.name + ".zip")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("agent.json", json.dumps(self._metadata(), indent=2, default=_json_default))
+            zf.writestr("bandit.bin", self.bandit.to_bytes())
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(buf.getvalue())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        try:
+            dir_fd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
+        except OSError:  # pragma: no cover - directories cannot be fsynced everywhere
+            pass
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, env: gym.Env | str | None = None) -> ThompsonEnsemble:
+        """An agent saved by :meth:`save`; ``env`` (optional) is checked against the agent's
+        shape. Raises ``ValueError`` for a truncated, corrupted or foreign file and
+        ``FileNotFoundError`` for a missing one."""
+        path = Path(path)
+        if (
+            not path.exists()
+            and path.suffix != ".zip"
+            and path.with_name(path.name + ".zip").exists()
+        ):
+            path = path.with_name(path.name + ".zip")
+        if not path.exists():
+            raise FileNotFoundError(f"path: no agent file at {path}")
+        try:
+            with zipfile.ZipFile(path) as zf:
+                bad = zf.testzip()
+                if bad is not None:
+                    raise ValueError(f"{path}: member {bad} is corrupted (CRC mismatch)")
+                names = set(zf.namelist())
+                if not {"agent.json", "bandit.bin"} <= names:
+                    raise ValueError(
+                        f"{path}: not a waypoint_rl agent file (it holds {sorted(names)})"
+                    )
+                meta = json.loads(zf.read("agent.json"))
+                blob = zf.read("bandit.bin")
+        except zipfile.BadZipFile as e:
+            raise ValueError(f"{path}: not a waypoint_rl agent file, or truncated ({e})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{path}: agent.json is not valid JSON ({e})") from None
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise ValueError(
+                f"{path}: not a waypoint_rl agent file (format {meta.get('format')!r})"
+            )
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{path}: agent format version {meta.get('format_version')!r} is not supported "
+                f"(this version reads {FORMAT_VERSION})"
+            )
+        try:
+            bandit = SequentialBandit.from_bytes(blob)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+        agent = cls.__new__(cls)
+        agent.env = None
+        agent.spec = meta["spec"]
+        agent.settings = {**DEFAULTS, **meta["settings"]}
+        agent.seed = int(meta["seed"])
+        agent.verbose = 0
+        agent.tensorboard_log = None
+        agent.bandit = bandit
+        agent.num_timesteps = int(meta["num_timesteps"])
+        agent.num_low_level_steps = int(meta["num_low_level_steps"])
+        agent.episode_log = []
+        agent._logger = None
+        agent._vec_env = None
+        agent._predict_rng = np.random.default_rng()
+        agent._predict_rng.bit_generator.state = meta["predict_rng"]
+        if env is not None:
+            agent.set_env(env)
+        return agent
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Sequence):
+        return list(o)
+    raise TypeError(f"cannot store {type(o).__name__} in agent.json")
