@@ -10,11 +10,12 @@ PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 # The engine trains members in parallel with rayon; cap it like the rest of the machine.
 export RAYON_NUM_THREADS ?= 2
 
-.PHONY: venv build run test test-rust test-python lint fmt bench-speed bench-wrapper clean
+.PHONY: venv build run test test-rust test-python lint fmt bench-speed bench-wrapper bench-learning clean
 
 $(VENV)/.base: constraints.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco
+	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco scipy matplotlib tqdm rich \
+		tensorboard torch stable-baselines3
 	touch $@
 
 venv: $(VENV)/.base
@@ -23,7 +24,7 @@ build: venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q
 
 run: build
-	$(VENV)/bin/waypoint-rl demo
+	$(VENV)/bin/waypoint-rl train
 
 test-rust:
 	cargo test --all-targets
@@ -43,13 +44,7 @@ fmt: venv
 	cargo fmt --all
 	$(VENV)/bin/ruff format .
 
-# torch (~6 GB with its CUDA wheels, it runs on the CPU here) and scipy, for the reference
-# implementation the speed benchmark compares against. Installed once per environment.
-$(VENV)/.bench: $(VENV)/.base
-	$(PIP) torch scipy
-	touch $@
-
-bench-speed: build $(VENV)/.bench
+bench-speed: build
 	mkdir -p benchmarks/results
 	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000 --json benchmarks/results/agent_speed.json \
 		| tee benchmarks/results/agent_speed.txt
@@ -58,6 +53,11 @@ bench-wrapper: build
 	mkdir -p benchmarks/results
 	$(PY) -W ignore benchmarks/wrapper_overhead.py --json benchmarks/results/wrapper_overhead.json \
 		| tee benchmarks/results/wrapper_overhead.txt
+
+bench-learning: build
+	mkdir -p benchmarks/results
+	$(PY) -W ignore benchmarks/learning.py --variants preset,paper --seeds 0,1,2 --episodes 200 \
+		--workers 2 --out benchmarks/results/learning
 
 clean:
 	rm -rf $(VENV) target

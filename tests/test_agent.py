@@ -11,7 +11,6 @@ import sys
 import time
 import warnings
 import zipfile
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -27,7 +26,9 @@ warnings.filterwarnings("ignore", message=".*Box observation space maximum and m
 warnings.filterwarnings("ignore", message=".*not wrapped with a ``Monitor`` wrapper.*")
 
 #: A 100-episode schedule for one waypoint: 20 random, Thompson sampling for the rest.
-REACH = dict(episodes_per_waypoint=100, random_episodes=20, thompson_episodes=100, noise_episodes=100)
+REACH = dict(
+    episodes_per_waypoint=100, random_episodes=20, thompson_episodes=100, noise_episodes=100
+)
 
 
 def small(**overrides):
@@ -51,7 +52,9 @@ def reach_agent():
 
 def test_reaches_90_percent_success_on_reach_within_100_episodes(reach_agent):
     assert reach_agent.num_episodes == 100 and reach_agent.bandit.done
-    successes = sum(reach_agent.run_episode(explore=False, seed=10_000 + i)["success"] for i in range(50))
+    successes = sum(
+        reach_agent.run_episode(explore=False, seed=10_000 + i)["success"] for i in range(50)
+    )
     assert successes >= 45, f"{successes}/50"
     # The learning curve went up: late training episodes succeed more than random ones.
     rows = reach_agent.episode_log
@@ -98,14 +101,17 @@ def test_load_rejects_truncated_corrupted_and_foreign_files(reach_agent, tmp_pat
     path = reach_agent.save(tmp_path / "good.zip")
     data = path.read_bytes()
     (tmp_path / "trunc.zip").write_bytes(data[: len(data) // 2])
-    with pytest.raises(ValueError, match="truncated|not a waypoint_rl"):
+    with pytest.raises(ValueError, match=r"truncated|not a waypoint_rl"):
         ThompsonEnsemble.load(tmp_path / "trunc.zip")
     with zipfile.ZipFile(tmp_path / "foreign.zip", "w") as zf:
         zf.writestr("data", "{}")
     with pytest.raises(ValueError, match="not a waypoint_rl agent"):
         ThompsonEnsemble.load(tmp_path / "foreign.zip")
     with zipfile.ZipFile(tmp_path / "bad_blob.zip", "w") as zf:
-        zf.writestr("agent.json", json.dumps({"format": "waypoint_rl.ThompsonEnsemble", "format_version": 1}))
+        zf.writestr(
+            "agent.json",
+            json.dumps({"format": "waypoint_rl.ThompsonEnsemble", "format_version": 1}),
+        )
         zf.writestr("bandit.bin", b"WPRLBNDT" + b"\x00" * 40)
     with pytest.raises(ValueError, match="bad_blob"):
         ThompsonEnsemble.load(tmp_path / "bad_blob.zip")
@@ -156,11 +162,22 @@ class CountingCallback(BaseCallback):
 
 
 def test_sb3_callbacks_run_and_can_stop_training(tmp_path):
-    env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+    env = gym.make(
+        "waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
+    )
     agent = ThompsonEnsemble(env, seed=1, **small())
     counter = CountingCallback()
     eval_cb = EvalCallback(
-        DummyVecEnv([lambda: gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)]),
+        DummyVecEnv(
+            [
+                lambda: gym.make(
+                    "waypoint_rl/MetaWorld-reach-v3",
+                    num_waypoints=2,
+                    steps_per_waypoint=10,
+                    grip_steps=2,
+                )
+            ]
+        ),
         n_eval_episodes=2,
         eval_freq=5,
         best_model_save_path=str(tmp_path / "best"),
@@ -178,7 +195,9 @@ def test_sb3_callbacks_run_and_can_stop_training(tmp_path):
 
 
 def test_learn_by_timesteps_and_by_the_whole_schedule():
-    env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+    env = gym.make(
+        "waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
+    )
     agent = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]))
     agent.learn(total_timesteps=7)  # 5 one-waypoint episodes, then two-waypoint ones
     assert agent.num_timesteps >= 7 and agent.num_episodes == 6
@@ -189,7 +208,9 @@ def test_learn_by_timesteps_and_by_the_whole_schedule():
 
 
 def test_predict_follows_the_planned_trajectory_and_batches():
-    env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+    env = gym.make(
+        "waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
+    )
     agent = ThompsonEnsemble(env, seed=3, **small(episodes_per_waypoint=[4, 4]))
     agent.learn()
     obs, info = env.reset(seed=0)
@@ -197,21 +218,33 @@ def test_predict_follows_the_planned_trajectory_and_batches():
     a0, state = agent.predict(obs, deterministic=True)
     a1, state = agent.predict(obs, state=state, episode_start=np.array([False]), deterministic=True)
     np.testing.assert_array_equal(np.stack([a0, a1]), plan)
-    vec = DummyVecEnv([lambda: gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2) for _ in range(3)])
+    vec = DummyVecEnv(
+        [
+            lambda: gym.make(
+                "waypoint_rl/MetaWorld-reach-v3",
+                num_waypoints=2,
+                steps_per_waypoint=10,
+                grip_steps=2,
+            )
+            for _ in range(3)
+        ]
+    )
     batch = vec.reset()
     actions, states = agent.predict(batch, deterministic=True)
     assert actions.shape == (3, 4) and states.shape == (3, 9)
 
 
 def test_bandit_view_env_learns_and_predicts_trajectories():
-    env = gym.make("waypoint_rl/MetaWorldBandit-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+    env = gym.make(
+        "waypoint_rl/MetaWorldBandit-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
+    )
     agent = ThompsonEnsemble(env, seed=4, **small(episodes_per_waypoint=[4, 4]))
     agent.learn()
     assert agent.bandit.done and agent.num_timesteps == 8  # one step per trajectory
     context, _ = env.reset(seed=0)
     action, _ = agent.predict(context, deterministic=True)
     assert action.shape == (2, 4)
-    _, ret, term, _, info = env.step(action)
+    _, _, term, _, info = env.step(action)
     assert term and info["num_executed"] == 2
 
 
@@ -238,7 +271,12 @@ def test_bad_construction_and_use_are_clear_errors():
 
 def test_same_seed_same_learning_run():
     def run():
-        env = gym.make("waypoint_rl/MetaWorld-pick-place-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+        env = gym.make(
+            "waypoint_rl/MetaWorld-pick-place-v3",
+            num_waypoints=2,
+            steps_per_waypoint=10,
+            grip_steps=2,
+        )
         agent = ThompsonEnsemble(env, seed=9, **small(episodes_per_waypoint=[5, 5]))
         agent.learn()
         return [r["return"] for r in agent.episode_log], agent.bandit.to_bytes()
@@ -257,20 +295,50 @@ def cli(*args: str, **kw) -> subprocess.CompletedProcess:
 
 
 def test_resume_after_a_kill_loses_no_episode(tmp_path):
-    common = ["--env", "reach-v3", "--num-waypoints", "2", "--episodes", "15", "--steps-per-waypoint", "20",
-              "--set", "n_members=4", "--set", "hidden=[32,32]", "--eval-episodes", "5", "--no-progress",
-              "--checkpoint-every", "4"]  # fmt: skip
+    common = [
+        "--env",
+        "reach-v3",
+        "--num-waypoints",
+        "2",
+        "--episodes",
+        "15",
+        "--steps-per-waypoint",
+        "20",
+        "--set",
+        "n_members=4",
+        "--set",
+        "hidden=[32,32]",
+        "--eval-episodes",
+        "5",
+        "--no-progress",
+        "--checkpoint-every",
+        "4",
+    ]
     straight = cli("train", *common, "--runs-dir", str(tmp_path / "a"), "--run-name", "r")
     assert straight.returncode == 0, straight.stderr
     run = tmp_path / "b" / "r"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "waypoint_rl.cli", "train", *common, "--runs-dir", str(tmp_path / "b"), "--run-name", "r"],
+        [
+            sys.executable,
+            "-m",
+            "waypoint_rl.cli",
+            "train",
+            *common,
+            "--runs-dir",
+            str(tmp_path / "b"),
+            "--run-name",
+            "r",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     deadline = time.time() + 120
     while time.time() < deadline:
-        rows = (run / "metrics.csv").read_text().count("\n") - 1 if (run / "metrics.csv").exists() else 0
+        rows = (
+            (run / "metrics.csv").read_text().count("\n") - 1
+            if (run / "metrics.csv").exists()
+            else 0
+        )
         if rows >= 18:
             break
         time.sleep(0.05)
@@ -282,7 +350,10 @@ def test_resume_after_a_kill_loses_no_episode(tmp_path):
 
     def load(path):
         with open(path / "metrics.csv", newline="") as f:
-            return [(r["episode"], r["waypoint"], r["phase"], r["return"], r["seed"]) for r in csv.DictReader(f)]
+            return [
+                (r["episode"], r["waypoint"], r["phase"], r["return"], r["seed"])
+                for r in csv.DictReader(f)
+            ]
 
     a, b = load(tmp_path / "a" / "r"), load(run)
     assert [int(r[0]) for r in b] == list(range(30))  # every episode exactly once
@@ -296,23 +367,61 @@ def test_resume_after_a_kill_loses_no_episode(tmp_path):
 
 
 def test_eval_prints_success_and_return_with_confidence_intervals(tmp_path):
-    out = cli("train", "--env", "reach-v3", "--num-waypoints", "1", "--episodes", "10", "--set", "n_members=3",
-              "--set", "hidden=[16]", "--eval-episodes", "0", "--no-progress", "--runs-dir", str(tmp_path))  # fmt: skip
+    out = cli(
+        "train",
+        "--env",
+        "reach-v3",
+        "--num-waypoints",
+        "1",
+        "--episodes",
+        "10",
+        "--set",
+        "n_members=3",
+        "--set",
+        "hidden=[16]",
+        "--eval-episodes",
+        "0",
+        "--no-progress",
+        "--runs-dir",
+        str(tmp_path),
+    )
     assert out.returncode == 0, out.stderr
     run = next(tmp_path.iterdir())
     ev = cli("eval", str(run), "--episodes", "6", "--json", str(tmp_path / "e.json"))
     assert ev.returncode == 0, ev.stderr
-    assert "success rate" in ev.stdout and "95% CI" in ev.stdout and "over 6 seeded episodes" in ev.stdout
+    assert (
+        "success rate" in ev.stdout
+        and "95% CI" in ev.stdout
+        and "over 6 seeded episodes" in ev.stdout
+    )
     result = json.loads((tmp_path / "e.json").read_text())
-    assert 0 <= result["success_ci95"][0] <= result["success_rate"] <= result["success_ci95"][1] <= 1
+    assert (
+        0 <= result["success_ci95"][0] <= result["success_rate"] <= result["success_ci95"][1] <= 1
+    )
     ev2 = cli("eval", str(run / "agent.zip"), "--episodes", "6")
     assert ev2.returncode == 0, ev2.stderr
     assert ev2.stdout.splitlines()[-1] == ev.stdout.splitlines()[-1]
 
 
 def test_train_refuses_to_clobber_a_run_and_rejects_bad_flags(tmp_path):
-    args = ["train", "--env", "reach-v3", "--num-waypoints", "1", "--episodes", "3", "--set", "n_members=2",
-            "--eval-episodes", "0", "--no-progress", "--runs-dir", str(tmp_path), "--run-name", "x"]  # fmt: skip
+    args = [
+        "train",
+        "--env",
+        "reach-v3",
+        "--num-waypoints",
+        "1",
+        "--episodes",
+        "3",
+        "--set",
+        "n_members=2",
+        "--eval-episodes",
+        "0",
+        "--no-progress",
+        "--runs-dir",
+        str(tmp_path),
+        "--run-name",
+        "x",
+    ]
     assert cli(*args).returncode == 0
     again = cli(*args)
     assert again.returncode != 0 and "--resume" in again.stderr

@@ -253,6 +253,55 @@ def test_terminate_on_success_ends_the_episode_early():
     assert info["success"] and term
 
 
+def test_success_bonus_is_added_once_at_the_first_success():
+    plain = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=3)
+    bonus = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=3, success_bonus=500.0)
+    rewards = {}
+    for name, env in (("plain", plain), ("bonus", bonus)):
+        obs, _ = env.reset(seed=2)
+        out = [env.step(to_action(env, np.r_[obs[36:39], -1.0]))[1:] for _ in range(3)]
+        assert all(info["success"] for *_, info in out)
+        rewards[name] = [r for r, *_ in out]
+    assert rewards["bonus"][0] == pytest.approx(rewards["plain"][0] + 500.0)
+    assert rewards["bonus"][1:] == pytest.approx(rewards["plain"][1:])
+
+
+def test_anchored_waypoints_are_offsets_from_the_named_context_position():
+    env = gym.make(
+        "waypoint_rl/MetaWorld-push-v3", num_waypoints=2, anchors=("object", "goal"), anchor_box=0.1
+    )
+    obs, info = env.reset(seed=4)
+    obj, goal = info["context"][0:3], info["context"][6:9]
+    assert np.allclose(obj, obs[4:7]) and np.allclose(goal, obs[36:39])
+    a = np.array([0.5, -0.5, 1.0, -1.0], dtype=np.float32)
+    w0 = env.get_wrapper_attr("to_waypoint")(a, 0)
+    w1 = env.get_wrapper_attr("to_waypoint")(a, 1)
+    lo, hi = env.get_wrapper_attr("waypoint_low")[:3], env.get_wrapper_attr("waypoint_high")[:3]
+    assert np.allclose(w0[:3], np.clip(obj + np.array([0.05, -0.05, 0.1]), lo, hi))
+    assert np.allclose(w1[:3], np.clip(goal + np.array([0.05, -0.05, 0.1]), lo, hi))
+    assert w0[3] == -1.0  # the gripper keeps the workspace mapping
+    assert np.allclose(env.get_wrapper_attr("to_action")(w0, 0)[:3], a[:3], atol=1e-6)
+    # The executed waypoint is the anchored one, and the arm gets there.
+    _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.8, -1.0], dtype=np.float32))
+    assert np.allclose(info["waypoint"][:3], obj + np.array([0, 0, 0.08]))
+    assert info["tracking_error"] < 0.01
+    strict_check_env(
+        gym.make("waypoint_rl/MetaWorld-push-v3", num_waypoints=2, anchors=("object", "goal"))
+    )
+
+
+def test_presets_make_every_listed_task_and_name_known_anchors():
+    from waypoint_rl.robots.metaworld import PRESETS, SUCCESS_BONUS, preset
+
+    for task in PRESETS:
+        env = gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
+        assert env.get_wrapper_attr("success_bonus") == SUCCESS_BONUS
+        assert len(env.get_wrapper_attr("anchors")) == env.get_wrapper_attr("num_waypoints")
+    assert preset("door-open-v3") == {"num_waypoints": 2, "anchors": None, "success_bonus": 500.0}
+    with pytest.raises(ValueError, match="task"):
+        preset("door-open-v9")
+
+
 # ---------------------------------------------------------------- bandit view
 
 
@@ -441,6 +490,12 @@ def test_unknown_env_without_a_robot_says_what_to_do():
         ({"robot_overrides": {"waypoint_lo": (0, 0, 0, 0)}}, TypeError, "waypoint_lo"),
         ({"robot_overrides": {"waypoint_low": (0, 0, 0)}}, ValueError, "waypoint_low"),
         ({"robot": "sawyer"}, TypeError, "robot"),
+        ({"success_bonus": -1.0}, ValueError, "success_bonus"),
+        ({"success_bonus": float("nan")}, ValueError, "success_bonus"),
+        ({"anchors": ("handle",)}, ValueError, "anchors"),
+        ({"num_waypoints": 3, "anchors": ("goal", "goal")}, ValueError, "anchors"),
+        ({"anchors": "goal", "anchor_box": 0.0}, ValueError, "anchor_box"),
+        ({"anchors": "goal", "anchor_box": (0.1, 0.1)}, ValueError, "anchor_box"),
     ],
 )
 def test_bad_wrapper_settings_name_the_setting(kwargs, exc, name):

@@ -84,6 +84,14 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def _json_able(v: Any) -> bool:
+    try:
+        json.dumps(v)
+    except TypeError:
+        return False
+    return True
+
+
 def _find_views(env: gym.Env) -> tuple[WaypointEnv | None, BanditEnv | None]:
     """The outermost BanditEnv and the WaypointEnv in a wrapper chain."""
     bandit = waypoint = None
@@ -106,8 +114,17 @@ def _env_spec(env: gym.Env) -> dict[str, Any]:
             f"reach-v3')), possibly wrapped, got {env!r}"
         )
     robot = waypoint.robot
+    saved = getattr(waypoint, "_saved_kwargs", {})
+    wrapper_kwargs = {
+        k: (list(v) if isinstance(v, tuple) else v)
+        for k, v in saved.items()
+        if k not in ("robot", "robot_overrides") and _json_able(v)
+    }
     return {
         "mode": "bandit" if bandit is not None else "waypoint",
+        "anchors": None if waypoint.anchors is None else list(waypoint.anchors),
+        "anchor_box": waypoint.anchor_box.tolist(),
+        "wrapper_kwargs": wrapper_kwargs,
         "num_waypoints": waypoint.num_waypoints,
         "waypoint_dim": robot.waypoint_dim,
         "gripper_index": None if robot.gripper_action is None else robot.waypoint_dim - 1,
@@ -217,12 +234,17 @@ class ThompsonEnsemble:
             env = gym.make(env)
         self._check_env_type(env)
         spec = _env_spec(env)
-        for key in ("num_waypoints", "waypoint_dim", "gripper_index", "context"):
-            if spec[key] != self.spec[key]:
+        for key in ("num_waypoints", "waypoint_dim", "gripper_index", "context", "anchors"):
+            if spec.get(key) != self.spec.get(key):
                 raise ValueError(
                     f"env: its {key} is {spec[key]!r}, but the agent was built for "
                     f"{self.spec[key]!r}"
                 )
+        if self.spec.get("anchors") is not None and spec["anchor_box"] != self.spec["anchor_box"]:
+            raise ValueError(
+                f"env: its anchor_box is {spec['anchor_box']}, but the agent was built for "
+                f"{self.spec['anchor_box']}"
+            )
         self.env = env
         self.spec = {**self.spec, "mode": spec["mode"], "env_id": spec["env_id"]}
         self._vec_env = None

@@ -17,6 +17,7 @@ would; non-finite ones raise ``ValueError``. The low-level control loop runs in 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -39,6 +40,19 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     ``total_low_level_steps``, ``segment_return``, ``trajectory_return``,
     ``waypoint_index``, ``waypoint`` (workspace coordinates) and ``tracking_error`` (metres),
     on top of the inner env's last ``info``.
+
+    ``success_bonus`` (default 0: the env's own reward, as in the paper) is added once to the
+    reward of the segment in which the task first succeeds. Dense rewards of many tasks
+    (Meta-World's among them) do not rank trajectories by success — a trajectory that hovers
+    near the goal can out-earn one that completes it — and the authors changed rewards of
+    their robosuite tasks for the same reason; a bonus of a few segments' worth of the
+    maximal reward makes the summed return rank successful trajectories first.
+
+    ``anchors`` (default None: every waypoint in the workspace box, as in the paper) gives
+    waypoints in object frames: one name of ``robot.anchors`` (or None) per waypoint, e.g.
+    ``("object", "goal")`` for Meta-World push — a waypoint's position is then the anchor's
+    position at reset plus an offset in ``±anchor_box`` metres, so the bandit learns offsets
+    that hardly depend on where the objects are. A single name applies to every waypoint.
 
     The episode ends with ``terminated=True`` after ``num_waypoints`` waypoints (a fixed
     number of waypoints is the task's horizon), or on success with
@@ -67,6 +81,9 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         kp: float | None = None,
         kp_rot: float | None = None,
         terminate_on_success: bool = False,
+        success_bonus: float = 0.0,
+        anchors: str | Sequence[str | None] | None = None,
+        anchor_box: float | Sequence[float] = 0.2,
         robot_overrides: dict[str, Any] | None = None,
     ) -> None:
         RecordConstructorArgs.__init__(
@@ -81,9 +98,20 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             kp=kp,
             kp_rot=kp_rot,
             terminate_on_success=terminate_on_success,
+            success_bonus=success_bonus,
+            anchors=anchors,
+            anchor_box=anchor_box,
             robot_overrides=robot_overrides,
         )
         gym.Wrapper.__init__(self, env)
+        if (
+            isinstance(success_bonus, bool)
+            or not isinstance(success_bonus, int | float | np.integer | np.floating)
+            or not np.isfinite(success_bonus)
+            or success_bonus < 0
+        ):
+            raise ValueError(f"success_bonus: expected a finite number >= 0, got {success_bonus!r}")
+        self.success_bonus = float(success_bonus)
         if not isinstance(num_waypoints, int | np.integer) or num_waypoints < 1:
             raise ValueError(f"num_waypoints: expected an integer >= 1, got {num_waypoints!r}")
         if robot is None:
@@ -132,6 +160,12 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self.context_low = np.asarray(robot.context_low, dtype=np.float64)
         self.context_high = np.asarray(robot.context_high, dtype=np.float64)
         d = robot.waypoint_dim
+        self.anchors, self.anchor_box = self._check_anchors(robot, anchors, anchor_box)
+        if self.anchors is not None and len(self.anchors) not in (1, self.num_waypoints):
+            raise ValueError(
+                f"anchors: expected one name (or None) per waypoint ({self.num_waypoints}) or a "
+                f"single one, got {len(self.anchors)}"
+            )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(d,), dtype=np.float32)
         if robot.observation_space_fn is not None:
             self.observation_space = robot.observation_space_fn(env)
@@ -143,16 +177,69 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self._return = 0.0
         self._steps = 0
 
-    # -- coordinates
-    def to_waypoint(self, action: np.ndarray) -> np.ndarray:
-        """Workspace waypoint(s) of normalised action(s) (clipped to [-1, 1] first)."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        return self.waypoint_low + (a + 1.0) * 0.5 * (self.waypoint_high - self.waypoint_low)
+    @staticmethod
+    def _check_anchors(
+        robot: RobotInterface, anchors: Any, anchor_box: Any
+    ) -> tuple[tuple[str | None, ...] | None, np.ndarray]:
+        box = np.asarray(anchor_box, dtype=np.float64)
+        if box.ndim == 0:
+            box = np.full(3, float(box))
+        if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
+            raise ValueError(
+                f"anchor_box: expected a positive half-extent in metres (a number or 3 of "
+                f"them), got {anchor_box!r}"
+            )
+        if anchors is None:
+            return None, box
+        if robot.relative_to_start:
+            raise ValueError("anchors: not available with a relative_to_start robot interface")
+        if isinstance(anchors, str):
+            anchors = (anchors,)
+        anchors = tuple(anchors)
+        for a in anchors:
+            if a is not None and a not in robot.anchors:
+                raise ValueError(
+                    f"anchors: {a!r} is not an anchor of {robot.name} (known: "
+                    f"{sorted(robot.anchors) or 'none'}; None means the workspace frame)"
+                )
+        return anchors, box
 
-    def to_action(self, waypoint: np.ndarray) -> np.ndarray:
-        """Normalised action(s) of workspace waypoint(s)."""
+    def _anchor(self, k: int) -> np.ndarray | None:
+        """The anchor position of waypoint ``k`` this episode (None: workspace frame)."""
+        if self.anchors is None or self._context is None:
+            return None
+        name = self.anchors[min(k, len(self.anchors) - 1)]
+        if name is None:
+            return None
+        i = self.robot.anchors[name]
+        return self._context[i : i + 3]
+
+    # -- coordinates
+    def to_waypoint(self, action: np.ndarray, index: int | None = None) -> np.ndarray:
+        """Workspace waypoint of a normalised action (clipped to [-1, 1] first), for waypoint
+        ``index`` of the episode (default: the next one). Without anchors the action maps
+        affinely onto the waypoint box; with an anchor its position part maps onto the
+        ``anchor ± anchor_box`` cube (then clipped to the box)."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        w = self.waypoint_low + (a + 1.0) * 0.5 * (self.waypoint_high - self.waypoint_low)
+        anchor = self._anchor(self._k if index is None else index)
+        if anchor is not None:
+            w[..., 0:3] = np.clip(
+                anchor + a[..., 0:3] * self.anchor_box,
+                self.waypoint_low[0:3],
+                self.waypoint_high[0:3],
+            )
+        return w
+
+    def to_action(self, waypoint: np.ndarray, index: int | None = None) -> np.ndarray:
+        """Normalised action of a workspace waypoint (the inverse of :meth:`to_waypoint`)."""
         w = np.asarray(waypoint, dtype=np.float64)
-        return 2.0 * (w - self.waypoint_low) / (self.waypoint_high - self.waypoint_low) - 1.0
+        a = 2.0 * (w - self.waypoint_low) / (self.waypoint_high - self.waypoint_low) - 1.0
+        anchor = self._anchor(self._k if index is None else index)
+        if anchor is not None:
+            a = np.array(a, dtype=np.float64)
+            a[..., 0:3] = (w[..., 0:3] - anchor) / self.anchor_box
+        return a
 
     @property
     def context(self) -> np.ndarray:
@@ -217,6 +304,8 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self._obs = obs
         self._k += 1
         self._steps += steps
+        if success and not self._success:
+            reward += self.success_bonus
         self._return += reward
         self._success = self._success or success
         terminated = bool(
@@ -348,6 +437,9 @@ def _split_wrapper_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
         "kp",
         "kp_rot",
         "terminate_on_success",
+        "success_bonus",
+        "anchors",
+        "anchor_box",
         "robot_overrides",
     )
     return {k: kwargs.pop(k) for k in names if k in kwargs}

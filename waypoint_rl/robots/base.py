@@ -119,6 +119,9 @@ class RobotInterface:
             ``reset(seed=…)``; None means ``env.reset(seed=…)`` is enough.
         observation_space_fn: a corrected observation space (``fn(env) -> Space``) when the
             inner env declares a wrong one.
+        anchors: named positions in the context (name -> index of the first of its three
+            entries), the frames a waypoint's position may be given in
+            (``WaypointEnv(anchors=…)``), e.g. ``{"object": 0, "goal": 6}``.
     """
 
     name: str
@@ -146,6 +149,7 @@ class RobotInterface:
     success_key: str | None = "success"
     seed_fn: Callable[[gym.Env, int], None] | None = field(default=None, compare=False)
     observation_space_fn: Callable[[gym.Env], gym.Space] | None = field(default=None, compare=False)
+    anchors: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("waypoint_low", "waypoint_high", "context_low", "context_high"):
@@ -195,6 +199,15 @@ class RobotInterface:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a positive finite scale, got {v}")
+        if not isinstance(self.anchors, dict):
+            raise TypeError(f"anchors: expected a dict name -> context index, got {self.anchors!r}")
+        object.__setattr__(self, "anchors", dict(self.anchors))
+        for key, i in self.anchors.items():
+            if not isinstance(key, str) or not isinstance(i, int) or not 0 <= i <= c - 3:
+                raise ValueError(
+                    f"anchors: expected name -> index of a 3-vector in the context (0..{c - 3}), "
+                    f"got {key!r}: {i!r}"
+                )
 
     @property
     def waypoint_dim(self) -> int:

@@ -34,6 +34,34 @@ TASKS: tuple[str, ...] = (
 )  # fmt: skip
 
 
+#: Reward added once when a task first succeeds in the presets below: a segment's worth of
+#: Meta-World's maximal reward (10 per step x 50 steps), so the summed return ranks every
+#: successful trajectory above every failed one (Meta-World's dense rewards alone do not).
+SUCCESS_BONUS = 500.0
+
+#: Waypoint set-ups for tasks that were worked out here: the fewest straight-line segments
+#: that solve the task (checked with scripted waypoints) and the frame of each waypoint
+#: ("object": the task's first object, e.g. the drawer handle or the puck; "goal"). Any kwarg
+#: of ``gym.make`` overrides them; tasks not listed default to 2 workspace-frame waypoints.
+PRESETS: dict[str, dict[str, Any]] = {
+    "reach-v3": {"num_waypoints": 1, "anchors": ("goal",)},
+    "button-press-topdown-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
+    "push-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    "drawer-open-v3": {"num_waypoints": 3, "anchors": ("object", "object", "object")},
+    # A grasp needs the hand within a centimetre or so: a tighter frame (±0.1 m).
+    "pick-place-v3": {"num_waypoints": 2, "anchors": ("object", "goal"), "anchor_box": 0.1},
+}
+
+
+def preset(task: str) -> dict[str, Any]:
+    """The waypoint set-up of ``task`` (``PRESETS``, plus ``SUCCESS_BONUS``), as kwargs for
+    ``gym.make("waypoint_rl/MetaWorld-<task>", **preset(task))``."""
+    if task not in TASKS:
+        raise ValueError(f"task: expected a Meta-World v3 task (e.g. reach-v3), got {task!r}")
+    p = PRESETS.get(task, {"num_waypoints": 2, "anchors": None})
+    return {**p, "success_bonus": SUCCESS_BONUS}
+
+
 def is_metaworld(env: gym.Env) -> bool:
     """Whether ``env`` is (a wrapped) Meta-World Sawyer env."""
     return type(env.unwrapped).__module__.startswith("metaworld.")
@@ -118,4 +146,5 @@ def metaworld_robot(env: gym.Env) -> RobotInterface:
         success_key="success",
         seed_fn=_seed,
         observation_space_fn=_observation_space,
+        anchors={"object": 0, "object2": 3, "goal": 6},
     )
