@@ -15,8 +15,16 @@ export RAYON_NUM_THREADS ?= 2
 $(VENV)/.base: constraints.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco scipy matplotlib tqdm rich \
-		tensorboard torch stable-baselines3
+		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium
 	touch $@
+
+# The report test opens report.html in a real headless Chromium (Debian's packages).
+$(VENV)/.browser:
+	command -v chromium >/dev/null && command -v chromedriver >/dev/null || { \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium chromium-driver; }
+	mkdir -p $(VENV) && touch $@
 
 venv: $(VENV)/.base
 
@@ -29,7 +37,7 @@ run: build
 test-rust:
 	cargo test --all-targets
 
-test-python: build
+test-python: build $(VENV)/.browser
 	$(PY) -m pytest -q
 
 test: test-rust test-python

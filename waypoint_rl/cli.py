@@ -1,12 +1,15 @@
 """The ``waypoint-rl`` command line.
 
-    waypoint-rl train [--env drawer-open-v3] [--episodes 200] [--num-waypoints 3] [--seed 0]
-    waypoint-rl train --resume runs/drawer-open-v3-seed0
+    waypoint-rl train [--env push-v3] [--episodes 200] [--num-waypoints 2] [--seed 0]
+    waypoint-rl train --resume runs/MetaWorld-push-v3-T2-seed0
     waypoint-rl eval RUN_OR_CHECKPOINT [--episodes 100]
+    waypoint-rl bench --suite metaworld-learning --agents ours,sac,ppo --seeds 3 --out r.jsonl
+    waypoint-rl report r.jsonl --out report/
     waypoint-rl demo
 
-``train`` with no argument learns Meta-World ``drawer-open-v3`` with three waypoints and the
-authors' schedule (200 episodes per waypoint). The run folder gets ``config.json``,
+``train`` with no argument learns Meta-World ``push-v3`` with two waypoints (the puck's frame,
+then the goal's; ``waypoint_rl.robots.metaworld.PRESETS``) and the authors' schedule (200
+episodes per waypoint). The run folder gets ``config.json``,
 ``metrics.csv`` (one row per episode), TensorBoard events and SB3's ``progress.csv`` under
 ``tb/``, checkpoints under ``checkpoints/``, the final ``agent.zip`` and
 ``learning_curve.png``. ``--resume`` continues an interrupted run from its last checkpoint:
@@ -29,8 +32,7 @@ from typing import Any
 
 import numpy as np
 
-DEFAULT_TASK = "drawer-open-v3"
-DEFAULT_WAYPOINTS = 3
+DEFAULT_TASK = "push-v3"
 METRIC_FIELDS = [
     "episode",
     "waypoint",
@@ -120,6 +122,37 @@ def env_id_of(name: str) -> str:
     raise SystemExit(
         f"--env: {name!r} is neither a Meta-World v3 task (e.g. {DEFAULT_TASK}) nor an env id"
     )
+
+
+def env_kwargs_of(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
+    """The wrapper kwargs of a training run: the Meta-World task's preset
+    (:data:`waypoint_rl.robots.metaworld.PRESETS`) or, for other ids, 2 workspace-frame
+    waypoints without bonus; each given option wins."""
+    from waypoint_rl.robots.metaworld import TASKS, preset
+
+    task = env_id.removeprefix("waypoint_rl/MetaWorld-")
+    kw: dict[str, Any] = (
+        preset(task) if task in TASKS else {"num_waypoints": 2, "anchors": None, "success_bonus": 0}
+    )
+    kw["steps_per_waypoint"] = args.steps_per_waypoint
+    if args.num_waypoints is not None:
+        if args.anchors is None and kw.get("anchors") is not None:
+            anchors = tuple(kw["anchors"])
+            # keep the preset's frames where they exist; extra waypoints take the last frame
+            kw["anchors"] = (anchors + anchors[-1:] * args.num_waypoints)[: args.num_waypoints]
+        kw["num_waypoints"] = args.num_waypoints
+    if args.anchors is not None:
+        names = [a.strip() for a in args.anchors.split(",")]
+        kw["anchors"] = (
+            None
+            if names == ["none"]
+            else tuple(None if a in ("none", "world") else a for a in names)
+        )
+    if args.success_bonus is not None:
+        kw["success_bonus"] = args.success_bonus
+    if kw.get("anchors") is not None:
+        kw["anchors"] = list(kw["anchors"])  # JSON-able for config.json
+    return kw
 
 
 def parse_settings(pairs: list[str]) -> dict[str, Any]:
@@ -254,10 +287,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"resuming {run} at episode {agent.num_episodes} of {agent.total_episodes_planned}")
     else:
         env_id = env_id_of(args.env)
-        env_kwargs = {
-            "num_waypoints": args.num_waypoints,
-            "steps_per_waypoint": args.steps_per_waypoint,
-        }
+        env_kwargs = env_kwargs_of(env_id, args)
         # The authors' schedule (75 / 100 / 175 of 200), scaled to --episodes; --set wins.
         e = args.episodes
         settings = {
@@ -268,7 +298,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             "reset_until": round(0.5 * e),
             **parse_settings(args.set),
         }
-        name = args.run_name or f"{env_id.split('/')[-1]}-T{args.num_waypoints}-seed{args.seed}"
+        t = env_kwargs["num_waypoints"]
+        name = args.run_name or f"{env_id.split('/')[-1]}-T{t}-seed{args.seed}"
         run = Path(args.runs_dir) / name
         if (run / "config.json").exists() and not args.overwrite:
             raise SystemExit(f"{run} exists: use --resume {run} to continue it, or --overwrite")
@@ -390,7 +421,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             raise SystemExit(
                 f"{target}: the agent does not record its env id; evaluate its run folder"
             )
-        env = gym.make(env_id, num_waypoints=agent.spec["num_waypoints"])
+        kwargs = agent.spec.get("wrapper_kwargs") or {"num_waypoints": agent.spec["num_waypoints"]}
+        env = gym.make(env_id, **kwargs)
         agent.set_env(env)
     result = evaluate(agent, args.episodes, seed=args.seed)
     print_eval(result)
@@ -407,7 +439,18 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("train", help="learn a task one waypoint at a time")
     p.add_argument("--env", default=DEFAULT_TASK, help="a Meta-World v3 task or an env id")
     p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
-    p.add_argument("--num-waypoints", type=int, default=DEFAULT_WAYPOINTS)
+    p.add_argument("--num-waypoints", type=int, help="default: the task's preset (push-v3: 2)")
+    p.add_argument(
+        "--anchors",
+        help="frame of each waypoint, comma-separated: object, object2, goal or none "
+        "(workspace); 'none' alone puts every waypoint in the workspace frame (the paper's "
+        "set-up); default: the task's preset",
+    )
+    p.add_argument(
+        "--success-bonus",
+        type=float,
+        help="reward added once at the first success (default: 500 for Meta-World tasks)",
+    )
     p.add_argument("--steps-per-waypoint", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -439,11 +482,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=150, help="interactions per waypoint")
     p.add_argument("--seed", type=int, default=0)
 
+    from waypoint_rl.bench import cli as bench_cli
+
+    bench_cli.add_parsers(sub)
+
     args = parser.parse_args(argv)
+    if args.command in bench_cli.COMMANDS:
+        return bench_cli.dispatch(args, parser, argv)
     if args.command == "train":
         for name in ("episodes", "num_waypoints", "steps_per_waypoint", "checkpoint_every"):
-            if getattr(args, name) < 1:
+            v = getattr(args, name)
+            if v is not None and v < 1:
                 parser.error(f"--{name.replace('_', '-')}: expected an integer >= 1")
+        if args.success_bonus is not None and not (
+            math.isfinite(args.success_bonus) and args.success_bonus >= 0
+        ):
+            parser.error("--success-bonus: expected a finite number >= 0")
         return cmd_train(args)
     if args.command == "eval":
         if args.episodes < 1:

@@ -1,0 +1,394 @@
+"""The benchmark runner: suites, sweeps on worker processes and Ray, resume, failures, CLI.
+
+Most tests drive the runner with a tiny fake agent (this module's ``FakeAgent``, passed as
+``agent_factory``), which counts its executions with marker files so that "nothing ran
+twice" is checked across processes. One test runs the real ``metaworld-smoke`` suite with
+the real ``ours`` agent through the CLI and reports on it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_rl.bench import get_suite, load_suites, read_records, run_sweep
+from waypoint_rl.bench.results import ResultsWriter, done_keys, run_key
+from waypoint_rl.bench.runner import parse_overrides, parse_seeds
+from waypoint_rl.bench.suites import task_spec
+
+MARKERS = "WAYPOINT_RL_TEST_BENCH_MARKERS"  # folder: one file per executed run
+FAIL = "WAYPOINT_RL_TEST_BENCH_FAIL"  # "task/agent/seed": that run raises in train
+CRASH = "WAYPOINT_RL_TEST_BENCH_CRASH"  # "task/agent/seed": that run kills its worker
+SLOW = "WAYPOINT_RL_TEST_BENCH_SLOW"  # seconds every run sleeps in train
+FAKE_AGENTS = ("good", "bad")
+SKILL = {"good": 0.9, "bad": 0.2}
+
+SUITE_TOML = """
+[fake-suite]
+description = "two tasks for the runner tests"
+suite_env = "metaworld"
+episodes = 6
+eval_episodes = 4
+seeds = 2
+tasks = [
+    { task = "reach-v3", num_waypoints = 1, anchors = ["goal"] },
+    { task = "push-v3", num_waypoints = 2, anchors = ["object", "goal"] },
+]
+"""
+
+
+class FakeAgent:
+    """A BenchAgent stand-in: deterministic from its seed, instant."""
+
+    def __init__(self, name: str, task: Any, seed: int, overrides: dict | None, budget: int):
+        self.name, self.task, self.seed = name, task, seed
+        self.config = {"skill": SKILL[name], "budget": budget, **(overrides or {})}
+        self.closed = False
+
+    def _run_id(self) -> str:
+        return f"{self.task.task}/{self.name}/{self.seed}"
+
+    def train(self, episodes: int, on_episode=None) -> None:
+        marker_dir = os.environ.get(MARKERS)
+        if marker_dir:
+            name = self._run_id().replace("/", "__") + f"__{uuid.uuid4().hex}"
+            Path(marker_dir, name).touch()
+        if os.environ.get(CRASH) == self._run_id():
+            os._exit(3)  # the worker process dies: no record comes back
+        if os.environ.get(FAIL) == self._run_id():
+            raise RuntimeError(f"boom in {self._run_id()}")
+        time.sleep(float(os.environ.get(SLOW, "0")))
+        rng = np.random.default_rng(self.seed)
+        for i in range(episodes):
+            p = self.config["skill"] * (i + 1) / episodes
+            on_episode(
+                {
+                    "episode": i,
+                    "ret": float(10 * p + rng.normal()),
+                    "success": bool(rng.random() < p),
+                    "low_level_steps": 50 * self.task.num_waypoints,
+                }
+            )
+
+    def evaluate(self, episodes: int, seed: int) -> dict[str, Any]:
+        rng = np.random.default_rng(seed + self.seed)
+        successes = [bool(rng.random() < self.config["skill"]) for _ in range(episodes)]
+        returns = [float(10 * s + rng.normal()) for s in successes]
+        return {
+            "episodes": episodes,
+            "success_rate": float(np.mean(successes)),
+            "mean_return": float(np.mean(returns)),
+            "successes": successes,
+            "returns": returns,
+            "low_level_steps": 50.0 * self.task.num_waypoints,
+        }
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def fake_factory(name: str, task: Any, seed: int, overrides=None, *, budget=None) -> FakeAgent:
+    """``make_agent``'s signature, for the fake agents."""
+    return FakeAgent(name, task, seed, overrides, budget)
+
+
+@pytest.fixture
+def suite_path(tmp_path: Path) -> Path:
+    path = tmp_path / "suites.toml"
+    path.write_text(SUITE_TOML)
+    return path
+
+
+@pytest.fixture
+def suite(suite_path: Path):
+    return get_suite("fake-suite", suite_path)
+
+
+@pytest.fixture
+def markers(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    d = tmp_path / "markers"
+    d.mkdir()
+    monkeypatch.setenv(MARKERS, str(d))
+    return d
+
+
+def executed(markers: Path) -> Counter:
+    """How many times each (task, agent, seed) ran."""
+    return Counter(tuple(p.name.split("__")[:3]) for p in markers.iterdir())
+
+
+def sweep(suite, out: Path, **kwargs):
+    kwargs.setdefault("agents", list(FAKE_AGENTS))
+    kwargs.setdefault("workers", 0)
+    return run_sweep(
+        suite,
+        out,
+        agent_factory=fake_factory,
+        known_agents=FAKE_AGENTS,
+        progress=False,
+        log=lambda line: None,
+        command="test",
+        **kwargs,
+    )
+
+
+# ---------------------------------------------------------------------------- suites
+def test_packaged_suites_build_valid_task_specs():
+    suites = load_suites()
+    assert {"metaworld-smoke", "metaworld-learning", "metaworld-mt10"} <= set(suites)
+    for s in suites.values():
+        assert s.eval_episodes >= 1 and s.seeds >= 1
+        for fields in s.tasks:
+            spec = task_spec(fields)  # the real TaskSpec validates task, T and anchors
+            assert spec.task == fields["task"]
+            assert s.episodes_for(fields) >= 1
+    learning = suites["metaworld-learning"]
+    # The learning suite is the learning benchmark's set-up: the Meta-World presets.
+    from waypoint_rl.robots.metaworld import PRESETS, preset
+
+    assert [t["task"] for t in learning.tasks] == list(PRESETS)
+    for t in learning.tasks:
+        p = preset(t["task"])
+        assert (t["num_waypoints"], t["anchors"], t["success_bonus"]) == (
+            p["num_waypoints"],
+            list(p["anchors"]),
+            p["success_bonus"],
+        )
+        assert t["anchor_box"] == p.get("anchor_box", 0.2)
+    assert all(t["success_bonus"] == 500 and t["steps_per_waypoint"] == 50 for t in learning.tasks)
+    mt10 = [t["task"] for t in suites["metaworld-mt10"].tasks]
+    names = "reach push pick-place door-open drawer-open drawer-close button-press-topdown"
+    names += " peg-insert-side window-open window-close"
+    assert sorted(mt10) == sorted(f"{n}-v3" for n in names.split(" "))
+
+
+def test_malformed_suite_names_the_key(tmp_path: Path):
+    path = tmp_path / "bad.toml"
+    path.write_text(SUITE_TOML.replace('anchors = ["goal"]', 'anchors = ["goal"], colour = 1'))
+    with pytest.raises(ValueError, match=r"reach-v3.*unknown key\(s\) \['colour'\]"):
+        load_suites(path)
+    path.write_text(SUITE_TOML.replace('"reach-v3"', '"reach-v9"'))
+    with pytest.raises(ValueError, match=r"reach-v9.*not a Meta-World v3 task"):
+        load_suites(path)
+
+
+def test_seeds_and_overrides_parse_or_name_the_argument():
+    assert parse_seeds("3") == [0, 1, 2]
+    assert parse_seeds("0,2,5") == [0, 2, 5]
+    assert parse_seeds("7,") == [7]
+    with pytest.raises(ValueError, match="--seeds"):
+        parse_seeds("a,b")
+    sets = parse_overrides(
+        ["ours.n_members=5", "ours.hidden=[64,64]", "sac.x=abc"], ["ours", "sac"]
+    )
+    assert sets == {"ours": {"n_members": 5, "hidden": [64, 64]}, "sac": {"x": "abc"}}
+    with pytest.raises(ValueError, match=r"--set.*'ppo' is not among"):
+        parse_overrides(["ppo.lr=1"], ["ours"])
+    with pytest.raises(ValueError, match=r"--set: expected agent\.key=value"):
+        parse_overrides(["n_members=5"], ["ours"])
+
+
+def test_cli_names_the_suites_and_agents_on_a_bad_name(capsys, tmp_path: Path):
+    from waypoint_rl.cli import main
+
+    out = str(tmp_path / "r.jsonl")
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "--suite", "nope", "--out", out])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--suite: unknown suite 'nope'" in err and "metaworld-learning" in err
+    with pytest.raises(SystemExit):
+        main(["bench", "--suite", "metaworld-smoke", "--agents", "ours,nope", "--out", out])
+    err = capsys.readouterr().err
+    assert "--agents: unknown agent(s) ['nope']" in err and "'rsl-ppo-wp'" in err
+    assert not Path(out).exists()
+
+
+# ---------------------------------------------------------------------------- sweeps
+def test_sweep_runs_every_task_agent_seed_once_on_two_workers(suite, markers, tmp_path):
+    out = tmp_path / "results.jsonl"
+    summary = sweep(suite, out, seeds=2, workers=2)
+    assert (summary.planned, summary.skipped, summary.ran, summary.failed) == (8, 0, 8, 0)
+    records = read_records(out)
+    assert len(records) == 8 and all(r["status"] == "ok" for r in records)
+    assert len({run_key(r) for r in records}) == 8
+    assert executed(markers) == Counter(
+        {(t, a, str(s)): 1 for t in ("reach-v3", "push-v3") for a in FAKE_AGENTS for s in (0, 1)}
+    )
+    r = next(r for r in records if (r["task"], r["agent"], r["seed"]) == ("push-v3", "good", 1))
+    assert r["config"]["agent"] == {"skill": 0.9, "budget": 6}
+    assert r["config"]["task"]["anchors"] == ["object", "goal"]
+    assert r["config"]["episodes"] == 6 and r["eval_episodes"] == 4
+    assert len(r["train"]["returns"]) == len(r["train"]["successes"]) == 6
+    assert r["train"]["low_level_steps"] == [100] * 6 and r["train"]["total_low_level_steps"] == 600
+    assert len(r["eval"]["successes"]) == 4 and r["eval"]["seeds"] == [1_000_000, 1_000_003]
+    assert set(r["versions"]) >= {"python", "numpy", "waypoint_rl"}
+    assert set(r["machine"]) >= {"cpu_count", "platform"}
+    assert os.uname().nodename not in json.dumps(r["machine"])
+    assert "commit" in r["git"] and r["backend"] == "process" and r["command"] == "test"
+    assert r["wall_s"] > 0 and r["train_s"] >= 0 and r["eval_s"] >= 0
+    assert out.read_bytes().endswith(b"\n") and out.read_bytes().count(b"\n") == 8
+
+
+def test_interrupted_sweep_resumes_without_rerunning_or_losing_runs(suite, markers, tmp_path):
+    out = tmp_path / "results.jsonl"
+    sweep(suite, out, seeds=[0])  # the part of the sweep that finished before the "crash"
+    first = read_records(out)
+    assert len(first) == 4
+    torn = json.dumps({**first[0], "seed": 1})
+    with out.open("a") as f:  # the crash: a record half written
+        f.write(torn[: len(torn) // 2])
+    for p in markers.iterdir():
+        p.unlink()
+
+    summary = sweep(suite, out, seeds=2)
+    assert (summary.planned, summary.skipped, summary.ran) == (8, 4, 4)
+    assert summary.torn_bytes == len(torn) // 2
+    assert executed(markers) == Counter(
+        {(t, a, "1"): 1 for t in ("reach-v3", "push-v3") for a in FAKE_AGENTS}
+    )
+    records = read_records(out)  # no torn line left, nothing twice, nothing lost
+    assert len(records) == 8 and len(done_keys(records)) == 8
+    assert records[:4] == first
+
+    again = sweep(suite, out, seeds=2)
+    assert (again.skipped, again.ran) == (8, 0)
+    changed = sweep(suite, out, seeds=2, eval_episodes=3, agents=["good"])  # a new config
+    assert (changed.skipped, changed.ran) == (0, 4)
+
+
+def test_a_sweep_killed_mid_way_loses_nothing_and_resumes_each_run_once(
+    suite, suite_path, markers, tmp_path
+):
+    out = tmp_path / "results.jsonl"
+    code = (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_bench as t; "
+        f"t.sweep(t.get_suite('fake-suite', {str(suite_path)!r}), {str(out)!r}, seeds=2, "
+        "workers=2)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, SLOW: "1.0"})
+    try:
+        deadline = time.monotonic() + 60
+        while not (out.exists() and out.read_bytes().count(b"\n") >= 2):
+            assert proc.poll() is None and time.monotonic() < deadline, "sweep did not start"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)  # Ctrl-C: stop now, runs in flight are abandoned
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    before = read_records(out)
+    assert 2 <= len(before) < 8 and out.read_bytes().endswith(b"\n")
+    for p in markers.iterdir():
+        p.unlink()
+
+    summary = sweep(suite, out, seeds=2)
+    assert (summary.skipped, summary.ran, summary.failed) == (len(before), 8 - len(before), 0)
+    records = read_records(out)
+    assert len(records) == 8 and len(done_keys(records)) == 8  # nothing lost, nothing twice
+    finished = {(r["task"], r["agent"], str(r["seed"])) for r in before}
+    assert not finished & set(executed(markers))  # finished runs did not run again
+    assert sum(executed(markers).values()) == 8 - len(before)
+
+
+def test_a_failing_run_is_recorded_and_retried_on_resume(suite, markers, tmp_path, monkeypatch):
+    out = tmp_path / "results.jsonl"
+    monkeypatch.setenv(FAIL, "push-v3/bad/1")
+    summary = sweep(suite, out, seeds=2)
+    assert (summary.ran, summary.failed) == (8, 1)
+    assert summary.failures == ["push-v3 / bad / seed 1: RuntimeError: boom in push-v3/bad/1"]
+    errors = [r for r in read_records(out) if r["status"] == "error"]
+    assert len(errors) == 1
+    err = errors[0]["error"]
+    assert err["stage"] == "train" and err["type"] == "RuntimeError"
+    assert "boom in push-v3/bad/1" in err["traceback"] and "Traceback" in err["traceback"]
+    assert errors[0]["eval"] is None
+
+    monkeypatch.delenv(FAIL)
+    for p in markers.iterdir():
+        p.unlink()
+    retry = sweep(suite, out, seeds=2)
+    assert (retry.skipped, retry.ran, retry.failed) == (7, 1, 0)
+    assert executed(markers) == Counter({("push-v3", "bad", "1"): 1})
+    assert len(done_keys(read_records(out))) == 8
+
+
+def test_a_dead_worker_becomes_an_error_record_and_the_sweep_goes_on(
+    suite, markers, tmp_path, monkeypatch
+):
+    out = tmp_path / "results.jsonl"
+    monkeypatch.setenv(CRASH, "reach-v3/good/0")
+    summary = sweep(suite, out, seeds=[0], workers=1, tasks=["reach-v3"])
+    assert (summary.ran, summary.failed) == (2, 1)
+    by_agent = {r["agent"]: r for r in read_records(out)}
+    assert by_agent["good"]["status"] == "error"
+    assert by_agent["good"]["error"]["stage"] == "worker"
+    assert by_agent["bad"]["status"] == "ok"  # ran on the replacement pool
+
+
+def test_a_second_sweep_on_the_same_file_is_refused(tmp_path):
+    out = tmp_path / "results.jsonl"
+    with ResultsWriter(out), pytest.raises(RuntimeError, match="another sweep"):
+        ResultsWriter(out)
+
+
+def test_ray_backend_runs_the_sweep(suite, markers, tmp_path):
+    ray = pytest.importorskip("ray")  # ray is a test dependency; skip only where it is absent
+    from ray import cloudpickle
+
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    # Ray workers cannot import this test module: send the fake agent by value.
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        out = tmp_path / "results.jsonl"
+        summary = sweep(suite, out, seeds=[0], tasks=["reach-v3"], workers=1, backend="ray")
+        assert (summary.ran, summary.failed) == (2, 0)
+        records = read_records(out)
+        assert {r["agent"] for r in records} == set(FAKE_AGENTS)
+        assert all(r["status"] == "ok" and r["backend"] == "ray" for r in records)
+        assert executed(markers) == Counter(
+            {("reach-v3", "good", "0"): 1, ("reach-v3", "bad", "0"): 1}
+        )
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+        ray.shutdown()
+
+
+def test_cli_bench_smoke_suite_with_the_real_ours_agent_then_report(tmp_path, capsys):
+    from waypoint_rl.cli import main  # the real make_agent of waypoint_rl.baselines
+
+    out = tmp_path / "smoke.jsonl"
+    args = ["bench", "--suite", "metaworld-smoke", "--agents", "ours", "--seeds", "1"]
+    args += ["--episodes", "4", "--eval-episodes", "2", "--workers", "2", "--out", str(out)]
+    assert main([*args, "--no-progress"]) == 0
+    records = read_records(out)
+    assert [(r["task"], r["status"]) for r in records] and all(
+        r["status"] == "ok" for r in records
+    ), [r.get("error") for r in records]
+    assert {r["task"] for r in records} == {"reach-v3", "button-press-topdown-v3"}
+    for r in records:
+        assert r["agent"] == "ours" and len(r["train"]["successes"]) == 4
+        assert len(r["eval"]["successes"]) == 2 and 0.0 <= r["eval"]["success_rate"] <= 1.0
+        assert r["config"]["agent"]  # the agent's resolved hyperparameters
+        assert r["command"].startswith("waypoint-rl bench --suite metaworld-smoke")
+    capsys.readouterr()
+    assert main([*args, "--dry-run"]) == 0
+    assert "2 runs, 2 done, 0 to run" in capsys.readouterr().out
+
+    report = tmp_path / "report"
+    assert (
+        main(["report", str(out), "--out", str(report), "--reps", "200", "--poi-reps", "50"]) == 0
+    )
+    md = (report / "report.md").read_text()
+    assert "| 1 | ours |" in md and "button-press-topdown-v3" in md
+    assert (report / "report.html").exists() and (report / "curves_steps.png").exists()

@@ -1,0 +1,157 @@
+"""``ours``: the paper's agent (:class:`waypoint_rl.ThompsonEnsemble`) behind the benchmark
+interface.
+
+Hyperparameters: the authors' (``waypoint_rl.agent.DEFAULTS``: ensembles of 10 × 2×128,
+Adam 1e-3, 100 steps of minibatch 30 per episode, 5 maximiser starts, …), with the schedule
+scaled to the budget. The authors give each waypoint 200 episodes — uniform random below 75,
+Thompson sampling below 100, the mean with exploration noise below 175, random member resets
+during the first 100 — so a budget of K episodes gives each of the T waypoints
+``E = K // T`` episodes with ``random_episodes = round(0.375 E)``, ``thompson_episodes =
+round(0.5 E)``, ``noise_episodes = round(0.875 E)`` and ``reset_until = round(0.5 E)``. The
+``K mod T`` episodes left over run the finished plan (the learner only counts them).
+
+Training follows Algorithm 1: while waypoint i is learned an episode executes the first i
+waypoints (frozen, re-planned for its start state) and the one being learned, so its
+``low_level_steps`` are ``i * steps_per_waypoint``. Evaluation runs full episodes of T
+waypoints from the ensemble means; waypoints not learned yet (an evaluation mid-training)
+hold the last planned one's workspace position and gripper (as near as a later waypoint's
+anchor box allows), so every evaluation episode has the task's length.
+
+The budget comes from ``make_agent(..., budget=K)`` (or ``overrides={"budget": K}``; an
+``episodes_per_waypoint`` override sizes the schedule directly); without one, the first
+``train(K)`` call sizes it.
+
+Example:
+    >>> agent = make_agent("ours", task, seed=0, budget=400)   # 200 episodes per waypoint at T=2
+    >>> agent.train(400)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from waypoint_rl.agent import DEFAULTS as THOMPSON_DEFAULTS
+from waypoint_rl.baselines.base import BenchAgent, check_count, resolve_config, run_evaluation
+from waypoint_rl.baselines.tasks import TaskSpec, make_waypoint_env
+from waypoint_rl.baselines.types import EpisodeRecord
+
+#: Fractions of a waypoint's episodes at which the authors' schedule (200 per waypoint:
+#: 75 / 100 / 175, resets until 100) changes phase.
+SCHEDULE_FRACTIONS: dict[str, float] = {
+    "random_episodes": 75 / 200,
+    "thompson_episodes": 100 / 200,
+    "noise_episodes": 175 / 200,
+    "reset_until": 100 / 200,
+}
+
+
+def scaled_schedule(episodes_per_waypoint: int) -> dict[str, int]:
+    """The authors' schedule scaled to ``episodes_per_waypoint`` episodes per waypoint."""
+    e = int(episodes_per_waypoint)
+    out = {"episodes_per_waypoint": e}
+    out.update({k: round(f * e) for k, f in SCHEDULE_FRACTIONS.items()})
+    return out
+
+
+class OursAgent(BenchAgent):
+    """The Thompson-ensemble agent on :func:`make_waypoint_env` (see the module docstring)."""
+
+    name = "ours"
+
+    def __init__(
+        self,
+        task: TaskSpec,
+        seed: int,
+        overrides: dict[str, Any] | None = None,
+        budget: int | None = None,
+    ) -> None:
+        super().__init__(task, seed)
+        # Check the keys now; the values are resolved once the budget is known.
+        resolve_config(self.name, {**THOMPSON_DEFAULTS, "budget": None}, overrides)
+        self._overrides = dict(overrides or {})
+        if budget is not None and "budget" not in self._overrides:
+            self._overrides["budget"] = budget
+        self.agent: Any = None
+        self.env: Any = None
+        self._eval_env: Any = None
+        self.config: dict[str, Any] = {"budget": self._overrides.get("budget")}
+        if self._overrides.get("budget") is not None or "episodes_per_waypoint" in self._overrides:
+            self._build(self._overrides.get("budget"))
+
+    def _build(self, budget: int | None) -> None:
+        from waypoint_rl import ThompsonEnsemble
+
+        t = self.task.num_waypoints
+        if "episodes_per_waypoint" in self._overrides:
+            e = check_count("episodes_per_waypoint", self._overrides["episodes_per_waypoint"])
+        else:
+            budget = check_count("budget", budget)
+            e = budget // t
+        if e < 1:
+            raise ValueError(
+                f"budget: {budget} episodes cannot give each of the {t} waypoints one episode"
+            )
+        defaults = {**THOMPSON_DEFAULTS, **scaled_schedule(e), "budget": budget}
+        cfg = resolve_config(self.name, defaults, self._overrides)
+        cfg["hidden"] = [int(h) for h in cfg["hidden"]]
+        settings = {k: v for k, v in cfg.items() if k != "budget"}
+        self.env = make_waypoint_env(self.task, self.seed)
+        try:
+            self.agent = ThompsonEnsemble(self.env, seed=self.seed, **settings)
+        except (TypeError, ValueError) as err:
+            self.env.close()
+            self.env = None
+            raise ValueError(f"overrides: {err}") from None
+        self.config = cfg
+
+    def train(
+        self, episodes: int, on_episode: Callable[[EpisodeRecord], None] | None = None
+    ) -> None:
+        episodes = check_count("episodes", episodes)
+        if self.agent is None:
+            self._build(episodes)
+        if episodes == 0:
+            return
+        hook = self._record(on_episode)
+
+        def row_hook(row: dict[str, Any]) -> None:
+            hook(
+                EpisodeRecord(
+                    episode=int(row["episode"]),
+                    ret=float(row["return"]),
+                    success=bool(row["success"]),
+                    low_level_steps=int(row["low_level_steps"]),
+                )
+            )
+
+        self.agent.learn(total_episodes=episodes, on_episode=row_hook, reset_num_timesteps=False)
+
+    def evaluate(self, episodes: int, seed: int) -> dict[str, Any]:
+        if self.agent is None:
+            raise RuntimeError("evaluate: call train() first (the schedule is sized by it)")
+        if self._eval_env is None:
+            self._eval_env = make_waypoint_env(self.task, self.seed)
+        env = self._eval_env
+        t_max = self.task.num_waypoints
+        plan: list[np.ndarray] = []
+
+        def act(obs: Any, info: dict[str, Any], t: int) -> np.ndarray:
+            if t == 0:
+                traj = list(self.agent.plan(np.asarray(info["context"]), explore=False))
+                if len(traj) < t_max:  # hold the last waypoint (in workspace coordinates)
+                    held = env.get_wrapper_attr("to_waypoint")(traj[-1], index=len(traj) - 1)
+                    to_action = env.get_wrapper_attr("to_action")
+                    traj += [to_action(held, index=j) for j in range(len(traj), t_max)]
+                plan[:] = [np.clip(a, -1.0, 1.0).astype(np.float32) for a in traj]
+            return plan[t]
+
+        return run_evaluation(self._eval_env, act, episodes, seed)
+
+    def close(self) -> None:
+        for env in (self.env, self._eval_env):
+            if env is not None:
+                env.close()
+        self.env = self._eval_env = None

@@ -1,0 +1,276 @@
+"""Benchmark tasks: one :class:`TaskSpec` builds the same task as waypoints and as low-level
+control, so every agent of the benchmark meets the same episodes.
+
+A waypoint episode executes ``num_waypoints`` waypoints of ``steps_per_waypoint`` low-level
+steps each; the low-level view of the same task is the raw suite env cut to exactly
+``num_waypoints * steps_per_waypoint`` steps (a time limit, reported as ``truncated``), so a
+budget in episodes is the same budget in simulator steps for both kinds of agent. Both views
+add the same ``success_bonus`` once, at the first success, and report ``info["success"]`` as
+"succeeded at any step so far".
+
+Example:
+    >>> from waypoint_rl.baselines import TaskSpec, make_lowlevel_env, make_waypoint_env
+    >>> spec = TaskSpec("metaworld", "push-v3", num_waypoints=2, success_bonus=100.0)
+    >>> wp = make_waypoint_env(spec, seed=0)        # one step = one waypoint, 2 steps/episode
+    >>> ll = make_lowlevel_env(spec, seed=0)        # one step = one action, 100 steps/episode
+    >>> obs, info = ll.reset(seed=7)                # the same start state as wp.reset(seed=7)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import RecordConstructorArgs
+
+#: Suites a TaskSpec can name. ``"robosuite"`` is reserved: its robot interface exists in the
+#: design but no low-level maker is registered here yet.
+SUITES: tuple[str, ...] = ("metaworld",)
+_RESERVED_SUITES: tuple[str, ...] = ("robosuite",)
+
+
+def _suite_tasks(suite_env: str) -> tuple[str, ...]:
+    if suite_env == "metaworld":
+        from waypoint_rl.robots.metaworld import TASKS
+
+        return TASKS
+    raise AssertionError(suite_env)  # pragma: no cover - checked by TaskSpec
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """One benchmark task: which suite and task, and how it is cut into waypoints.
+
+    Args:
+        suite_env: the simulator suite; ``"metaworld"`` (``"robosuite"`` is reserved).
+        task: the suite's task name, e.g. ``"push-v3"``.
+        num_waypoints: waypoints per episode (T).
+        steps_per_waypoint: low-level steps per waypoint; a low-level episode has
+            ``num_waypoints * steps_per_waypoint`` steps (:attr:`episode_steps`).
+        success_bonus: added once to the reward when the task first succeeds (both views).
+        anchors: waypoint frames for the waypoint view (see ``WaypointEnv``), e.g.
+            ``("object", "goal")``; None = the workspace box. A single string is accepted.
+        anchor_box: half-extent in metres of an anchored waypoint's offset box.
+        env_kwargs: passed to the suite's env maker (Meta-World: ``metaworld.make_mt_envs``).
+
+    Raises ``ValueError`` naming the field for an unknown suite or task or a bad number.
+
+    Example:
+        >>> TaskSpec("metaworld", "reach-v3", num_waypoints=1).episode_steps
+        50
+    """
+
+    suite_env: str
+    task: str
+    num_waypoints: int
+    steps_per_waypoint: int = 50
+    success_bonus: float = 0.0
+    anchors: tuple[str | None, ...] | None = None
+    anchor_box: float = 0.2
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.suite_env not in SUITES:
+            extra = " (reserved, not supported yet)" if self.suite_env in _RESERVED_SUITES else ""
+            raise ValueError(
+                f"suite_env: expected one of {list(SUITES)}, got {self.suite_env!r}{extra}"
+            )
+        tasks = _suite_tasks(self.suite_env)
+        if self.task not in tasks:
+            import difflib
+
+            close = difflib.get_close_matches(str(self.task), tasks, n=3)
+            hint = f"; did you mean {close}?" if close else f"; the tasks are {list(tasks)}"
+            raise ValueError(f"task: {self.task!r} is not a {self.suite_env} task{hint}")
+        for name in ("num_waypoints", "steps_per_waypoint"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        b = self.success_bonus
+        if (
+            isinstance(b, bool)
+            or not isinstance(b, int | float | np.integer | np.floating)
+            or not math.isfinite(b)
+            or b < 0
+        ):
+            raise ValueError(f"success_bonus: expected a finite number >= 0, got {b!r}")
+        object.__setattr__(self, "success_bonus", float(b))
+        anchors = self.anchors
+        if anchors is not None:
+            if isinstance(anchors, str):
+                anchors = (anchors,)
+            if not isinstance(anchors, Sequence) or not all(
+                a is None or isinstance(a, str) for a in anchors
+            ):
+                raise ValueError(
+                    f"anchors: expected None, a name, or a sequence of names (or None), got "
+                    f"{self.anchors!r}"
+                )
+            if len(anchors) not in (1, self.num_waypoints):
+                raise ValueError(
+                    f"anchors: expected one entry or one per waypoint ({self.num_waypoints}), "
+                    f"got {len(anchors)}"
+                )
+            object.__setattr__(self, "anchors", tuple(anchors))
+        ab = self.anchor_box
+        if (
+            isinstance(ab, bool)
+            or not isinstance(ab, int | float | np.integer | np.floating)
+            or not math.isfinite(ab)
+            or ab <= 0
+        ):
+            raise ValueError(f"anchor_box: expected a positive number of metres, got {ab!r}")
+        object.__setattr__(self, "anchor_box", float(ab))
+        if not isinstance(self.env_kwargs, Mapping):
+            raise ValueError(f"env_kwargs: expected a dict, got {self.env_kwargs!r}")
+        object.__setattr__(self, "env_kwargs", dict(self.env_kwargs))
+
+    def __hash__(self) -> int:  # env_kwargs is a dict: hash the JSON form instead
+        return hash(json.dumps(self.to_dict(), sort_keys=True, default=repr))
+
+    @property
+    def episode_steps(self) -> int:
+        """Low-level steps of one episode: ``num_waypoints * steps_per_waypoint``."""
+        return self.num_waypoints * self.steps_per_waypoint
+
+    @property
+    def name(self) -> str:
+        """A short label, e.g. ``"metaworld/push-v3/T2"``."""
+        return f"{self.suite_env}/{self.task}/T{self.num_waypoints}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict; ``TaskSpec(**spec.to_dict())`` rebuilds the spec."""
+        d = dataclasses.asdict(self)
+        d["anchors"] = None if self.anchors is None else list(self.anchors)
+        return d
+
+
+class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
+    """Adds ``bonus`` to the reward of the first step at which ``info[success_key]`` is true,
+    once per episode, and makes ``info["success"]`` sticky ("succeeded at any step so far",
+    as :class:`~waypoint_rl.envs.WaypointEnv` reports it); the step's own flag stays in
+    ``info["step_success"]``.
+
+    Example:
+        >>> from waypoint_rl.robots.metaworld import make_env
+        >>> env = SuccessBonus(make_env("reach-v3", seed=0), bonus=100.0)
+    """
+
+    def __init__(self, env: gym.Env, bonus: float, success_key: str = "success") -> None:
+        RecordConstructorArgs.__init__(self, bonus=bonus, success_key=success_key)
+        super().__init__(env)
+        if isinstance(bonus, bool) or not math.isfinite(float(bonus)) or bonus < 0:
+            raise ValueError(f"bonus: expected a finite number >= 0, got {bonus!r}")
+        self.bonus = float(bonus)
+        self.success_key = success_key
+        self._success = False
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._success = False
+        info = dict(info)
+        info["success"] = False
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        now = bool(info.get(self.success_key, False))
+        if now and not self._success:
+            reward = float(reward) + self.bonus
+        self._success = self._success or now
+        info["step_success"] = now
+        info["success"] = self._success
+        return obs, float(reward), terminated, truncated, info
+
+
+class _SeededLowLevel(gym.Wrapper):
+    """A suite env with a fixed, finite float32 observation space whose ``reset(seed=…)``
+    seeds it through ``seed_fn`` (Meta-World ignores ``reset(seed=…)``)."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        observation_space: gym.spaces.Box,
+        seed_fn: Callable[[gym.Env, int], None] | None,
+    ) -> None:
+        super().__init__(env)
+        self.observation_space = gym.spaces.Box(
+            observation_space.low.astype(np.float32),
+            observation_space.high.astype(np.float32),
+            dtype=np.float32,
+        )
+        self._seed_fn = seed_fn
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None and self._seed_fn is not None:
+            self._seed_fn(self.env, int(seed))
+            obs, info = self.env.reset(options=options)
+        else:
+            obs, info = self.env.reset(seed=seed, options=options)
+        return np.asarray(obs, dtype=np.float32), info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return np.asarray(obs, dtype=np.float32), float(reward), terminated, truncated, info
+
+
+def make_waypoint_env(spec: TaskSpec, seed: int) -> gym.Env:
+    """The waypoint view of ``spec``: ``gym.make("waypoint_rl/MetaWorld-<task>", …)``, a
+    :class:`~waypoint_rl.envs.WaypointEnv` (one step = one waypoint; ``num_waypoints``
+    steps per episode). ``seed`` is the make-time seed (Meta-World draws MT1's task variations
+    from it); episodes are seeded by ``reset(seed=…)``."""
+    import waypoint_rl  # noqa: F401  (registers the ids)
+
+    _check_spec(spec)
+    env_id = {"metaworld": f"waypoint_rl/MetaWorld-{spec.task}"}[spec.suite_env]
+    return gym.make(
+        env_id,
+        num_waypoints=spec.num_waypoints,
+        steps_per_waypoint=spec.steps_per_waypoint,
+        success_bonus=spec.success_bonus,
+        anchors=spec.anchors,
+        anchor_box=spec.anchor_box,
+        seed=int(seed),
+        env_kwargs=dict(spec.env_kwargs),
+    )
+
+
+def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
+    """The low-level view of ``spec``: the suite env (Meta-World: the MT1 env of
+    ``waypoint_rl.robots.metaworld.make_env``, action ``Box(-1, 1, (4,))``, 39-dim
+    observation) with a fixed, finite float32 observation space, ``reset(seed=…)`` that
+    seeds it, a time limit of :attr:`TaskSpec.episode_steps` steps (``truncated=True``) and
+    :class:`SuccessBonus`. With the same ``seed`` and reset seed it starts where
+    :func:`make_waypoint_env`'s env starts."""
+    _check_spec(spec)
+    from waypoint_rl.robots.metaworld import _observation_space, _seed, make_env
+
+    inner = make_env(spec.task, seed=int(seed), **spec.env_kwargs)
+    limit = int(inner.unwrapped.max_path_length)
+    if spec.env_kwargs.get("max_episode_steps"):
+        limit = min(limit, int(spec.env_kwargs["max_episode_steps"]))
+    if spec.episode_steps > limit:
+        inner.close()
+        raise ValueError(
+            f"num_waypoints: {spec.num_waypoints} x steps_per_waypoint {spec.steps_per_waypoint}"
+            f" = {spec.episode_steps} low-level steps exceed the env's limit of {limit}"
+        )
+    env: gym.Env = _SeededLowLevel(inner, _observation_space(inner), _seed)
+    env = gym.wrappers.TimeLimit(env, max_episode_steps=spec.episode_steps)
+    return SuccessBonus(env, spec.success_bonus, success_key="success")
+
+
+def _check_spec(spec: Any) -> None:
+    if not isinstance(spec, TaskSpec):
+        raise ValueError(f"task: expected a TaskSpec, got {type(spec).__name__}")

@@ -1,0 +1,533 @@
+"""Aggregation of benchmark results: leaderboard, per-task statistics, probability of
+improvement, sample-efficiency curves, wall-clock and provenance. Pure computation; the
+writers are in :mod:`waypoint_rl.bench.report`.
+
+Interval estimates across tasks use rliable (stratified bootstrap over runs,
+``rliable.library.get_interval_estimates``) with fixed seeds, so a report is reproducible;
+per-task intervals are Student-t intervals over seeds.
+
+Example:
+    >>> from waypoint_rl.bench.aggregate import load_results, leaderboard
+    >>> results = load_results(["results.jsonl"])  # doctest: +SKIP
+    >>> [row.label for row in leaderboard(results, reps=2000)]  # doctest: +SKIP
+    ['ours', 'sac', 'ppo']
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import warnings
+import zlib
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from waypoint_rl.bench.results import canonical_json, read_records, run_key
+
+#: The agent the probability of improvement is computed for, against every other one.
+REFERENCE_AGENT = "ours"
+
+
+# ---------------------------------------------------------------------------- loading
+@dataclass
+class Results:
+    """The runs of one or more results files.
+
+    Attributes:
+        runs: the latest ``"ok"`` record of every run key, each with a ``"label"`` added (the
+            agent's name, plus its overrides or budget where an agent ran in several configs).
+        failures: the latest ``"error"`` record of every key that has no ``"ok"`` one.
+        records: every record read, in order (``ok``, ``error``, any other).
+        tasks: the task names in first-seen order; ``labels``: the labels, likewise.
+        sources: the files read.
+    """
+
+    runs: list[dict[str, Any]]
+    failures: list[dict[str, Any]]
+    records: list[dict[str, Any]]
+    tasks: list[str]
+    labels: list[str]
+    sources: list[str] = field(default_factory=list)
+
+    def of(self, label: str | None = None, task: str | None = None) -> list[dict[str, Any]]:
+        """The runs of one label and/or task, sorted by seed."""
+        out = [
+            r
+            for r in self.runs
+            if (label is None or r["label"] == label) and (task is None or r["task"] == task)
+        ]
+        return sorted(out, key=lambda r: (r["task"], r["seed"]))
+
+
+def load_results(paths: Iterable[str | Path]) -> Results:
+    """Read results files (later lines and later files win for the same run key), keep
+    every run's latest successful record, label the runs. Raises ``FileNotFoundError``
+    naming a missing file and ``ValueError`` when no file holds a successful run."""
+    records: list[dict[str, Any]] = []
+    sources = []
+    for p in paths:
+        path = Path(p)
+        if not path.exists():
+            raise FileNotFoundError(f"results file {path} does not exist")
+        sources.append(str(path))
+        records.extend(read_records(path))
+    ok: dict[tuple, dict[str, Any]] = {}
+    errors: dict[tuple, dict[str, Any]] = {}
+    for r in records:
+        try:
+            key = run_key(r)
+        except (KeyError, TypeError, ValueError):
+            continue
+        if r.get("status") == "ok" and isinstance(r.get("eval"), dict):
+            ok[key] = r
+        elif r.get("status") == "error":
+            errors[key] = r
+    failures = [r for k, r in errors.items() if k not in ok]
+    runs = [dict(r) for r in ok.values()]
+    _label(runs)
+    for r in failures:
+        r.setdefault("label", r["agent"])
+    tasks = list(dict.fromkeys(r["task"] for r in runs))
+    labels = list(dict.fromkeys(r["label"] for r in runs))
+    return Results(runs, failures, records, tasks, labels, sources)
+
+
+def _overrides(r: dict[str, Any]) -> dict[str, Any]:
+    return (r.get("config") or {}).get("overrides") or {}
+
+
+def _label(runs: list[dict[str, Any]]) -> None:
+    """Label runs by agent; an agent run with several override sets gets them in its label,
+    and one run with several budgets on the same task gets ``[episodes=K]``."""
+    sets: dict[str, set[str]] = defaultdict(set)
+    for r in runs:
+        sets[r["agent"]].add(canonical_json(_overrides(r)))
+    for r in runs:
+        label = r["agent"]
+        if len(sets[r["agent"]]) > 1 and _overrides(r):
+            label += " (" + ", ".join(f"{k}={v}" for k, v in sorted(_overrides(r).items())) + ")"
+        r["label"] = label
+    budgets: dict[tuple[str, str], set[int]] = defaultdict(set)
+    for r in runs:
+        budgets[(r["label"], r["task"])].add(int(r["episodes"]))
+    multi = {label for (label, _), b in budgets.items() if len(b) > 1}
+    for r in runs:
+        if r["label"] in multi:
+            r["label"] = f"{r['label']} [episodes={r['episodes']}]"
+
+
+# ---------------------------------------------------------------------------- statistics
+def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and Student-t interval of the mean (``nan`` bounds for fewer than 2 values)."""
+    from scipy import stats
+
+    arr = np.asarray([v for v in values if v is not None], dtype=np.float64)
+    if arr.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(arr.mean())
+    if arr.size < 2:
+        return m, math.nan, math.nan
+    half = float(stats.t.ppf(0.5 + level / 2, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
+    return m, m - half, m + half
+
+
+def _stable_seed(seed: int, *names: str) -> int:
+    """A bootstrap seed per estimate: the same whatever else the report contains."""
+    return (seed + zlib.crc32("\x1f".join(names).encode())) % (2**32)
+
+
+@contextlib.contextmanager
+def _seeded(seed: int):
+    """rliable 1.2 resamples with ``np.random.choice`` (numpy's global RNG) whatever
+    ``random_state`` says, so seed both, and restore the global state afterwards."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # arch: random_state deprecated
+            warnings.simplefilter("ignore", RuntimeWarning)  # degenerate resamples
+            yield np.random.RandomState(seed)
+    finally:
+        np.random.set_state(state)
+
+
+def _eval_success(r: dict[str, Any]) -> float:
+    return float(r["eval"]["success_rate"])
+
+
+def score_matrix(
+    results: Results, label: str, tasks: Sequence[str] | None = None
+) -> tuple[np.ndarray, list[str], list[int], bool]:
+    """Evaluation success of ``label`` as a (seeds × tasks) matrix for rliable, over the
+    tasks it has (of ``tasks``, default all) and the seeds common to all of them (the
+    lowest seeds where none is common to all). Returns the matrix, its tasks, its seeds and
+    whether it is complete (every task, no run dropped)."""
+    tasks = list(results.tasks if tasks is None else tasks)
+    by_task = {t: {r["seed"]: _eval_success(r) for r in results.of(label, t)} for t in tasks}
+    have = [t for t in tasks if by_task[t]]
+    if not have:
+        return np.zeros((0, 0)), [], [], False
+    common = sorted(set.intersection(*(set(by_task[t]) for t in have)))
+    if common:
+        seeds = common
+        cols = [[by_task[t][s] for s in seeds] for t in have]
+    else:
+        n = min(len(by_task[t]) for t in have)
+        seeds = []
+        cols = [[by_task[t][s] for s in sorted(by_task[t])[:n]] for t in have]
+    matrix = np.asarray(cols, dtype=np.float64).T
+    runs = sum(len(by_task[t]) for t in have)
+    complete = len(have) == len(tasks) and matrix.size == runs
+    return matrix, have, seeds, complete
+
+
+@dataclass
+class LeaderRow:
+    """One agent (label) on the leaderboard."""
+
+    rank: int
+    label: str
+    iqm: float
+    iqm_ci: tuple[float, float]
+    mean: float
+    mean_ci: tuple[float, float]
+    tasks: int
+    runs: int
+    runs_used: int
+    complete: bool
+    mean_return: float
+    note: str = ""
+
+
+def leaderboard(results: Results, *, reps: int = 10_000, seed: int = 0) -> list[LeaderRow]:
+    """Every label ranked by the IQM of evaluation success over tasks × seeds (then by the
+    mean, then by name), with 95 % stratified-bootstrap CIs of both; labels without runs on
+    every task come after those with, ranked the same way among themselves."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    def both(scores: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores)])
+
+    rows = []
+    for label in results.labels:
+        matrix, have, _, complete = score_matrix(results, label)
+        runs = results.of(label)
+        if matrix.size == 0:
+            continue
+        with _seeded(_stable_seed(seed, "aggregate", label)) as rs:
+            point, ci = rly.get_interval_estimates(
+                {label: matrix}, both, reps=reps, random_state=rs
+            )
+        notes = []
+        if len(have) < len(results.tasks):
+            missing = [t for t in results.tasks if t not in have]
+            notes.append(f"no runs on {', '.join(missing)}")
+        if matrix.size < len(runs):
+            notes.append(f"{len(runs) - matrix.size} runs left out (uneven seeds across tasks)")
+        rows.append(
+            LeaderRow(
+                rank=0,
+                label=label,
+                iqm=float(point[label][0]),
+                iqm_ci=(float(ci[label][0, 0]), float(ci[label][1, 0])),
+                mean=float(point[label][1]),
+                mean_ci=(float(ci[label][0, 1]), float(ci[label][1, 1])),
+                tasks=len(have),
+                runs=len(runs),
+                runs_used=int(matrix.size),
+                complete=complete,
+                mean_return=float(np.mean([r["eval"]["mean_return"] for r in runs])),
+                note="; ".join(notes),
+            )
+        )
+    # Agents without runs on every task are scored on other tasks: ranked after the rest.
+    rows.sort(key=lambda r: (r.tasks < len(results.tasks), -r.iqm, -r.mean, r.label))
+    for i, r in enumerate(rows, start=1):
+        r.rank = i
+    return rows
+
+
+@dataclass
+class ImprovementRow:
+    """P(reference > other) averaged over their common tasks, with its 95 % CI."""
+
+    reference: str
+    other: str
+    probability: float
+    ci: tuple[float, float]
+    tasks: int
+
+
+def probability_of_improvement(
+    results: Results,
+    *,
+    reference_agent: str = REFERENCE_AGENT,
+    reps: int = 2_000,
+    seed: int = 0,
+) -> list[ImprovementRow]:
+    """rliable's probability of improvement of every label of ``reference_agent`` over
+    every label of another agent, on their common tasks (stratified independent bootstrap
+    CIs). Empty when the reference agent has no runs."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    refs = [lb for lb in results.labels if results.of(lb)[0]["agent"] == reference_agent]
+    others = [lb for lb in results.labels if lb not in refs]
+    rows = []
+    for ref in refs:
+        for other in others:
+            common = [t for t in results.tasks if results.of(ref, t) and results.of(other, t)]
+            if not common:
+                continue
+            x, _, _, _ = score_matrix(results, ref, common)
+            y, _, _, _ = score_matrix(results, other, common)
+            with _seeded(_stable_seed(seed, "poi", ref, other)) as rs:
+                point, ci = rly.get_interval_estimates(
+                    {"pair": (x, y)}, metrics.probability_of_improvement, reps=reps, random_state=rs
+                )
+            rows.append(
+                ImprovementRow(
+                    reference=ref,
+                    other=other,
+                    probability=float(np.squeeze(point["pair"])),
+                    ci=(float(np.squeeze(ci["pair"][0])), float(np.squeeze(ci["pair"][1]))),
+                    tasks=len(common),
+                )
+            )
+    return rows
+
+
+@dataclass
+class TaskRow:
+    """One label on one task: statistics over its seeds."""
+
+    label: str
+    seeds: list[int]
+    success: tuple[float, float, float]  # mean, lo, hi (t-interval, clipped to [0, 1])
+    ret: tuple[float, float, float]
+    train_success_end: float  # mean over seeds of the last 10 % of training episodes
+    low_level_steps: float  # mean training low-level steps per run
+    episodes: int
+    train_s: float
+
+
+def task_table(results: Results, task: str) -> list[TaskRow]:
+    """Every label's runs on ``task``: eval success and return (mean and 95 % t-interval
+    over seeds), late training success, steps and time; best mean success first."""
+    rows = []
+    for label in results.labels:
+        runs = results.of(label, task)
+        if not runs:
+            continue
+        m, lo, hi = t_interval([_eval_success(r) for r in runs])
+        if not math.isnan(lo):
+            lo, hi = max(0.0, lo), min(1.0, hi)
+        late = []
+        for r in runs:
+            s = r["train"]["successes"]
+            if s:
+                k = max(1, len(s) // 10)
+                late.append(float(np.mean(s[-k:])))
+        rows.append(
+            TaskRow(
+                label=label,
+                seeds=[r["seed"] for r in runs],
+                success=(m, lo, hi),
+                ret=t_interval([r["eval"]["mean_return"] for r in runs]),
+                train_success_end=float(np.mean(late)) if late else math.nan,
+                low_level_steps=float(np.mean([r["train"]["total_low_level_steps"] for r in runs])),
+                episodes=int(runs[0]["episodes"]),
+                train_s=_mean([r.get("train_s") for r in runs]),
+            )
+        )
+    rows.sort(key=lambda r: (-_nan_low(r.success[0]), -_nan_low(r.ret[0]), r.label))
+    return rows
+
+
+def _nan_low(v: float) -> float:
+    return -math.inf if v is None or math.isnan(v) else v
+
+
+def _mean(values: Iterable[float | None]) -> float:
+    vals = [float(v) for v in values if v is not None]
+    return float(np.mean(vals)) if vals else math.nan
+
+
+# ---------------------------------------------------------------------------- curves
+def smoothing_window(episodes: int) -> int:
+    """The trailing-mean window of the training curves: 10 % of the episodes, 1..50."""
+    return int(min(50, max(1, round(episodes / 10))))
+
+
+def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Mean of the last ``window`` values at every index (fewer at the start)."""
+    x = np.asarray(x, dtype=np.float64)
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    idx = np.arange(1, x.size + 1)
+    lo = np.maximum(0, idx - window)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+@dataclass
+class Curve:
+    """A label's smoothed training success on one task: mean over seeds and ± one standard
+    error, against episodes (``x_episodes``) and against low-level steps (``x_steps``)."""
+
+    label: str
+    seeds: int
+    window: int
+    x_episodes: np.ndarray
+    mean_episodes: np.ndarray
+    se_episodes: np.ndarray
+    x_steps: np.ndarray
+    mean_steps: np.ndarray
+    se_steps: np.ndarray
+
+
+def _mean_se(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mean = rows.mean(axis=0)
+    if rows.shape[0] < 2:
+        return mean, np.zeros_like(mean)
+    return mean, rows.std(axis=0, ddof=1) / math.sqrt(rows.shape[0])
+
+
+def training_curve(results: Results, label: str, task: str, points: int = 200) -> Curve | None:
+    """The :class:`Curve` of ``label`` on ``task`` (None without training episodes)."""
+    runs = [r for r in results.of(label, task) if r["train"]["successes"]]
+    if not runs:
+        return None
+    n = min(len(r["train"]["successes"]) for r in runs)
+    w = smoothing_window(n)
+    smooth = np.stack(
+        [trailing_mean(np.asarray(r["train"]["successes"][:n], dtype=float), w) for r in runs]
+    )
+    mean_e, se_e = _mean_se(smooth)
+    cum = np.stack([np.cumsum(np.asarray(r["train"]["low_level_steps"][:n])) for r in runs])
+    grid = np.linspace(cum[:, 0].max(), max(cum[:, -1].min(), cum[:, 0].max()), points)
+    at = np.stack(
+        [
+            s[np.clip(np.searchsorted(c, grid, side="right") - 1, 0, n - 1)]
+            for s, c in zip(smooth, cum, strict=True)
+        ]
+    )
+    mean_s, se_s = _mean_se(at)
+    return Curve(label, len(runs), w, np.arange(1, n + 1), mean_e, se_e, grid, mean_s, se_s)
+
+
+# ---------------------------------------------------------------------------- wall-clock
+@dataclass
+class ClockRow:
+    """Time per run of one label, over all its runs."""
+
+    label: str
+    runs: int
+    train_s: float
+    eval_s: float
+    wall_s: float
+    total_h: float
+    steps_per_s: float  # training low-level steps per second of training
+
+
+def wallclock(results: Results) -> list[ClockRow]:
+    """Mean train / eval / wall seconds per run of every label, fastest training first."""
+    rows = []
+    for label in results.labels:
+        runs = results.of(label)
+        train = [r.get("train_s") for r in runs]
+        steps = sum(r["train"]["total_low_level_steps"] for r in runs)
+        t_sum = sum(float(t) for t in train if t is not None)
+        rows.append(
+            ClockRow(
+                label=label,
+                runs=len(runs),
+                train_s=_mean(train),
+                eval_s=_mean(r.get("eval_s") for r in runs),
+                wall_s=_mean(r.get("wall_s") for r in runs),
+                total_h=sum(float(r.get("wall_s") or 0.0) for r in runs) / 3600,
+                steps_per_s=steps / t_sum if t_sum > 0 else math.nan,
+            )
+        )
+    rows.sort(key=lambda r: (math.inf if math.isnan(r.train_s) else r.train_s, r.label))
+    return rows
+
+
+# ---------------------------------------------------------------------------- provenance
+@dataclass
+class Provenance:
+    """What produced the results: commands, code, versions, machines, seeds and budgets."""
+
+    commands: list[tuple[str, int]]
+    commits: list[tuple[str, int]]
+    versions: dict[str, list[str]]
+    machines: list[tuple[str, int]]
+    backends: list[tuple[str, int]]
+    suites: list[str]
+    seeds: dict[str, dict[str, list[int]]]  # task -> label -> seeds
+    budgets: list[dict[str, Any]]  # one per task
+    finished: tuple[str | None, str | None]
+    error_lines: int
+
+
+def provenance(results: Results) -> Provenance:
+    """Everything the runs record about how they were made, deduplicated with counts."""
+    runs = results.runs
+
+    def counted(values: Iterable[str]) -> list[tuple[str, int]]:
+        return Counter(values).most_common()
+
+    def commit(r: dict[str, Any]) -> str:
+        g = r.get("git") or {}
+        if not g.get("commit"):
+            return "unknown (not a git checkout)"
+        return g["commit"] + (" (with uncommitted changes)" if g.get("dirty") else "")
+
+    def machine(r: dict[str, Any]) -> str:
+        m = r.get("machine") or {}
+        return f"{m.get('platform')}, {m.get('machine')}, {m.get('cpu_count')} CPUs"
+
+    versions: dict[str, set[str]] = defaultdict(set)
+    for r in runs:
+        for k, v in (r.get("versions") or {}).items():
+            versions[k].add(str(v))
+    seeds: dict[str, dict[str, list[int]]] = {}
+    budgets = []
+    for task in results.tasks:
+        task_runs = results.of(task=task)
+        seeds[task] = {
+            label: sorted(r["seed"] for r in results.of(label, task))
+            for label in results.labels
+            if results.of(label, task)
+        }
+        spec = task_runs[0]["config"]["task"]
+        budgets.append(
+            {
+                "task": task,
+                "suite": ", ".join(sorted({r["suite"] for r in task_runs})),
+                "num_waypoints": spec.get("num_waypoints"),
+                "anchors": spec.get("anchors"),
+                "steps_per_waypoint": spec.get("steps_per_waypoint"),
+                "success_bonus": spec.get("success_bonus"),
+                "episodes": sorted({int(r["episodes"]) for r in task_runs}),
+                "eval_episodes": sorted({int(r["eval_episodes"]) for r in task_runs}),
+                "eval_seed": sorted({int(r.get("eval_seed", 0)) for r in task_runs}),
+            }
+        )
+    done = sorted(r["finished_at"] for r in runs if r.get("finished_at"))
+    return Provenance(
+        commands=counted(str(r.get("command")) for r in runs),
+        commits=counted(commit(r) for r in runs),
+        versions={k: sorted(v) for k, v in sorted(versions.items())},
+        machines=counted(machine(r) for r in runs),
+        backends=counted(str(r.get("backend")) for r in runs),
+        suites=sorted({r["suite"] for r in runs}),
+        seeds=seeds,
+        budgets=budgets,
+        finished=(done[0] if done else None, done[-1] if done else None),
+        error_lines=sum(1 for r in results.records if r.get("status") == "error"),
+    )

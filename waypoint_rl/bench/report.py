@@ -1,0 +1,860 @@
+"""The benchmark report: ``report.md``, a self-contained ``report.html`` and the PNGs.
+
+The HTML needs no network: its CSS is inline, its images are embedded as base64 ``data:``
+URIs, it loads no script or font. Both documents are rendered from the same list of blocks,
+so they say the same thing; the leaderboard is ``<table id="leaderboard">`` with one row
+(``<tr data-agent=…>``) per agent.
+
+Example:
+    >>> from waypoint_rl.bench import write_report
+    >>> paths = write_report(["results.jsonl"], "report")  # doctest: +SKIP
+    >>> paths.html  # doctest: +SKIP
+    PosixPath('report/report.html')
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from waypoint_rl.bench.aggregate import (
+    REFERENCE_AGENT,
+    Curve,
+    Results,
+    leaderboard,
+    load_results,
+    probability_of_improvement,
+    provenance,
+    task_table,
+    training_curve,
+    wallclock,
+)
+from waypoint_rl.bench.results import EVAL_SEED
+
+DASH = "—"
+
+
+# ---------------------------------------------------------------------------- blocks
+@dataclass
+class Table:
+    """A table block: header cells, rows of cells (text), an optional HTML id and the
+    column indices to right-align."""
+
+    headers: list[str]
+    rows: list[list[str]]
+    id: str | None = None
+    numeric: set[int] = field(default_factory=set)
+    row_keys: list[str] | None = None  # data-agent of each row (HTML)
+
+
+Block = tuple[
+    str, Any
+]  # ("h1"|"h2"|"h3"|"p"|"code"|"list", text) | ("table", Table) | ("img", (file, alt))
+
+
+def _inline_html(text: str) -> str:
+    """Escape text for HTML, turning `code` spans into <code>."""
+    parts = re.split(r"`([^`]*)`", text)
+    return "".join(
+        f"<code>{html.escape(p)}</code>" if i % 2 else html.escape(p) for i, p in enumerate(parts)
+    )
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(blocks: Sequence[Block]) -> str:
+    """The blocks as GitHub-flavoured Markdown (images by relative file name)."""
+    out: list[str] = []
+    for kind, value in blocks:
+        if kind in ("h1", "h2", "h3"):
+            out.append("#" * int(kind[1]) + " " + value)
+        elif kind == "p":
+            out.append(value)
+        elif kind == "code":
+            out.append("```\n" + value.rstrip("\n") + "\n```")
+        elif kind == "list":
+            out.append("\n".join(f"- {item}" for item in value))
+        elif kind == "img":
+            file, alt = value
+            out.append(f"![{alt}]({file})")
+        elif kind == "table":
+            t: Table = value
+            lines = ["| " + " | ".join(_md_cell(h) for h in t.headers) + " |"]
+            lines.append(
+                "|"
+                + "|".join("---:" if i in t.numeric else "---" for i in range(len(t.headers)))
+                + "|"
+            )
+            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in t.rows]
+            out.append("\n".join(lines))
+        else:  # pragma: no cover - programming error
+            raise ValueError(kind)
+    return "\n\n".join(out) + "\n"
+
+
+_CSS = """
+body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1d2330;
+       max-width: 1180px; margin: 2em auto; padding: 0 1.2em; }
+h1 { font-size: 1.7em; margin-bottom: .2em; }
+h2 { margin-top: 1.8em; border-bottom: 1px solid #d6dae1; padding-bottom: .2em; }
+h3 { margin-top: 1.4em; }
+table { border-collapse: collapse; margin: .8em 0; font-size: .92em; }
+th, td { border: 1px solid #d6dae1; padding: .3em .65em; text-align: left; vertical-align: top; }
+th { background: #f1f3f6; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+tbody tr:nth-child(even) { background: #fafbfc; }
+code, pre { font-family: ui-monospace, "SFMono-Regular", Menlo, Consolas, monospace;
+            font-size: .9em; }
+pre { background: #f4f5f7; padding: .7em 1em; overflow-x: auto; border-radius: 4px; }
+img { max-width: 100%; height: auto; display: block; margin: .6em 0; }
+p.note { color: #4b5563; font-size: .92em; }
+"""
+
+
+def render_html(blocks: Sequence[Block], images: dict[str, bytes], title: str) -> str:
+    """The blocks as one self-contained HTML page: inline CSS, images as data URIs."""
+    out = [
+        "<!DOCTYPE html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{html.escape(title)}</title>",
+        f"<style>{_CSS}</style>",
+        "</head>",
+        "<body>",
+    ]
+    for kind, value in blocks:
+        if kind in ("h1", "h2", "h3"):
+            anchor = re.sub(r"[^a-z0-9]+", "-", value.lower()).strip("-")
+            out.append(f'<{kind} id="s-{anchor}">{_inline_html(value)}</{kind}>')
+        elif kind == "p":
+            out.append(f"<p>{_inline_html(value)}</p>")
+        elif kind == "code":
+            out.append(f"<pre><code>{html.escape(value)}</code></pre>")
+        elif kind == "list":
+            items = "".join(f"<li>{_inline_html(i)}</li>" for i in value)
+            out.append(f"<ul>{items}</ul>")
+        elif kind == "img":
+            file, alt = value
+            data = base64.b64encode(images[file]).decode("ascii")
+            out.append(
+                f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}" '
+                f'data-file="{html.escape(file)}">'
+            )
+        elif kind == "table":
+            t: Table = value
+            attr = f' id="{html.escape(t.id)}"' if t.id else ""
+            head = "".join(f"<th>{_inline_html(h)}</th>" for h in t.headers)
+            body = []
+            for n, row in enumerate(t.rows):
+                key = (
+                    f' data-agent="{html.escape(t.row_keys[n])}"' if t.row_keys is not None else ""
+                )
+                cells = "".join(
+                    f'<td class="num">{_inline_html(c)}</td>'
+                    if i in t.numeric
+                    else f"<td>{_inline_html(c)}</td>"
+                    for i, c in enumerate(row)
+                )
+                body.append(f"<tr{key}>{cells}</tr>")
+            out.append(
+                f"<table{attr}><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+            )
+        else:  # pragma: no cover - programming error
+            raise ValueError(kind)
+    out += ["</body>", "</html>", ""]
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------------------- formatting
+def _f(v: float | None, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return DASH
+    return f"{v:.{digits}f}"
+
+
+def _ci(m: float, lo: float, hi: float, digits: int = 2) -> str:
+    if math.isnan(lo) or math.isnan(hi):
+        return f"{_f(m, digits)} [{DASH}]"
+    return f"{_f(m, digits)} [{_f(lo, digits)}, {_f(hi, digits)}]"
+
+
+def _text(v: Any) -> str:
+    return DASH if v is None else str(v)
+
+
+def _seconds(v: float) -> str:
+    if math.isnan(v):
+        return DASH
+    return f"{v:.1f}" if v < 100 else f"{v:.0f}"
+
+
+def _seed_list(seeds: Sequence[int]) -> str:
+    """``[0, 1, 2, 5]`` → ``0-2, 5``."""
+    seeds = sorted(seeds)
+    out, i = [], 0
+    while i < len(seeds):
+        j = i
+        while j + 1 < len(seeds) and seeds[j + 1] == seeds[j] + 1:
+            j += 1
+        out.append(str(seeds[i]) if i == j else f"{seeds[i]}-{seeds[j]}")
+        i = j + 1
+    return ", ".join(out)
+
+
+# ---------------------------------------------------------------------------- figures
+def _colors(labels: Sequence[str]) -> dict[str, Any]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if len(labels) <= 10 else "tab20"]
+    return {label: cmap(i % cmap.N) for i, label in enumerate(labels)}
+
+
+def _save(fig: Any, path: Path) -> bytes:
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path.read_bytes()
+
+
+def _interval_figure(
+    path: Path,
+    names: Sequence[str],
+    panels: Sequence[tuple[str, Sequence[float], Sequence[tuple[float, float]]]],
+    colors: Sequence[Any],
+    vline: float | None = None,
+) -> bytes:
+    """Points with horizontal CI bars, one row per name (first on top), one panel each."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(4.6 * len(panels), 0.42 * len(names) + 1.3), squeeze=False
+    )
+    for ax, (title, points, cis) in zip(axes[0], panels, strict=True):
+        for i, (p, (lo, hi)) in enumerate(zip(points, cis, strict=True)):
+            ax.errorbar(
+                p,
+                i,
+                xerr=[[max(0.0, p - lo)], [max(0.0, hi - p)]],
+                fmt="o",
+                color=colors[i],
+                capsize=4,
+                lw=2,
+            )
+        if vline is not None:
+            ax.axvline(vline, color="0.5", ls="--", lw=1)
+        ax.set_xlim(-0.03, 1.03)
+        ax.set_ylim(len(names) - 0.5, -0.5)
+        ax.set_yticks(range(len(names)))
+        ax.set_yticklabels(names if ax is axes[0][0] else [])
+        ax.set_title(title, fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _curves_figure(
+    path: Path,
+    curves: dict[str, list[Curve]],
+    colors: dict[str, Any],
+    x: str,
+) -> bytes:
+    """One panel per task: smoothed training success vs episodes or low-level steps."""
+    import matplotlib.pyplot as plt
+
+    tasks = list(curves)
+    cols = min(3, max(1, len(tasks)))
+    rows = math.ceil(max(1, len(tasks)) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows + 0.6), squeeze=False)
+    handles: dict[str, Any] = {}
+    for ax, task in zip(axes.flat, tasks, strict=False):
+        for c in curves[task]:
+            xs = c.x_episodes if x == "episodes" else c.x_steps
+            m = c.mean_episodes if x == "episodes" else c.mean_steps
+            se = c.se_episodes if x == "episodes" else c.se_steps
+            (line,) = ax.plot(xs, m, color=colors[c.label], lw=1.8, label=c.label)
+            ax.fill_between(xs, m - se, m + se, color=colors[c.label], alpha=0.18, lw=0)
+            handles.setdefault(c.label, line)
+        ax.set_title(task, fontsize=10)
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel("training episode" if x == "episodes" else "low-level env steps")
+        ax.set_ylabel("success rate (smoothed)")
+        ax.grid(alpha=0.3)
+        if x == "steps":
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
+    for ax in list(axes.flat)[len(tasks) :]:
+        ax.axis("off")
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles),
+            loc="lower center",
+            ncol=min(len(handles), 7),
+            frameon=False,
+        )
+    fig.tight_layout(rect=(0, 0.07 if rows == 1 else 0.04, 1, 1))
+    return _save(fig, path)
+
+
+def _bars_figure(
+    path: Path, names: Sequence[str], values: Sequence[float], colors, xlabel
+) -> bytes:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 0.42 * len(names) + 1.3))
+    vals = [0.0 if math.isnan(v) else v for v in values]
+    ax.barh(range(len(names)), vals, color=colors)
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names)
+    ax.invert_yaxis()
+    ax.set_xlabel(xlabel)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------------- the report
+@dataclass
+class ReportPaths:
+    """The files a report wrote."""
+
+    markdown: Path
+    html: Path
+    images: list[Path]
+
+
+def write_report(
+    paths: Iterable[str | Path],
+    out_dir: str | Path,
+    *,
+    reps: int = 10_000,
+    poi_reps: int = 2_000,
+    seed: int = 0,
+    reference_agent: str = REFERENCE_AGENT,
+    title: str | None = None,
+    command: str | None = None,
+) -> ReportPaths:
+    """Write ``report.md``, ``report.html`` and their PNGs into ``out_dir`` from one or more
+    results files.
+
+    Args:
+        paths: results files (JSONL); later records of the same run win.
+        out_dir: created if needed; existing report files are replaced.
+        reps: bootstrap replications of the aggregate (IQM, mean) CIs.
+        poi_reps: bootstrap replications of the probability-of-improvement CIs.
+        seed: the bootstrap seed (each estimate derives its own from it and its names, so
+            the same results always give the same report).
+        reference_agent: the agent whose probability of improvement over each other agent
+            is reported.
+        title: the report's title (default: from the suites).
+        command: the command line that made the report, shown in it.
+    """
+    for name, v in (("--reps", reps), ("--poi-reps", poi_reps)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+    results = load_results(paths)
+    if not results.runs:
+        raise ValueError(
+            f"no successful runs in {', '.join(results.sources)} "
+            f"({len(results.failures)} failed); nothing to report"
+        )
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    blocks, images = build_report(
+        results,
+        out,
+        reps=reps,
+        poi_reps=poi_reps,
+        seed=seed,
+        reference_agent=reference_agent,
+        title=title,
+        command=command,
+    )
+    page_title = blocks[0][1]
+    md = out / "report.md"
+    page = out / "report.html"
+    _write_text(md, render_markdown(blocks))
+    _write_text(page, render_html(blocks, images, page_title))
+    return ReportPaths(md, page, [out / f for f in images])
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def build_report(
+    results: Results,
+    out: Path,
+    *,
+    reps: int,
+    poi_reps: int,
+    seed: int,
+    reference_agent: str,
+    title: str | None,
+    command: str | None,
+) -> tuple[list[Block], dict[str, bytes]]:
+    """The report's blocks, and its PNGs (written into ``out``) by file name."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+    prov = provenance(results)
+    board = leaderboard(results, reps=reps, seed=seed)
+    colors = _colors([r.label for r in board])
+    images: dict[str, bytes] = {}
+    blocks: list[Block] = []
+    suites = ", ".join(prov.suites)
+    blocks.append(("h1", title or f"waypoint_rl benchmark: {suites}"))
+    all_seeds = sorted({r["seed"] for r in results.runs})
+    eval_eps = sorted({int(r["eval_episodes"]) for r in results.runs})
+    blocks.append(
+        (
+            "p",
+            f"{_plural(len(results.runs), 'run')}: {_plural(len(board), 'agent')} x "
+            f"{_plural(len(results.tasks), 'task')} x "
+            f"seeds {_seed_list(all_seeds)}"
+            + (
+                f"; {_plural(len(results.failures), 'run')} failed (listed below)"
+                if results.failures
+                else ""
+            )
+            + f". The score of a run is its evaluation success rate: the deterministic policy "
+            f"after training on {'/'.join(map(str, eval_eps))} fixed evaluation episodes "
+            f"(episode i reset with seed {EVAL_SEED:_} + i, the same start states for every "
+            f"agent).",
+        )
+    )
+
+    # -- leaderboard
+    blocks.append(("h2", "Leaderboard"))
+    blocks.append(
+        (
+            "p",
+            "Agents ranked by the interquartile mean (IQM) of evaluation success over all "
+            "tasks x seeds, then by the mean. Brackets: 95 % stratified bootstrap confidence "
+            "intervals over runs (rliable `get_interval_estimates` with "
+            f"`metrics.aggregate_iqm` / `aggregate_mean`, {reps} replications, bootstrap seed "
+            f"{seed}). Every agent is listed; one without runs on every task is ranked after "
+            "those with (its scores come from other tasks) and flagged in the last column.",
+        )
+    )
+    blocks.append(
+        (
+            "table",
+            Table(
+                [
+                    "Rank",
+                    "Agent",
+                    "IQM success [95% CI]",
+                    "Mean success [95% CI]",
+                    "Tasks",
+                    "Runs",
+                    "Mean eval return",
+                    "Note",
+                ],
+                [
+                    [
+                        str(r.rank),
+                        r.label,
+                        _ci(r.iqm, *r.iqm_ci),
+                        _ci(r.mean, *r.mean_ci),
+                        f"{r.tasks}/{len(results.tasks)}",
+                        str(r.runs) if r.runs == r.runs_used else f"{r.runs_used} of {r.runs}",
+                        _f(r.mean_return, 1),
+                        r.note or ("" if r.complete else "incomplete"),
+                    ]
+                    for r in board
+                ],
+                id="leaderboard",
+                numeric={0, 2, 3, 4, 5, 6},
+                row_keys=[r.label for r in board],
+            ),
+        )
+    )
+    images["leaderboard.png"] = _interval_figure(
+        out / "leaderboard.png",
+        [r.label for r in board],
+        [
+            (
+                "IQM of evaluation success (95% CI)",
+                [r.iqm for r in board],
+                [r.iqm_ci for r in board],
+            ),
+            (
+                "Mean evaluation success (95% CI)",
+                [r.mean for r in board],
+                [r.mean_ci for r in board],
+            ),
+        ],
+        [colors[r.label] for r in board],
+    )
+    blocks.append(("img", ("leaderboard.png", "Leaderboard: IQM and mean evaluation success")))
+
+    # -- probability of improvement
+    blocks.append(("h2", f"Probability of improvement of {reference_agent}"))
+    poi = probability_of_improvement(
+        results, reference_agent=reference_agent, reps=poi_reps, seed=seed
+    )
+    if poi:
+        blocks.append(
+            (
+                "p",
+                f"P({reference_agent} > X): the probability that a run of {reference_agent} "
+                "scores higher than a run of X on the same task (Mann-Whitney U statistic), "
+                "averaged over their common tasks (rliable `metrics.probability_of_improvement`; "
+                f"95 % stratified independent bootstrap CIs, {poi_reps} replications, seed "
+                f"{seed}). Above 0.5: {reference_agent} is better.",
+            )
+        )
+        blocks.append(
+            (
+                "table",
+                Table(
+                    ["Comparison", "P(improvement) [95% CI]", "Common tasks"],
+                    [
+                        [f"{p.reference} > {p.other}", _ci(p.probability, *p.ci), str(p.tasks)]
+                        for p in poi
+                    ],
+                    id="improvement",
+                    numeric={1, 2},
+                ),
+            )
+        )
+        names = [f"{p.reference} > {p.other}" for p in poi]
+        images["improvement.png"] = _interval_figure(
+            out / "improvement.png",
+            names,
+            [
+                (
+                    "Probability of improvement (95% CI)",
+                    [p.probability for p in poi],
+                    [p.ci for p in poi],
+                )
+            ],
+            [colors.get(p.other, "0.3") for p in poi],
+            vline=0.5,
+        )
+        blocks.append(("img", ("improvement.png", "Probability of improvement")))
+    else:
+        blocks.append(
+            ("p", f"No runs of {reference_agent} together with another agent: nothing to compare.")
+        )
+
+    # -- per task
+    blocks.append(("h2", "Per task"))
+    blocks.append(
+        (
+            "p",
+            "Mean over seeds of each run's evaluation success and return; brackets: 95 % "
+            "Student-t interval over seeds (n - 1 degrees of freedom; success intervals "
+            f"clipped to [0, 1]; {DASH} with a single seed). Late training success: the mean "
+            "success of the last 10 % of training episodes.",
+        )
+    )
+    budgets = {b["task"]: b for b in prov.budgets}
+    for task in results.tasks:
+        b = budgets[task]
+        anchors = ", ".join(str(a) for a in b["anchors"]) if b["anchors"] else "workspace"
+        blocks.append(("h3", task))
+        blocks.append(
+            (
+                "p",
+                f"T = {_text(b['num_waypoints'])} waypoints (anchors: {anchors}), "
+                f"{_text(b['steps_per_waypoint'])} low-level steps per waypoint, success bonus "
+                f"{_f(b['success_bonus'], 0)}; training episodes "
+                f"{'/'.join(map(str, b['episodes']))}, evaluation episodes "
+                f"{'/'.join(map(str, b['eval_episodes']))}.",
+            )
+        )
+        rows = task_table(results, task)
+        blocks.append(
+            (
+                "table",
+                Table(
+                    [
+                        "Agent",
+                        "Seeds",
+                        "Eval success [95% CI]",
+                        "Eval return [95% CI]",
+                        "Late training success",
+                        "Training low-level steps",
+                        "Train s / run",
+                    ],
+                    [
+                        [
+                            r.label,
+                            f"{len(r.seeds)} ({_seed_list(r.seeds)})",
+                            _ci(*r.success),
+                            _ci(*r.ret, digits=1),
+                            _f(r.train_success_end),
+                            f"{r.low_level_steps:,.0f}",
+                            _seconds(r.train_s),
+                        ]
+                        for r in rows
+                    ],
+                    id=f"task-{task}",
+                    numeric={2, 3, 4, 5, 6},
+                ),
+            )
+        )
+
+    # -- sample efficiency
+    blocks.append(("h2", "Sample efficiency"))
+    curves: dict[str, list[Curve]] = {}
+    windows = set()
+    for task in results.tasks:
+        curves[task] = []
+        for r in board:
+            c = training_curve(results, r.label, task)
+            if c is not None:
+                curves[task].append(c)
+                windows.add(c.window)
+    blocks.append(
+        (
+            "p",
+            "Success rate of the training episodes, smoothed by a trailing mean over "
+            f"{_window_text(windows)} (10 % of the episodes, at most 50), mean over seeds; "
+            "the band is ± one standard error over seeds. Against low-level steps, each "
+            "seed's curve is read at a common grid of its cumulative simulator steps.",
+        )
+    )
+    images["curves_episodes.png"] = _curves_figure(
+        out / "curves_episodes.png", curves, colors, "episodes"
+    )
+    blocks.append(("img", ("curves_episodes.png", "Training success vs episodes, per task")))
+    images["curves_steps.png"] = _curves_figure(out / "curves_steps.png", curves, colors, "steps")
+    blocks.append(("img", ("curves_steps.png", "Training success vs low-level steps, per task")))
+
+    # -- wall-clock
+    blocks.append(("h2", "Wall-clock"))
+    clock = wallclock(results)
+    machines = "; ".join(f"{m} ({n} runs)" for m, n in prov.machines)
+    blocks.append(
+        (
+            "p",
+            "Seconds per run (mean over all of the agent's runs): training, evaluation, and "
+            "the whole run including set-up; every run in a worker of its own with one thread "
+            f"(engine and BLAS / torch). Machine: {machines}.",
+        )
+    )
+    blocks.append(
+        (
+            "table",
+            Table(
+                [
+                    "Agent",
+                    "Runs",
+                    "Train s / run",
+                    "Eval s / run",
+                    "Wall s / run",
+                    "Total hours",
+                    "Training steps / s",
+                ],
+                [
+                    [
+                        r.label,
+                        str(r.runs),
+                        _seconds(r.train_s),
+                        _seconds(r.eval_s),
+                        _seconds(r.wall_s),
+                        _f(r.total_h, 2),
+                        _f(r.steps_per_s, 0),
+                    ]
+                    for r in clock
+                ],
+                id="wallclock",
+                numeric={1, 2, 3, 4, 5, 6},
+            ),
+        )
+    )
+    images["wallclock.png"] = _bars_figure(
+        out / "wallclock.png",
+        [r.label for r in clock],
+        [r.train_s for r in clock],
+        [colors[r.label] for r in clock],
+        "mean training seconds per run",
+    )
+    blocks.append(("img", ("wallclock.png", "Mean training seconds per run")))
+
+    # -- failures
+    blocks.append(("h2", "Failed runs"))
+    if results.failures:
+        blocks.append(
+            (
+                "p",
+                f"{_plural(len(results.failures), 'run')} with an error record and no "
+                "successful one (rerunning the same `waypoint-rl bench` command retries them), "
+                "left out of every statistic above.",
+            )
+        )
+        blocks.append(
+            (
+                "table",
+                Table(
+                    ["Task", "Agent", "Seed", "Stage", "Error"],
+                    [
+                        [
+                            f["task"],
+                            f["label"],
+                            str(f["seed"]),
+                            str((f.get("error") or {}).get("stage", "")),
+                            _first_line(f.get("error")),
+                        ]
+                        for f in sorted(
+                            results.failures, key=lambda f: (f["task"], f["agent"], f["seed"])
+                        )
+                    ],
+                    id="failures",
+                    numeric={2},
+                ),
+            )
+        )
+    else:
+        blocks.append(("p", "None."))
+
+    # -- provenance
+    blocks.append(("h2", "How these results were made"))
+    blocks.append(("p", "Sweep command(s), with the number of runs each produced:"))
+    blocks.append(("code", "\n".join(f"{c}    # {n} runs" for c, n in prov.commands)))
+    if command:
+        blocks.append(("p", "This report:"))
+        blocks.append(("code", command))
+    blocks.append(
+        (
+            "list",
+            [
+                f"Results files: {', '.join(results.sources)} ({len(results.records)} records, "
+                f"{prov.error_lines} of them error records)",
+                "Code: " + "; ".join(f"{c} ({n} runs)" for c, n in prov.commits),
+                "Backend: " + "; ".join(f"{b} ({n} runs)" for b, n in prov.backends),
+                f"Machine: {machines}",
+                f"Runs finished between {prov.finished[0]} and {prov.finished[1]} (UTC)",
+            ],
+        )
+    )
+    blocks.append(("h3", "Budgets and seeds"))
+    blocks.append(
+        (
+            "table",
+            Table(
+                [
+                    "Task",
+                    "Suite",
+                    "T",
+                    "Anchors",
+                    "Steps / waypoint",
+                    "Success bonus",
+                    "Training episodes",
+                    "Eval episodes (seeds)",
+                    "Seeds per agent",
+                ],
+                [
+                    [
+                        b["task"],
+                        b["suite"],
+                        _text(b["num_waypoints"]),
+                        ", ".join(str(a) for a in b["anchors"]) if b["anchors"] else "workspace",
+                        _text(b["steps_per_waypoint"]),
+                        _f(b["success_bonus"], 0),
+                        "/".join(map(str, b["episodes"])),
+                        "/".join(
+                            f"{e} ({s:_}..{s + e - 1:_})"
+                            for e in b["eval_episodes"]
+                            for s in b["eval_seed"]
+                        ),
+                        "; ".join(
+                            f"{label}: {_seed_list(s)}"
+                            for label, s in prov.seeds[b["task"]].items()
+                        ),
+                    ]
+                    for b in prov.budgets
+                ],
+                id="budgets",
+                numeric={2, 4, 5},
+            ),
+        )
+    )
+    blocks.append(("h3", "Versions"))
+    blocks.append(
+        (
+            "table",
+            Table(
+                ["Package", "Version(s)"],
+                [[k, ", ".join(v)] for k, v in prov.versions.items()],
+                id="versions",
+            ),
+        )
+    )
+    blocks.append(("h3", "Agent configurations"))
+    blocks.append(
+        (
+            "p",
+            "Every hyperparameter each agent used (its `config`, as its runs recorded it); a "
+            "value that differs between tasks is given per task. Overrides given with `--set` "
+            "are part of the agent's label where an agent ran with several.",
+        )
+    )
+    for label in results.labels:
+        blocks.append(("p", f"`{label}`:"))
+        blocks.append(("code", _format_config(results.of(label))))
+    return blocks, images
+
+
+def _window_text(windows: set[int]) -> str:
+    if not windows:
+        return "episodes"
+    ws = sorted(windows)
+    return f"{ws[0]} episodes" if len(ws) == 1 else f"{ws[0]}-{ws[-1]} episodes"
+
+
+def _first_line(err: Any) -> str:
+    if not isinstance(err, dict):
+        return ""
+    msg = f"{err.get('type', 'Error')}: {err.get('message', '')}".strip()
+    line = msg.splitlines()[0] if msg else ""
+    return line if len(line) <= 240 else line[:239] + "…"
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _format_config(runs: Sequence[dict[str, Any]]) -> str:
+    """``key = value`` lines of the agent configs of ``runs``; a key whose value differs
+    between runs lists its values per task."""
+    import json
+
+    values: dict[str, dict[str, list[str]]] = {}
+    for r in runs:
+        cfg = (r.get("config") or {}).get("agent") or {}
+        for k, v in cfg.items():
+            text = json.dumps(v, sort_keys=True)
+            per_task = values.setdefault(k, {}).setdefault(r["task"], [])
+            if text not in per_task:
+                per_task.append(text)
+    if not values:
+        return "(not recorded)"
+    lines = []
+    for k in sorted(values):
+        distinct = {t for texts in values[k].values() for t in texts}
+        if len(distinct) == 1:
+            lines.append(f"{k} = {distinct.pop()}")
+        else:
+            per = "; ".join(f"{task}: {' | '.join(t)}" for task, t in values[k].items())
+            lines.append(f"{k} = varies by task ({per})")
+    return "\n".join(lines)

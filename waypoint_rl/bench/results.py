@@ -1,0 +1,230 @@
+"""The results file: one JSON object per line, one line per finished run (JSONL).
+
+Writes are crash-safe: each record is one ``os.write`` of one complete line to a file opened
+with ``O_APPEND``, then ``fsync``; a sweep holds an exclusive ``flock`` on the file so two
+sweeps cannot run the same runs. A line torn by a crash mid-write is cut off before the next
+sweep appends (:func:`repair_torn_tail`); readers skip it (:func:`read_records`).
+
+A run is identified by its key ``(suite, task, agent, seed, episodes, config_hash)``; a sweep
+skips every key that already has an ``"ok"`` record and runs the others, so runs that failed
+(``"error"`` records) are retried.
+
+A record (``schema`` 1; keys sorted in the file)::
+
+    schema            1
+    status            "ok" | "error"
+    suite, task, agent, seed, episodes      the run's key, with config_hash
+    config_hash       16 hex digits of SHA-256 over the canonical JSON of the requested
+                      config: {task, overrides, episodes, eval_episodes, eval_seed}
+    config            {"agent": the agent's resolved hyperparameters (its ``config``; null
+                      if it was never made), "task": TaskSpec fields, "overrides": --set
+                      values, "episodes", "eval_episodes", "eval_seed"}
+    eval_episodes, eval_seed                evaluation episode i is reset with eval_seed + i
+    train             {"returns": [...], "successes": [...], "low_level_steps": [...] (one
+                      entry per training episode), "episodes", "total_low_level_steps"}
+    eval              {"success_rate", "mean_return", "successes": [...], "returns": [...],
+                      "low_level_steps", "episodes", "seeds": [first, last]} or null
+    train_s, eval_s, wall_s                 seconds: training, evaluation, the whole run
+    started_at, finished_at                 UTC, ISO 8601
+    command           the sweep's command line
+    git               {"commit": HEAD or null, "dirty": uncommitted changes or null}
+    backend           "process" | "ray" | "inline"
+    versions          {"python", "numpy", "waypoint_rl", "torch", ...}: installed versions
+    machine           {"cpu_count", "cpus_usable", "platform", "machine", "processor",
+                      "python"}: no host name
+    error             null, or {"stage": "make_agent" | "train" | "evaluate" | "worker",
+                      "type", "message", "traceback"}
+
+Example:
+    >>> from waypoint_rl.bench.results import read_records, done_keys
+    >>> records = read_records("results.jsonl")  # doctest: +SKIP
+    >>> done = done_keys(records)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import warnings
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+#: Version of the record layout (``record["schema"]``).
+SCHEMA_VERSION = 1
+#: The fields that identify a run.
+KEY_FIELDS = ("suite", "task", "agent", "seed", "episodes", "config_hash")
+#: The first evaluation episode's seed; episode ``i`` uses ``EVAL_SEED + i``.
+EVAL_SEED = 1_000_000
+
+RunKey = tuple[str, str, str, int, int, str]
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays, tuples and paths turned into JSON types, and
+    non-finite floats into None (strict JSON has no NaN)."""
+    if isinstance(value, Mapping):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, bool | str) or value is None:
+        return value
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    item = getattr(value, "item", None)  # numpy scalars
+    tolist = getattr(value, "tolist", None)  # numpy arrays
+    if callable(tolist) and getattr(value, "ndim", 0) > 0:
+        return to_jsonable(tolist())
+    if callable(item):
+        with contextlib.suppress(TypeError, ValueError):
+            return to_jsonable(item())
+    return repr(value)
+
+
+def canonical_json(value: Any) -> str:
+    """Sorted-key, whitespace-free JSON: the same value always gives the same text."""
+    return json.dumps(to_jsonable(value), sort_keys=True, separators=(",", ":"))
+
+
+def config_hash(config: Mapping[str, Any]) -> str:
+    """16 hex digits of the SHA-256 of a run's requested config (canonical JSON)."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
+
+
+def run_key(record: Mapping[str, Any]) -> RunKey:
+    """The identity of a run: ``(suite, task, agent, seed, episodes, config_hash)``."""
+    return (
+        str(record["suite"]),
+        str(record["task"]),
+        str(record["agent"]),
+        int(record["seed"]),
+        int(record["episodes"]),
+        str(record["config_hash"]),
+    )
+
+
+def repair_torn_tail(path: str | Path) -> int:
+    """Cut a torn last line (no final newline: a write interrupted by a crash) off the file
+    so that the next appended record starts on a line of its own. Returns the number of
+    bytes dropped (0 when the file is whole or absent)."""
+    p = Path(path)
+    if not p.exists():
+        return 0
+    with p.open("rb+") as f:
+        size = f.seek(0, os.SEEK_END)
+        if size == 0:
+            return 0
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return 0
+        # Scan back for the last newline in blocks: results files can be large.
+        pos, keep = size, 0
+        while pos > 0:
+            start = max(0, pos - 65536)
+            f.seek(start)
+            block = f.read(pos - start)
+            i = block.rfind(b"\n")
+            if i >= 0:
+                keep = start + i + 1
+                break
+            pos = start
+        f.truncate(keep)
+        f.flush()
+        os.fsync(f.fileno())
+        return size - keep
+
+
+def iter_records(path: str | Path, *, warn: bool = True) -> Iterator[dict[str, Any]]:
+    """The records of a results file in order. Blank lines are skipped; so are lines that are
+    not JSON objects (a torn last line after a crash, or a damaged one), with a warning
+    naming the file and line unless ``warn=False``."""
+    p = Path(path)
+    with p.open("rb") as f:
+        data = f.read()
+    lines = data.split(b"\n")
+    for n, raw in enumerate(lines, start=1):
+        if not raw.strip():
+            continue
+        try:
+            record = json.loads(raw)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            record = None
+        if not isinstance(record, dict):
+            if warn:
+                torn = n == len(lines)  # no newline after it
+                what = "a torn last line (interrupted write)" if torn else "not a JSON object"
+                warnings.warn(f"{p}:{n}: skipped, {what}", RuntimeWarning, stacklevel=2)
+            continue
+        yield record
+
+
+def read_records(path: str | Path, *, warn: bool = True) -> list[dict[str, Any]]:
+    """All records of a results file (none when it does not exist); see :func:`iter_records`."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    return list(iter_records(p, warn=warn))
+
+
+def done_keys(records: Iterable[Mapping[str, Any]]) -> set[RunKey]:
+    """Keys of the runs that finished successfully (status ``"ok"``)."""
+    out: set[RunKey] = set()
+    for r in records:
+        if r.get("status") == "ok":
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                out.add(run_key(r))
+    return out
+
+
+class ResultsWriter:
+    """Appends records to a results file, one atomic line each, fsync'd; holds an exclusive
+    lock on the file while open (another sweep on the same file fails at once).
+
+    Example:
+        >>> with ResultsWriter("results.jsonl") as w:  # doctest: +SKIP
+        ...     w.append({"status": "ok", ...})
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            raise RuntimeError(
+                f"--out: {self.path} is being written by another sweep (it holds the lock); "
+                "wait for it or write to another file"
+            ) from None
+
+    def append(self, record: Mapping[str, Any]) -> None:
+        """Write one record as one line: a single ``write`` of the whole line, then fsync."""
+        line = (canonical_json(record) + "\n").encode()
+        written = os.write(self._fd, line)
+        if written != len(line):  # pragma: no cover - regular files write whole buffers
+            raise OSError(f"{self.path}: short write ({written} of {len(line)} bytes)")
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        """Release the lock and close the file."""
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> ResultsWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,236 @@
+"""Benchmark suites: named lists of tasks with default budgets, read from ``suites.toml``.
+
+A suite's tasks are :class:`waypoint_rl.baselines.base.TaskSpec` fields, kept here as plain
+JSON-able dicts (:attr:`Suite.tasks`) so they hash into a run's config and travel to worker
+processes unchanged; :func:`task_spec` turns one into a ``TaskSpec``.
+
+Example:
+    >>> from waypoint_rl.bench import get_suite, list_suites
+    >>> list_suites()
+    ['metaworld-learning', 'metaworld-mt10', 'metaworld-smoke']
+    >>> suite = get_suite("metaworld-learning")
+    >>> [t["task"] for t in suite.tasks][:2], suite.episodes_for(suite.tasks[1])
+    (['reach-v3', 'button-press-topdown-v3'], 400)
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+#: The simulator families a suite may name (``TaskSpec.suite_env``).
+SUITE_ENVS = ("metaworld", "robosuite")
+
+#: TaskSpec fields and their defaults (``waypoint_rl.baselines.base.TaskSpec``).
+TASK_FIELDS: dict[str, Any] = {
+    "suite_env": None,
+    "task": None,
+    "num_waypoints": None,
+    "steps_per_waypoint": 50,
+    "success_bonus": 0.0,
+    "anchors": None,
+    "anchor_box": 0.2,
+    "env_kwargs": {},
+}
+_SUITE_KEYS = {
+    "description",
+    "suite_env",
+    "episodes_per_waypoint",
+    "episodes",
+    "eval_episodes",
+    "seeds",
+    "agents",
+    "steps_per_waypoint",
+    "success_bonus",
+    "env_kwargs",
+    "tasks",
+}
+_TASK_KEYS = set(TASK_FIELDS) | {"episodes"}
+#: The name a suite file uses for "no anchor: the workspace box" (TOML has no null).
+WORKSPACE = "workspace"
+
+
+@dataclass(frozen=True)
+class Suite:
+    """One benchmark suite.
+
+    Attributes:
+        name: the table name in the suites file.
+        description: one line for ``--list``.
+        tasks: TaskSpec fields per task (JSON-able dicts; anchors as lists, None for the
+            workspace frame).
+        episodes: training episodes per task (the argument of ``BenchAgent.train``).
+        eval_episodes: seeded evaluation episodes per run.
+        seeds: default number of seeds (0 .. seeds-1).
+        agents: the agents run by default, or None for every agent.
+    """
+
+    name: str
+    description: str
+    tasks: tuple[dict[str, Any], ...]
+    episodes: dict[str, int]
+    eval_episodes: int
+    seeds: int = 3
+    agents: tuple[str, ...] | None = None
+    source: str = field(default="", compare=False)
+
+    @property
+    def task_names(self) -> list[str]:
+        """The task names, in suite order."""
+        return [t["task"] for t in self.tasks]
+
+    def episodes_for(self, task: dict[str, Any] | str) -> int:
+        """The suite's training budget (episodes) of one task."""
+        name = task if isinstance(task, str) else task["task"]
+        return self.episodes[name]
+
+
+def _fail(where: str, message: str) -> ValueError:
+    return ValueError(f"{where}: {message}")
+
+
+def _positive_int(where: str, key: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise _fail(where, f"{key}: expected an integer >= 1, got {value!r}")
+    return value
+
+
+def _parse_task(where: str, raw: Any, defaults: dict[str, Any]) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise _fail(where, f"expected a table of TaskSpec fields, got {raw!r}")
+    if isinstance(raw.get("task"), str):
+        where = f"{where} ({raw['task']})"
+    unknown = sorted(set(raw) - _TASK_KEYS)
+    if unknown:
+        raise _fail(where, f"unknown key(s) {unknown}; a task takes {sorted(_TASK_KEYS)}")
+    spec = {k: copy.deepcopy(v) for k, v in TASK_FIELDS.items()}
+    spec.update({k: copy.deepcopy(v) for k, v in defaults.items() if k in TASK_FIELDS})
+    spec.update({k: copy.deepcopy(v) for k, v in raw.items() if k in TASK_FIELDS})
+    if not isinstance(spec["task"], str) or not spec["task"]:
+        raise _fail(where, f"task: expected a task name, got {spec['task']!r}")
+    if spec["suite_env"] not in SUITE_ENVS:
+        raise _fail(where, f"suite_env: expected one of {SUITE_ENVS}, got {spec['suite_env']!r}")
+    if spec["suite_env"] == "metaworld":
+        from waypoint_rl.robots.metaworld import TASKS
+
+        if spec["task"] not in TASKS:
+            raise _fail(where, f"task: {spec['task']!r} is not a Meta-World v3 task")
+    t = _positive_int(where, "num_waypoints", spec["num_waypoints"])
+    _positive_int(where, "steps_per_waypoint", spec["steps_per_waypoint"])
+    bonus = spec["success_bonus"]
+    if isinstance(bonus, bool) or not isinstance(bonus, int | float) or bonus < 0:
+        raise _fail(where, f"success_bonus: expected a number >= 0, got {bonus!r}")
+    spec["success_bonus"] = float(bonus)
+    anchors = spec["anchors"]
+    if anchors is not None:
+        if isinstance(anchors, str):
+            anchors = [anchors]
+        if not isinstance(anchors, list) or not all(isinstance(a, str) for a in anchors):
+            raise _fail(where, f"anchors: expected a list of names, got {anchors!r}")
+        if len(anchors) not in (1, t):
+            raise _fail(
+                where, f"anchors: expected 1 or num_waypoints ({t}) names, got {len(anchors)}"
+            )
+        spec["anchors"] = [None if a == WORKSPACE else a for a in anchors]
+    if not isinstance(spec["env_kwargs"], dict):
+        raise _fail(where, f"env_kwargs: expected a table, got {spec['env_kwargs']!r}")
+    return spec
+
+
+def _parse_suite(name: str, raw: Any, source: str) -> Suite:
+    where = f"{source}: suite {name!r}"
+    if not isinstance(raw, dict):
+        raise _fail(where, "expected a table")
+    unknown = sorted(set(raw) - _SUITE_KEYS)
+    if unknown:
+        raise _fail(where, f"unknown key(s) {unknown}; a suite takes {sorted(_SUITE_KEYS)}")
+    tasks_raw = raw.get("tasks")
+    if not isinstance(tasks_raw, list) or not tasks_raw:
+        raise _fail(where, "tasks: expected a non-empty list of tasks")
+    tasks = tuple(
+        _parse_task(f"{where} task {i}", t, raw) for i, t in enumerate(tasks_raw, start=0)
+    )
+    names = [t["task"] for t in tasks]
+    if len(set(names)) != len(names):
+        raise _fail(where, f"tasks: a task is listed twice in {names}")
+    per_waypoint = raw.get("episodes_per_waypoint")
+    if per_waypoint is not None:
+        _positive_int(where, "episodes_per_waypoint", per_waypoint)
+    episodes: dict[str, int] = {}
+    for raw_task, spec in zip(tasks_raw, tasks, strict=True):
+        e = raw_task.get("episodes", raw.get("episodes"))
+        if e is None:
+            if per_waypoint is None:
+                raise _fail(
+                    where, f"{spec['task']}: no budget (give episodes or episodes_per_waypoint)"
+                )
+            e = per_waypoint * spec["num_waypoints"]
+        episodes[spec["task"]] = _positive_int(where, "episodes", e)
+    agents = raw.get("agents")
+    if agents is not None and (
+        not isinstance(agents, list) or not agents or not all(isinstance(a, str) for a in agents)
+    ):
+        raise _fail(where, f"agents: expected a non-empty list of agent names, got {agents!r}")
+    return Suite(
+        name=name,
+        description=str(raw.get("description", "")),
+        tasks=tasks,
+        episodes=episodes,
+        eval_episodes=_positive_int(where, "eval_episodes", raw.get("eval_episodes", 50)),
+        seeds=_positive_int(where, "seeds", raw.get("seeds", 3)),
+        agents=None if agents is None else tuple(agents),
+        source=source,
+    )
+
+
+def default_suites_file() -> Path:
+    """The suites file that ships with the package."""
+    return Path(str(resources.files("waypoint_rl.bench").joinpath("suites.toml")))
+
+
+def load_suites(path: str | Path | None = None) -> dict[str, Suite]:
+    """All suites of a suites file (default: the packaged ``suites.toml``), by name.
+
+    Raises ``ValueError`` naming the suite, task and key of anything malformed.
+    """
+    p = default_suites_file() if path is None else Path(path)
+    try:
+        with p.open("rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{p}: not valid TOML: {e}") from None
+    return {name: _parse_suite(name, raw, str(p)) for name, raw in data.items()}
+
+
+def list_suites(path: str | Path | None = None) -> list[str]:
+    """The suite names of a suites file, sorted."""
+    return sorted(load_suites(path))
+
+
+def get_suite(name: str, path: str | Path | None = None) -> Suite:
+    """One suite by name; an unknown name raises ``ValueError`` listing the suites."""
+    suites = load_suites(path)
+    if name not in suites:
+        raise ValueError(f"--suite: unknown suite {name!r}; the suites are {sorted(suites)}")
+    return suites[name]
+
+
+def task_spec(fields: dict[str, Any]) -> Any:
+    """A ``waypoint_rl.baselines.base.TaskSpec`` of a suite task's fields (anchors as a
+    tuple). Without the baselines package (a custom agent factory needs none) the fields come
+    back as a ``types.SimpleNamespace`` with the same attribute names."""
+    values = dict(fields)
+    if values.get("anchors") is not None:
+        values["anchors"] = tuple(values["anchors"])
+    values["env_kwargs"] = dict(values.get("env_kwargs") or {})
+    try:
+        from waypoint_rl.baselines.base import TaskSpec
+    except ImportError:
+        import types
+
+        return types.SimpleNamespace(**values)
+    return TaskSpec(**values)
