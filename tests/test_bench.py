@@ -364,31 +364,35 @@ def test_ray_backend_runs_the_sweep(suite, markers, tmp_path):
         ray.shutdown()
 
 
-def test_cli_bench_smoke_suite_with_the_real_ours_agent_then_report(tmp_path, capsys):
+def test_cli_bench_smoke_suite_with_every_real_agent_then_report(tmp_path, capsys):
+    from waypoint_rl.baselines import AGENTS
     from waypoint_rl.cli import main  # the real make_agent of waypoint_rl.baselines
 
     out = tmp_path / "smoke.jsonl"
-    args = ["bench", "--suite", "metaworld-smoke", "--agents", "ours", "--seeds", "1"]
+    args = ["bench", "--suite", "metaworld-smoke", "--seeds", "1"]  # the suite's agents: all
     args += ["--episodes", "4", "--eval-episodes", "2", "--workers", "2", "--out", str(out)]
     assert main([*args, "--no-progress"]) == 0
     records = read_records(out)
     assert [(r["task"], r["status"]) for r in records] and all(
         r["status"] == "ok" for r in records
     ), [r.get("error") for r in records]
-    assert {r["task"] for r in records} == {"reach-v3", "button-press-topdown-v3"}
+    assert {(r["task"], r["agent"]) for r in records} == {
+        (t, a) for t in ("reach-v3", "button-press-topdown-v3") for a in AGENTS
+    }
     for r in records:
-        assert r["agent"] == "ours" and len(r["train"]["successes"]) == 4
+        assert len(r["train"]["successes"]) == 4
         assert len(r["eval"]["successes"]) == 2 and 0.0 <= r["eval"]["success_rate"] <= 1.0
         assert r["config"]["agent"]  # the agent's resolved hyperparameters
         assert r["command"].startswith("waypoint-rl bench --suite metaworld-smoke")
     capsys.readouterr()
     assert main([*args, "--dry-run"]) == 0
-    assert "2 runs, 2 done, 0 to run" in capsys.readouterr().out
+    n = 2 * len(AGENTS)
+    assert f"{n} runs, {n} done, 0 to run" in capsys.readouterr().out
 
     report = tmp_path / "report"
     assert (
         main(["report", str(out), "--out", str(report), "--reps", "200", "--poi-reps", "50"]) == 0
     )
     md = (report / "report.md").read_text()
-    assert "| 1 | ours |" in md and "button-press-topdown-v3" in md
+    assert all(f"| {a} |" in md for a in AGENTS) and "button-press-topdown-v3" in md
     assert (report / "report.html").exists() and (report / "curves_steps.png").exists()
