@@ -15,7 +15,7 @@ export RAYON_NUM_THREADS ?= 2
 $(VENV)/.base: constraints.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco scipy matplotlib tqdm rich \
-		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium
+		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium robosuite h5py
 	touch $@
 
 # The report test opens report.html in a real headless Chromium (Debian's packages).

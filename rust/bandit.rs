@@ -1188,7 +1188,8 @@ mod tests {
             let c: Vec<f64> = (0..2).map(|_| ctx_rng.random_range(-1.0..1.0)).collect();
             let plan = b.plan(&c, true).unwrap();
             let regret = sq(&plan.trajectory, &best_one(&c));
-            b.observe(&c, &plan.trajectory, 5000.0 - 1000.0 * regret).unwrap();
+            b.observe(&c, &plan.trajectory, 5000.0 - 1000.0 * regret)
+                .unwrap();
             regrets.push(regret);
         }
         let late: f64 = regrets[90..].iter().sum::<f64>() / 30.0;

@@ -30,6 +30,11 @@ from waypoint_rl.agent import ThompsonEnsemble
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart, RobotInterface, generic_robot
 from waypoint_rl.robots.metaworld import TASKS as METAWORLD_TASKS
+from waypoint_rl.robots.robosuite import TASKS as _ROBOSUITE_TASKS
+
+#: The robosuite tasks registered as ``waypoint_rl/Robosuite-<task>`` (robosuite itself is
+#: imported only when one is made).
+ROBOSUITE_TASKS: tuple[str, ...] = tuple(_ROBOSUITE_TASKS)
 
 __version__ = "0.1.0"
 
@@ -45,6 +50,15 @@ def _register_all() -> None:
             env_id = f"{NAMESPACE}/{view}-{task}"
             if env_id not in registry:
                 register(id=env_id, entry_point=f"waypoint_rl.envs:{entry}", kwargs={"task": task})
+    for task in ROBOSUITE_TASKS:
+        for view, entry in (("Robosuite", "make_waypoint"), ("RobosuiteBandit", "make_bandit")):
+            env_id = f"{NAMESPACE}/{view}-{task}"
+            if env_id not in registry:
+                register(
+                    id=env_id,
+                    entry_point=f"waypoint_rl.robots.robosuite:{entry}",
+                    kwargs={"task": task},
+                )
     for name, entry in (("Waypoint-v0", "make_waypoint_env"), ("Bandit-v0", "make_bandit_env")):
         env_id = f"{NAMESPACE}/{name}"
         if env_id not in registry:
@@ -71,6 +85,7 @@ _register_all()
 __all__ = [
     "FORMAT_VERSION",
     "METAWORLD_TASKS",
+    "ROBOSUITE_TASKS",
     "BanditEnv",
     "Ensemble",
     "ObsPart",

@@ -30,8 +30,8 @@ from gymnasium.utils import RecordConstructorArgs
 
 #: Suites a TaskSpec can name. ``"robosuite"`` is reserved: its robot interface exists in the
 #: design but no low-level maker is registered here yet.
-SUITES: tuple[str, ...] = ("metaworld",)
-_RESERVED_SUITES: tuple[str, ...] = ("robosuite",)
+SUITES: tuple[str, ...] = ("metaworld", "robosuite")
+_RESERVED_SUITES: tuple[str, ...] = ()
 
 
 def _suite_tasks(suite_env: str) -> tuple[str, ...]:
@@ -39,6 +39,10 @@ def _suite_tasks(suite_env: str) -> tuple[str, ...]:
         from waypoint_rl.robots.metaworld import TASKS
 
         return TASKS
+    if suite_env == "robosuite":
+        from waypoint_rl.robots.robosuite import TASKS as ROBOSUITE_TASKS
+
+        return tuple(ROBOSUITE_TASKS)
     raise AssertionError(suite_env)  # pragma: no cover - checked by TaskSpec
 
 
@@ -47,7 +51,8 @@ class TaskSpec:
     """One benchmark task: which suite and task, and how it is cut into waypoints.
 
     Args:
-        suite_env: the simulator suite; ``"metaworld"`` (``"robosuite"`` is reserved).
+        suite_env: the simulator suite: ``"metaworld"`` or ``"robosuite"`` (its tasks:
+            ``waypoint_rl.robots.robosuite.TASKS``, e.g. ``"Lift"``, ``"DoorSimple"``).
         task: the suite's task name, e.g. ``"push-v3"``.
         num_waypoints: waypoints per episode (T).
         steps_per_waypoint: low-level steps per waypoint; a low-level episode has
@@ -56,7 +61,8 @@ class TaskSpec:
         anchors: waypoint frames for the waypoint view (see ``WaypointEnv``), e.g.
             ``("object", "goal")``; None = the workspace box. A single string is accepted.
         anchor_box: half-extent in metres of an anchored waypoint's offset box.
-        env_kwargs: passed to the suite's env maker (Meta-World: ``metaworld.make_mt_envs``).
+        env_kwargs: passed to the suite's env maker (Meta-World: ``metaworld.make_mt_envs``;
+            robosuite: ``robosuite.make``).
 
     Raises ``ValueError`` naming the field for an unknown suite or task or a bad number.
 
@@ -233,9 +239,16 @@ def make_waypoint_env(spec: TaskSpec, seed: int) -> gym.Env:
     import waypoint_rl  # noqa: F401  (registers the ids)
 
     _check_spec(spec)
-    env_id = {"metaworld": f"waypoint_rl/MetaWorld-{spec.task}"}[spec.suite_env]
+    env_id = {
+        "metaworld": f"waypoint_rl/MetaWorld-{spec.task}",
+        "robosuite": f"waypoint_rl/Robosuite-{spec.task}",
+    }[spec.suite_env]
+    extra: dict[str, Any] = {}
+    if spec.suite_env == "robosuite":
+        extra["gym_wrapper"] = True  # flat observations, as the SB3 / rsl-rl MLP policies need
     return gym.make(
         env_id,
+        **extra,
         num_waypoints=spec.num_waypoints,
         steps_per_waypoint=spec.steps_per_waypoint,
         success_bonus=spec.success_bonus,
@@ -254,6 +267,15 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
     :class:`SuccessBonus`. With the same ``seed`` and reset seed it starts where
     :func:`make_waypoint_env`'s env starts."""
     _check_spec(spec)
+    if spec.suite_env == "robosuite":
+        # robosuite's horizon ends the episode as truncated (our adapter); its flat
+        # GymWrapper observation suits the MLP policies; reset(seed=…) seeds it.
+        from waypoint_rl.robots import robosuite as rs
+
+        kwargs = dict(spec.env_kwargs)
+        kwargs.setdefault("horizon", spec.episode_steps)
+        inner_rs = rs.make_env(spec.task, seed=int(seed), gym_wrapper=True, **kwargs)
+        return SuccessBonus(inner_rs, spec.success_bonus, success_key="success")
     from waypoint_rl.robots.metaworld import _observation_space, _seed, make_env
 
     inner = make_env(spec.task, seed=int(seed), **spec.env_kwargs)

@@ -19,6 +19,16 @@ def robot_for(env: gym.Env) -> RobotInterface:
         from waypoint_rl.robots.metaworld import metaworld_robot
 
         return metaworld_robot(env)
+    if module == "waypoint_rl.robots.robosuite":
+        from waypoint_rl.robots.robosuite import robosuite_robot
+
+        return robosuite_robot(env)
+    if module.startswith("robosuite."):
+        raise TypeError(
+            f"robot: wrap the robosuite env first: "
+            f"waypoint_rl.robots.robosuite.RobosuiteGymEnv({type(env.unwrapped).__name__}(...)) "
+            "(a Gymnasium adapter that reports robosuite's horizon as truncated)"
+        )
     raise TypeError(
         f"robot: no built-in robot interface for {type(env.unwrapped).__name__} (from "
         f"{module}); describe the arm with waypoint_rl.robots.generic_robot(...) and pass "

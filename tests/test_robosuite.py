@@ -1,0 +1,278 @@
+"""robosuite support: the Gymnasium adapter, the robot interface, the registered ids, the
+authors' reward wrappers. robosuite envs take 1-2 s to build: envs are shared per module."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+pytest.importorskip("robosuite")
+
+import waypoint_rl
+from waypoint_rl.envs import BanditEnv, WaypointEnv
+from waypoint_rl.robots.robosuite import TASKS, RobosuiteGymEnv, make_env
+from waypoint_rl.robots.robosuite_rewards import (
+    AuthorsPickPlaceReward,
+    AuthorsStackReward,
+)
+
+SMALL = {"steps_per_waypoint": 5, "grip_steps": 1, "open_steps": 1}
+
+
+def strict_check_env(env: gym.Env) -> None:
+    """check_env with every warning an error — but the one that says the env is a wrapper."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*is different from the unwrapped version.*")
+        check_env(env, skip_render_check=True)
+
+
+def waypoint_env(env: gym.Env) -> WaypointEnv:
+    while not isinstance(env, WaypointEnv):
+        env = env.env
+    return env
+
+
+# ---------------------------------------------------------------- registration
+
+
+def test_every_robosuite_task_is_registered_in_both_views():
+    ids = set(waypoint_rl.list_env_ids())
+    for task in TASKS:
+        assert f"waypoint_rl/Robosuite-{task}" in ids
+        assert f"waypoint_rl/RobosuiteBandit-{task}" in ids
+    assert set(waypoint_rl.ROBOSUITE_TASKS) == set(TASKS)
+
+
+def test_importing_waypoint_rl_does_not_import_robosuite():
+    code = "import sys, waypoint_rl; assert 'robosuite' not in sys.modules, 'imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_making_an_id_without_robosuite_names_the_install_command(monkeypatch):
+    monkeypatch.setitem(sys.modules, "robosuite", None)
+    with pytest.raises(ImportError, match=r"pip install waypoint_rl\[robosuite\]"):
+        gym.make("waypoint_rl/Robosuite-Lift")
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_every_waypoint_id_makes_resets_steps_and_passes_check_env(task):
+    env = gym.make(f"waypoint_rl/Robosuite-{task}", seed=1, **SMALL)
+    obs, info = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    d = 7 if task.startswith("Door") else 4
+    assert env.action_space.shape == (d,)
+    obs, r, term, trunc, info = env.step(env.action_space.sample())
+    assert np.isfinite(r) and info["low_level_steps"] == 5 and not term and not trunc
+    strict_check_env(env)
+    # the bandit view of the same env (a second build would double the time)
+    bandit = BanditEnv(waypoint_env(env))
+    context, _ = bandit.reset(seed=1)
+    assert bandit.observation_space.contains(context)
+
+
+@pytest.mark.parametrize("task", ["Lift", "DoorSimple", "PickPlaceCan"])
+def test_bandit_ids_pass_check_env(task):
+    env = gym.make(f"waypoint_rl/RobosuiteBandit-{task}", seed=0, **SMALL)
+    strict_check_env(env)
+    env.reset(seed=0)
+    _, ret, terminated, _, info = env.step(env.action_space.sample())
+    assert terminated and np.isfinite(ret) and info["low_level_steps"] == 10
+
+
+def test_kwargs_pass_through_make_to_robosuite_and_the_wrapper():
+    env = gym.make(
+        "waypoint_rl/Robosuite-Lift",
+        num_waypoints=3,
+        steps_per_waypoint=4,
+        grip_steps=1,
+        open_steps=1,
+        env_kwargs={"control_freq": 20, "reward_shaping": False},
+        anchors="cube",
+    )
+    rs = env.unwrapped.rs_env
+    assert rs.control_freq == 20 and not rs.reward_shaping and rs.horizon == 12
+    assert waypoint_env(env).anchors == ("cube",)
+    with pytest.raises(ValueError, match="use_latch"):
+        gym.make("waypoint_rl/Robosuite-DoorSimple", env_kwargs={"use_latch": True})
+    with pytest.raises(ValueError, match="task"):
+        make_env("Lfit", horizon=10)
+
+
+# ---------------------------------------------------------------- adapter semantics
+
+
+@pytest.fixture(scope="module")
+def lift() -> gym.Env:
+    """Lift with the paper's set-up (2 waypoints of 50 steps)."""
+    return gym.make("waypoint_rl/Robosuite-Lift", seed=0)
+
+
+def test_the_horizon_end_is_truncated_not_terminated():
+    raw = make_env("Lift", horizon=3, seed=0)
+    raw.reset(seed=0)
+    ends = [raw.step(np.zeros(7))[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]
+    with pytest.raises(RuntimeError, match="reset"):
+        raw.step(np.zeros(7))
+    # the waypoint view stops at the inner horizon: truncated
+    env = WaypointEnv(make_env("Lift", horizon=7, seed=0), num_waypoints=3, **SMALL)
+    env.reset(seed=0)
+    _, _, term, trunc, _ = env.step(np.zeros(4))
+    assert not term and not trunc
+    _, _, term, trunc, info = env.step(np.zeros(4))
+    assert trunc and not term and info["low_level_steps"] == 2
+
+
+def test_gym_wrapper_horizon_is_truncated_and_its_flat_obs_plug_in():
+    env = make_env("Lift", horizon=2, seed=0, gym_wrapper=True)
+    assert isinstance(env.observation_space, gym.spaces.Box)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert env.step(np.zeros(7))[2:4] == (False, False)
+    assert env.step(np.zeros(7))[2:4] == (False, True)
+    strict_check_env(env)
+
+
+def test_same_seed_same_episode_different_seed_different_episode(lift):
+    def episode(seed: int) -> np.ndarray:
+        obs, info = lift.reset(seed=seed)
+        out = [info["context"]]
+        rng = np.random.default_rng(0)
+        for _ in range(2):
+            obs, r, *_ = lift.step(rng.uniform(-1, 1, 4))
+            out.append(np.r_[obs["robot0_eef_pos"], obs["cube_pos"], r])
+        return np.concatenate(out)
+
+    a, b, c = episode(3), episode(3), episode(4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a[:3], c[:3])
+
+
+def test_context_and_anchors_name_the_object_positions(lift):
+    obs, info = lift.reset(seed=0)
+    np.testing.assert_array_equal(info["context"], obs["cube_pos"])
+    robot = waypoint_env(lift).robot
+    assert robot.anchors == {"cube": 0, "object": 0}
+    door = make_env("DoorSimple", horizon=10, seed=0)
+    from waypoint_rl.robots.robosuite import robosuite_robot
+
+    r = robosuite_robot(door)
+    assert r.orientation and r.waypoint_dim == 7 and r.anchors["door"] == 3
+    obs, _ = door.reset(seed=0)
+    np.testing.assert_array_equal(r.read_context(obs), np.r_[obs["handle_pos"], obs["door_pos"]])
+
+
+# ---------------------------------------------------------------- scripted oracles
+
+
+def test_scripted_waypoints_lift_the_cube_in_most_seeded_episodes(lift):
+    to_action = lift.get_wrapper_attr("to_action")
+    solved, returns = 0, []
+    for seed in range(5):
+        _, info = lift.reset(seed=seed)
+        x, y, z = info["context"]
+        ret = 0.0
+        for w in ([x, y, z - 0.005, 1.0], [x, y, z + 0.2, 1.0]):  # grasp the cube, lift it
+            obs, r, term, trunc, info = lift.step(to_action(np.array(w)))
+            ret += r
+        assert term and not trunc
+        solved += bool(info["success"]) and obs["cube_pos"][2] > z + 0.1
+        returns.append(ret)
+    assert solved >= 4, returns
+    assert np.mean(returns) > 60  # the paper's Lift: 68.83 ± 0.02
+
+
+def test_scripted_waypoints_open_the_door_in_most_seeded_episodes():
+    env = gym.make("waypoint_rl/Robosuite-DoorSimple", seed=0, num_waypoints=3)
+    to_action = env.get_wrapper_attr("to_action")
+    lo, hi = env.get_wrapper_attr("waypoint_low"), env.get_wrapper_attr("waypoint_high")
+    down = (lo[3:6] + hi[3:6]) / 2  # the hand's orientation at reset (pointing down)
+    solved = 0
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        hx, hy, hz = info["context"][:3]
+        # above the handle, onto it and close, pull it towards the robot (+y)
+        for w in (
+            [hx, hy, hz + 0.1, *down, -1],
+            [hx, hy, hz, *down, 1],
+            [hx, hy + 0.15, hz, *down, 1],
+        ):
+            info = env.step(to_action(np.array(w)))[-1]
+        solved += bool(info["success"])
+    assert solved >= 4
+
+
+# ---------------------------------------------------------------- the authors' rewards
+
+
+def test_authors_stack_reward_changes_alignment_as_documented():
+    env = gym.make("waypoint_rl/Robosuite-Stack", reward="authors", seed=0, **SMALL)
+    env.reset(seed=0)
+    wrapper = env.get_wrapper_attr("compute").__self__
+    assert isinstance(wrapper, AuthorsStackReward)
+    rs = wrapper.rs
+    b = rs.sim.data.body_xpos[rs.cubeB_body_id].copy()
+    qpos = np.r_[b[0] + 0.1, b[1], rs.table_offset[2] + 0.2, 1.0, 0.0, 0.0, 0.0]
+    rs.sim.data.set_joint_qpos(rs.cubeA.joints[0], qpos)
+    rs.sim.forward()
+    scale = rs.reward_scale / 2.0
+    assert rs.reward(None) == pytest.approx((1.0 + 0.5 * (1 - np.tanh(0.1))) * scale, abs=1e-3)
+    assert wrapper.compute() == pytest.approx((1.0 + 0.5 * (1 - np.tanh(1.0))) * scale, abs=1e-3)
+    # a step returns the authors' reward and keeps robosuite's in the info
+    _, r, *_, info = wrapper.step(np.zeros(7))
+    assert r == pytest.approx(wrapper.compute()) and "robosuite_reward" in info
+
+
+def test_authors_pickplace_reward_reaches_above_the_object():
+    raw = make_env("PickPlaceCan", horizon=10, seed=0)
+    env = AuthorsPickPlaceReward(raw)
+    env.reset(seed=0)
+    rs = env.rs
+    _, r, *_, info = env.step(np.zeros(7))
+    pos = rs.sim.data.body_xpos[rs.obj_body_id["Can"]]
+    eef = rs.sim.data.site_xpos[rs.robots[0].eef_site_id["right"]]
+    d = np.linalg.norm(eef - pos - [0, 0, 0.0275])
+    assert r == pytest.approx(0.2 * (1 - np.tanh(10 * d)))
+    assert r != pytest.approx(info["robosuite_reward"])
+
+
+def test_reward_names_are_checked_and_lift_keeps_its_reward():
+    with pytest.raises(ValueError, match="reward"):
+        gym.make("waypoint_rl/Robosuite-Stack", reward="nope")
+    env = gym.make("waypoint_rl/Robosuite-Lift", reward="authors", **SMALL)
+    assert isinstance(waypoint_env(env).env, RobosuiteGymEnv)
+
+
+@pytest.mark.parametrize("name", ["ours", "sac", "ppo-wp"])
+def test_benchmark_agents_train_and_evaluate_on_a_robosuite_task(name):
+    from waypoint_rl.baselines import TaskSpec, make_agent
+
+    spec = TaskSpec("robosuite", "Lift", num_waypoints=2, steps_per_waypoint=15)
+    overrides = {"sac": {"learning_starts": 5, "batch_size": 8}}.get(name)
+    with make_agent(name, spec, seed=0, overrides=overrides, budget=4) as agent:
+        records = []
+        agent.train(4, records.append)
+        assert [r["episode"] for r in records] == [0, 1, 2, 3]
+        result = agent.evaluate(2, seed=1_000_000)
+    assert len(result["successes"]) == 2 and 0.0 <= result["success_rate"] <= 1.0
+    if name == "sac":  # low-level episodes: robosuite's horizon, T x steps_per_waypoint
+        assert all(r["low_level_steps"] == 30 for r in records)
+
+
+def test_the_robosuite_paper_suite_builds_valid_specs():
+    from waypoint_rl.bench.suites import get_suite, task_spec
+
+    suite = get_suite("robosuite-paper")
+    specs = [task_spec(t) for t in suite.tasks]
+    assert [(s.suite_env, s.task) for s in specs] == [
+        ("robosuite", "Lift"),
+        ("robosuite", "DoorSimple"),
+    ]
+    assert suite.eval_episodes == 100 and all(s.success_bonus == 0 for s in specs)
