@@ -269,8 +269,10 @@ def test_bad_names_specs_and_overrides_raise_value_errors_naming_them():
         make_agent("sac", REACH, seed=0, overrides={"lr": 1e-3})
     with pytest.raises(ValueError, match=r"overrides: unknown key\(s\) \['n_steps'\]"):
         make_agent("ours", REACH, seed=0, overrides={"n_steps": 3})
-    with pytest.raises(ValueError, match=r"suite_env: expected one of.*reserved"):
-        TaskSpec("robosuite", "Lift", num_waypoints=2)
+    with pytest.raises(ValueError, match=r"suite_env: expected one of \['metaworld', 'robosuite'"):
+        TaskSpec("isaac", "Lift", num_waypoints=2)
+    with pytest.raises(ValueError, match="anchor_box"):
+        TaskSpec("metaworld", "reach-v3", num_waypoints=1, anchor_box=0.0)
     with pytest.raises(ValueError, match="task: 'reach-v2' is not a metaworld task"):
         TaskSpec("metaworld", "reach-v2", num_waypoints=2)
     with pytest.raises(ValueError, match="num_waypoints"):
