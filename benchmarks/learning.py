@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import sys
@@ -51,13 +50,9 @@ def env_kwargs(task: str, variant: str) -> dict[str, Any]:
 
 def schedule(episodes: int) -> dict[str, int]:
     """The authors' schedule (75 random / Thompson to 100 / noise to 175 of 200), scaled."""
-    return {
-        "episodes_per_waypoint": episodes,
-        "random_episodes": round(0.375 * episodes),
-        "thompson_episodes": round(0.5 * episodes),
-        "noise_episodes": round(0.875 * episodes),
-        "reset_until": round(0.5 * episodes),
-    }
+    from waypoint_rl.agent import scaled_schedule
+
+    return scaled_schedule(episodes)
 
 
 def run_one(
@@ -93,17 +88,6 @@ def run_one(
     }
 
 
-def t_interval(values: list[float]) -> tuple[float, float, float]:
-    from scipy import stats
-
-    arr = np.asarray(values, dtype=np.float64)
-    m = float(arr.mean())
-    if arr.size < 2:
-        return m, m, m
-    half = float(stats.t.ppf(0.975, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
-    return m, m - half, m + half
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", default=",".join(TASKS))
@@ -116,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         "--out", default="benchmarks/results/learning", help="writes OUT.md and OUT.json"
     )
     args = p.parse_args(argv)
+    from waypoint_rl.cli import mean_interval
+
     tasks = [t for t in args.tasks.split(",") if t]
     seeds = [int(s) for s in args.seeds.split(",") if s]
     variants = [v for v in args.variants.split(",") if v]
@@ -172,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         anchors = kw["anchors"] or [None]
         frames = ", ".join(a or "workspace" for a in anchors)
         succ = [r["eval"]["success_rate"] for r in rs]
-        m, lo, hi = t_interval(succ)
+        m, lo, hi = mean_interval(succ)
         ret = float(np.mean([r["eval"]["mean_return"] for r in rs]))
         steps = float(np.mean([r["train_low_level_steps"] for r in rs]))
         eps = int(np.mean([r["train_episodes"] for r in rs]))

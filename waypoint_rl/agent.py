@@ -75,6 +75,20 @@ DEFAULTS: dict[str, Any] = {
     "normalize_returns": True,
 }
 
+#: The schedule settings that scale with the episodes per waypoint.
+_SCHEDULE_KEYS = ("random_episodes", "thompson_episodes", "noise_episodes", "reset_until")
+
+
+def scaled_schedule(episodes_per_waypoint: int) -> dict[str, int]:
+    """The authors' schedule (75 random / Thompson to 100 / noise to 175 of 200 episodes,
+    resets until 100) scaled to ``episodes_per_waypoint`` episodes per waypoint."""
+    e = int(episodes_per_waypoint)
+    base = DEFAULTS["episodes_per_waypoint"]
+    return {
+        "episodes_per_waypoint": e,
+        **{k: round(DEFAULTS[k] / base * e) for k in _SCHEDULE_KEYS},
+    }
+
 
 def _versions() -> dict[str, str]:
     out = {}

@@ -289,15 +289,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         env_id = env_id_of(args.env)
         env_kwargs = env_kwargs_of(env_id, args)
         # The authors' schedule (75 / 100 / 175 of 200), scaled to --episodes; --set wins.
-        e = args.episodes
-        settings = {
-            "episodes_per_waypoint": e,
-            "random_episodes": round(0.375 * e),
-            "thompson_episodes": round(0.5 * e),
-            "noise_episodes": round(0.875 * e),
-            "reset_until": round(0.5 * e),
-            **parse_settings(args.set),
-        }
+        from waypoint_rl.agent import scaled_schedule
+
+        settings = {**scaled_schedule(args.episodes), **parse_settings(args.set)}
         t = env_kwargs["num_waypoints"]
         name = args.run_name or f"{env_id.split('/')[-1]}-T{t}-seed{args.seed}"
         run = Path(args.runs_dir) / name

@@ -34,26 +34,10 @@ from typing import Any
 import numpy as np
 
 from waypoint_rl.agent import DEFAULTS as THOMPSON_DEFAULTS
+from waypoint_rl.agent import scaled_schedule
 from waypoint_rl.baselines.base import BenchAgent, check_count, resolve_config, run_evaluation
 from waypoint_rl.baselines.tasks import TaskSpec, make_waypoint_env
 from waypoint_rl.baselines.types import EpisodeRecord
-
-#: Fractions of a waypoint's episodes at which the authors' schedule (200 per waypoint:
-#: 75 / 100 / 175, resets until 100) changes phase.
-SCHEDULE_FRACTIONS: dict[str, float] = {
-    "random_episodes": 75 / 200,
-    "thompson_episodes": 100 / 200,
-    "noise_episodes": 175 / 200,
-    "reset_until": 100 / 200,
-}
-
-
-def scaled_schedule(episodes_per_waypoint: int) -> dict[str, int]:
-    """The authors' schedule scaled to ``episodes_per_waypoint`` episodes per waypoint."""
-    e = int(episodes_per_waypoint)
-    out = {"episodes_per_waypoint": e}
-    out.update({k: round(f * e) for k, f in SCHEDULE_FRACTIONS.items()})
-    return out
 
 
 class OursAgent(BenchAgent):
