@@ -233,6 +233,100 @@ def test_report_is_reproducible_and_merges_files(results_file, report, tmp_path)
     assert board == md.split("## Leaderboard", 1)[1].split("\n## ", 1)[0]
 
 
+REFERENCE_SUITES = """
+[synthetic]
+suite_env = "metaworld"
+episodes = 40
+tasks = [
+    { task = "reach-v3", num_waypoints = 1 },
+    { task = "push-v3", num_waypoints = 2 },
+]
+[synthetic.reference]
+source = "a made-up table"
+metric = "return"
+horizon = 100
+[synthetic.reference.scores.reach-v3]
+sac = [5.0, 0.5]
+ours = [9.5, 0.1]
+td3 = [1.0, 0.0]
+"""
+
+
+def reference_rows(md: str) -> dict[str, list[str]]:
+    """Rows of the Markdown section beside the published numbers, by "task/agent"."""
+    section = md.split("## Beside the published numbers", 1)[1].split("\n## ", 1)[0]
+    rows = [line.split("|")[1:-1] for line in section.splitlines() if line.startswith("| ")]
+    return {f"{r[0].strip()}/{r[1].strip()}": [c.strip() for c in r] for r in rows[1:]}
+
+
+def test_report_puts_runs_beside_a_suites_published_numbers(results_file, tmp_path):
+    suites = tmp_path / "suites.toml"
+    suites.write_text(REFERENCE_SUITES)
+    lines = results_file.read_text().splitlines()[:-1]
+    clean = tmp_path / "r.jsonl"
+    clean.write_text("\n".join(lines) + "\n")
+    paths = write_report(
+        [clean], tmp_path / "out", command="waypoint-rl report x", suites_file=suites, **FAST
+    )
+    rows = reference_rows(paths.markdown.read_text())
+    # Every published agent (run or not) and every agent that ran on the task: a losing row
+    # is never left out; push-v3 has no published numbers, so no rows.
+    assert set(rows) == {f"reach-v3/{a}" for a in [*SKILL, PARTIAL, "td3"]}
+    assert list(rows)[:3] == ["reach-v3/sac", "reach-v3/ours", "reach-v3/td3"]
+    assert rows["reach-v3/td3"][2] == "not run" and rows["reach-v3/td3"][6] == "1.00 ± 0.00"
+    # ours: every evaluation episode of the three seeds pooled, computed here independently
+    results = load_results([clean])
+    pooled = np.concatenate([r["eval"]["returns"] for r in results.of("ours", "reach-v3")])
+    assert pooled.size == 3 * EVAL_EPISODES
+    se = pooled.std(ddof=1) / np.sqrt(pooled.size)
+    ours = rows["reach-v3/ours"]
+    assert ours[2] == "3 (0-2)" and ours[3] == str(3 * EVAL_EPISODES)
+    assert ours[4] == f"{pooled.mean():.2f} ± {se:.2f}"
+    assert ours[6] == "9.50 ± 0.10" and ours[7] == f"{pooled.mean() - 9.5:.2f}"
+    assert ours[-3:] == ["50", f"{pooled.mean() / 50:.3f}", "0.095"]  # per step: 50 vs 100
+    assert rows["reach-v3/ppo"][6] == "—"  # ran, nothing published
+    assert 'id="reference-synthetic"' in paths.html.read_text()
+    # The packaged suites file has no "synthetic" suite: no such section.
+    plain = write_report([clean], tmp_path / "plain", **FAST)
+    assert "Beside the published numbers" not in plain.markdown.read_text()
+
+
+def test_packaged_robosuite_suite_carries_the_papers_table_one():
+    from waypoint_rl.bench import get_suite
+
+    ref = get_suite("robosuite-paper").reference
+    assert ref.metric == "return" and ref.horizon == 100
+    assert ref.scores["Lift"]["ours"] == (68.83, 0.02)
+    assert ref.scores["Lift"]["sac"] == (44.31, 2.06)
+    assert ref.scores["DoorSimple"]["ours"] == (63.01, 2.19)
+    assert ref.scores["DoorSimple"]["ppo"] == (4.58, 0.20)
+    assert set(ref.scores["DoorSimple"]) == {"sac", "ppo", "sac-wp", "ppo-wp", "ours"}
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("scores.reach-v3]", "scores.door-v3]"), r"task 'door-v3' is not one of the suite's"),
+        (("[5.0, 0.5]", "[5.0]"), r"scores\.reach-v3\.sac: expected \[mean, standard error"),
+        (("[5.0, 0.5]", "[5.0, -1.0]"), r"scores\.reach-v3\.sac: expected"),
+        (
+            ('metric = "return"', 'metric = "iqm"'),
+            r"metric: expected one of \('return', 'success'\)",
+        ),
+        (("horizon = 100", "horizon = 0"), r"horizon: expected an integer >= 1"),
+        (('source = "a made-up table"', 'source = ""'), r"source: expected where"),
+        (("horizon = 100", "colour = 1"), r"reference: unknown key\(s\) \['colour'\]"),
+    ],
+)
+def test_malformed_reference_names_the_key(tmp_path, change, message):
+    from waypoint_rl.bench import load_suites
+
+    path = tmp_path / "bad.toml"
+    path.write_text(REFERENCE_SUITES.replace(*change))
+    with pytest.raises(ValueError, match=message):
+        load_suites(path)
+
+
 def test_report_without_successful_runs_says_so(tmp_path):
     path = tmp_path / "r.jsonl"
     path.write_text(json.dumps(synthetic_record("reach-v3", "ours", 0, "error")) + "\n")

@@ -28,10 +28,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
-#: Suites a TaskSpec can name. ``"robosuite"`` is reserved: its robot interface exists in the
-#: design but no low-level maker is registered here yet.
+#: Suites a TaskSpec can name.
 SUITES: tuple[str, ...] = ("metaworld", "robosuite")
-_RESERVED_SUITES: tuple[str, ...] = ()
 
 
 def _suite_tasks(suite_env: str) -> tuple[str, ...]:
@@ -82,10 +80,7 @@ class TaskSpec:
 
     def __post_init__(self) -> None:
         if self.suite_env not in SUITES:
-            extra = " (reserved, not supported yet)" if self.suite_env in _RESERVED_SUITES else ""
-            raise ValueError(
-                f"suite_env: expected one of {list(SUITES)}, got {self.suite_env!r}{extra}"
-            )
+            raise ValueError(f"suite_env: expected one of {list(SUITES)}, got {self.suite_env!r}")
         tasks = _suite_tasks(self.suite_env)
         if self.task not in tasks:
             import difflib

@@ -359,6 +359,87 @@ def _mean(values: Iterable[float | None]) -> float:
     return float(np.mean(vals)) if vals else math.nan
 
 
+@dataclass
+class ReferenceRow:
+    """One agent on one task beside a published number (:class:`~waypoint_rl.bench.suites.
+    Reference`): ours pooled over every evaluation episode of every seed.
+
+    ``mean``/``se`` are the metric's mean and standard error over all ``n_episodes``
+    evaluation episodes pooled (the published numbers are one run's 100 episodes);
+    ``seed_means`` the per-seed means; ``steps`` the mean evaluation episode length.
+    An agent without runs has ``label`` None and NaN statistics; one without a published
+    number has ``published`` None."""
+
+    task: str
+    agent: str
+    label: str | None
+    seeds: list[int]
+    n_episodes: int
+    mean: float
+    se: float
+    seed_means: list[float]
+    success: float
+    steps: float
+    published: tuple[float, float] | None
+
+    @property
+    def difference(self) -> float:
+        """Ours minus the published mean (NaN without either)."""
+        return math.nan if self.published is None else self.mean - self.published[0]
+
+
+def reference_table(results: Results, reference: Any) -> list[ReferenceRow]:
+    """Every (task, agent) of ``reference.scores`` and every agent with runs on those tasks:
+    ours beside the published number. Rows of a task: published agents in their order,
+    then the others; an agent run in several configurations gets a row per label."""
+    key = "returns" if reference.metric == "return" else "successes"
+    rows = []
+    tasks = [t for t in results.tasks if t in reference.scores]
+    tasks += [t for t in reference.scores if t not in tasks]
+    for task in tasks:
+        published = reference.scores[task]
+        ran = list(dict.fromkeys(r["agent"] for r in results.of(task=task)))
+        for agent in list(published) + [a for a in ran if a not in published]:
+            labels = [
+                lbl
+                for lbl in results.labels
+                if any(r["agent"] == agent for r in results.of(lbl, task))
+            ]
+            pub = published.get(agent)
+            if not labels:
+                rows.append(
+                    ReferenceRow(
+                        task, agent, None, [], 0, math.nan, math.nan, [], math.nan, math.nan, pub
+                    )
+                )
+                continue
+            for label in labels:
+                runs = results.of(label, task)
+                per_seed = [np.asarray(r["eval"][key], dtype=np.float64) for r in runs]
+                pooled = np.concatenate(per_seed)
+                se = (
+                    float(pooled.std(ddof=1) / math.sqrt(pooled.size))
+                    if pooled.size > 1
+                    else math.nan
+                )
+                rows.append(
+                    ReferenceRow(
+                        task=task,
+                        agent=agent,
+                        label=label,
+                        seeds=[r["seed"] for r in runs],
+                        n_episodes=int(pooled.size),
+                        mean=float(pooled.mean()),
+                        se=se,
+                        seed_means=[float(x.mean()) for x in per_seed],
+                        success=float(np.mean([_eval_success(r) for r in runs])),
+                        steps=float(np.mean([r["eval"]["low_level_steps"] for r in runs])),
+                        published=pub,
+                    )
+                )
+    return rows
+
+
 # ---------------------------------------------------------------------------- curves
 def smoothing_window(episodes: int) -> int:
     """The trailing-mean window of the training curves: 10 % of the episodes, 1..50."""

@@ -95,6 +95,11 @@ def add_parsers(sub: Any) -> None:
         "--reference", default="ours", help="agent compared with every other (default: ours)"
     )
     p.add_argument("--title")
+    p.add_argument(
+        "--suites-file",
+        help="the suites file whose published reference numbers the report compares with "
+        "(default: the packaged one)",
+    )
     p.set_defaults(bench_parser=p)
 
 
@@ -252,6 +257,7 @@ def cmd_report(args: argparse.Namespace, command: str) -> int:
         reference_agent=args.reference,
         title=args.title,
         command=command,
+        suites_file=args.suites_file,
     )
     print(f"wrote {paths.markdown}, {paths.html} and {len(paths.images)} PNGs")
     return 0

@@ -32,6 +32,7 @@ from waypoint_rl.bench.aggregate import (
     load_results,
     probability_of_improvement,
     provenance,
+    reference_table,
     task_table,
     training_curve,
     wallclock,
@@ -346,6 +347,7 @@ def write_report(
     reference_agent: str = REFERENCE_AGENT,
     title: str | None = None,
     command: str | None = None,
+    suites_file: str | Path | None = None,
 ) -> ReportPaths:
     """Write ``report.md``, ``report.html`` and their PNGs into ``out_dir`` from one or more
     results files.
@@ -361,6 +363,9 @@ def write_report(
             is reported.
         title: the report's title (default: from the suites).
         command: the command line that made the report, shown in it.
+        suites_file: the suites file whose ``reference`` numbers (a suite's published
+            results) the report puts its runs beside (default: the packaged one; a suite
+            not in it gets no such section).
     """
     for name, v in (("--reps", reps), ("--poi-reps", poi_reps)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -382,6 +387,7 @@ def write_report(
         reference_agent=reference_agent,
         title=title,
         command=command,
+        suites_file=suites_file,
     )
     page_title = blocks[0][1]
     md = out / "report.md"
@@ -407,6 +413,7 @@ def build_report(
     reference_agent: str,
     title: str | None,
     command: str | None,
+    suites_file: str | Path | None = None,
 ) -> tuple[list[Block], dict[str, bytes]]:
     """The report's blocks, and its PNGs (written into ``out``) by file name."""
     import matplotlib
@@ -613,6 +620,10 @@ def build_report(
             )
         )
 
+    # -- beside published numbers
+    for name in prov.suites:
+        blocks.extend(_reference_blocks(results, name, suites_file))
+
     # -- sample efficiency
     blocks.append(("h2", "Sample efficiency"))
     curves: dict[str, list[Curve]] = {}
@@ -813,6 +824,82 @@ def build_report(
         blocks.append(("p", f"`{label}`:"))
         blocks.append(("code", _format_config(results.of(label))))
     return blocks, images
+
+
+def _reference_blocks(
+    results: Results, suite_name: str, suites_file: str | Path | None
+) -> list[Block]:
+    """The section putting a suite's runs beside its published numbers (none without)."""
+    from waypoint_rl.bench.suites import get_suite
+
+    try:
+        ref = get_suite(suite_name, suites_file).reference
+    except (ValueError, OSError):
+        return []  # a suite of another suites file: nothing published to compare with
+    if ref is None:
+        return []
+    suite_runs = Results(
+        [r for r in results.runs if r["suite"] == suite_name], [], [], [], [], results.sources
+    )
+    suite_runs.tasks = list(dict.fromkeys(r["task"] for r in suite_runs.runs))
+    suite_runs.labels = list(dict.fromkeys(r["label"] for r in suite_runs.runs))
+    rows = reference_table(suite_runs, ref)
+    what = "return (summed reward of an episode)" if ref.metric == "return" else "success rate"
+    per_step = ref.metric == "return" and ref.horizon is not None
+    text = (
+        f"Evaluation {what} of {suite_name} beside {ref.source}. Ours: mean ± standard "
+        "error over every evaluation episode of every seed pooled (episodes = seeds x "
+        "evaluation episodes), and each seed's mean. Every agent the source lists has a row, "
+        "run here or not; a difference is ours minus the published mean."
+    )
+    if per_step:
+        text += (
+            f" The published returns sum {ref.horizon}-step episodes; where an episode here "
+            "has another length, compare the return per step (the return divided by the "
+            "episode length)."
+        )
+    digits = 2 if ref.metric == "return" else 3
+    headers = ["Task", "Agent", "Seeds", "Episodes", f"Ours: {ref.metric} ± s.e."]
+    headers += ["Per seed", "Published ± s.e.", "Difference", "Eval success"]
+    if per_step:
+        headers += ["Steps / episode", "Ours / step", "Published / step"]
+    table_rows = []
+    for r in rows:
+        pub = (
+            DASH
+            if r.published is None
+            else f"{_f(r.published[0], digits)} ± {_f(r.published[1], digits)}"
+        )
+        if r.label is None:
+            cells = [r.task, r.agent, "not run", DASH, DASH, DASH, pub, DASH, DASH]
+            if per_step:
+                cells += [DASH, DASH, _f(r.published[0] / ref.horizon, 3) if r.published else DASH]
+            table_rows.append(cells)
+            continue
+        cells = [
+            r.task,
+            r.label,
+            f"{len(r.seeds)} ({_seed_list(r.seeds)})",
+            str(r.n_episodes),
+            f"{_f(r.mean, digits)} ± {_f(r.se, digits)}",
+            ", ".join(_f(m, digits) for m in r.seed_means),
+            pub,
+            _f(r.difference, digits),
+            _f(r.success),
+        ]
+        if per_step:
+            cells += [
+                _f(r.steps, 0),
+                _f(r.mean / r.steps, 3) if r.steps else DASH,
+                _f(r.published[0] / ref.horizon, 3) if r.published else DASH,
+            ]
+        table_rows.append(cells)
+    numeric = set(range(3, len(headers))) - {5}
+    return [
+        ("h2", f"Beside the published numbers ({suite_name})"),
+        ("p", text),
+        ("table", Table(headers, table_rows, id=f"reference-{suite_name}", numeric=numeric)),
+    ]
 
 
 def _window_text(windows: set[int]) -> str:

@@ -7,7 +7,7 @@ processes unchanged; :func:`task_spec` turns one into a ``TaskSpec``.
 Example:
     >>> from waypoint_rl.bench import get_suite, list_suites
     >>> list_suites()
-    ['metaworld-learning', 'metaworld-mt10', 'metaworld-smoke']
+    ['metaworld-learning', 'metaworld-mt10', 'metaworld-smoke', 'robosuite-paper']
     >>> suite = get_suite("metaworld-learning")
     >>> [t["task"] for t in suite.tasks][:2], suite.episodes_for(suite.tasks[1])
     (['reach-v3', 'button-press-topdown-v3'], 400)
@@ -48,10 +48,33 @@ _SUITE_KEYS = {
     "success_bonus",
     "env_kwargs",
     "tasks",
+    "reference",
 }
+_REFERENCE_KEYS = {"source", "metric", "scores", "horizon"}
+#: What a suite's published reference numbers measure: the evaluation return (the summed
+#: reward of an episode) or the evaluation success rate.
+REFERENCE_METRICS = ("return", "success")
 _TASK_KEYS = set(TASK_FIELDS) | {"episodes"}
 #: The name a suite file uses for "no anchor: the workspace box" (TOML has no null).
 WORKSPACE = "workspace"
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Published numbers a suite's results are reported beside (e.g. a paper's table).
+
+    Attributes:
+        source: where the numbers come from, shown in the report (e.g. "paper, Table I").
+        metric: ``"return"`` or ``"success"`` (:data:`REFERENCE_METRICS`).
+        scores: task -> agent -> (mean, standard error), as published.
+        horizon: the episode length (low-level steps) the published returns sum over, or
+            None when not stated; the report then also compares the return per step.
+    """
+
+    source: str
+    metric: str
+    scores: dict[str, dict[str, tuple[float, float]]]
+    horizon: int | None = None
 
 
 @dataclass(frozen=True)
@@ -67,6 +90,7 @@ class Suite:
         eval_episodes: seeded evaluation episodes per run.
         seeds: default number of seeds (0 .. seeds-1).
         agents: the agents run by default, or None for every agent.
+        reference: published numbers to report the results beside, or None.
     """
 
     name: str
@@ -77,6 +101,7 @@ class Suite:
     seeds: int = 3
     agents: tuple[str, ...] | None = None
     source: str = field(default="", compare=False)
+    reference: Reference | None = field(default=None, compare=False)
 
     @property
     def task_names(self) -> list[str]:
@@ -141,6 +166,48 @@ def _parse_task(where: str, raw: Any, defaults: dict[str, Any]) -> dict[str, Any
     return spec
 
 
+def _number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float) and value == value
+
+
+def _parse_reference(where: str, raw: Any, task_names: list[str]) -> Reference:
+    where = f"{where} reference"
+    if not isinstance(raw, dict):
+        raise _fail(where, f"expected a table with {sorted(_REFERENCE_KEYS)}, got {raw!r}")
+    unknown = sorted(set(raw) - _REFERENCE_KEYS)
+    if unknown:
+        raise _fail(where, f"unknown key(s) {unknown}; a reference takes {sorted(_REFERENCE_KEYS)}")
+    src = raw.get("source")
+    if not isinstance(src, str) or not src.strip():
+        raise _fail(where, f"source: expected where the numbers come from, got {src!r}")
+    metric = raw.get("metric")
+    if metric not in REFERENCE_METRICS:
+        raise _fail(where, f"metric: expected one of {REFERENCE_METRICS}, got {metric!r}")
+    scores_raw = raw.get("scores")
+    if not isinstance(scores_raw, dict) or not scores_raw:
+        raise _fail(where, "scores: expected a table of task -> agent -> [mean, standard error]")
+    scores: dict[str, dict[str, tuple[float, float]]] = {}
+    for task, agents in scores_raw.items():
+        if task not in task_names:
+            raise _fail(where, f"scores: task {task!r} is not one of the suite's {task_names}")
+        if not isinstance(agents, dict) or not agents:
+            raise _fail(where, f"scores.{task}: expected a table of agent -> [mean, s.e.]")
+        scores[task] = {}
+        for agent, v in agents.items():
+            if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)) or (
+                v[1] < 0
+            ):
+                raise _fail(
+                    where,
+                    f"scores.{task}.{agent}: expected [mean, standard error >= 0], got {v!r}",
+                )
+            scores[task][agent] = (float(v[0]), float(v[1]))
+    horizon = raw.get("horizon")
+    if horizon is not None:
+        _positive_int(where, "horizon", horizon)
+    return Reference(source=src.strip(), metric=metric, scores=scores, horizon=horizon)
+
+
 def _parse_suite(name: str, raw: Any, source: str) -> Suite:
     where = f"{source}: suite {name!r}"
     if not isinstance(raw, dict):
@@ -184,6 +251,11 @@ def _parse_suite(name: str, raw: Any, source: str) -> Suite:
         seeds=_positive_int(where, "seeds", raw.get("seeds", 3)),
         agents=None if agents is None else tuple(agents),
         source=source,
+        reference=(
+            None
+            if raw.get("reference") is None
+            else _parse_reference(where, raw["reference"], names)
+        ),
     )
 
 
