@@ -189,6 +189,20 @@ def test_scripted_waypoints_lift_the_cube_in_most_seeded_episodes(lift):
     assert np.mean(returns) > 60  # the paper's Lift: 68.83 ± 0.02
 
 
+def test_the_papers_lift_return_is_reachable_with_two_waypoints(lift):
+    """The paper's Lift return (68.83 ± 0.02, Table I) is within reach of our set-up: a grasp
+    aimed 1 cm below the cube's centre earns more in every seeded episode."""
+    to_action = lift.get_wrapper_attr("to_action")
+    for seed in range(3):
+        _, info = lift.reset(seed=seed)
+        x, y, z = info["context"]
+        ret = sum(
+            lift.step(to_action(np.array(w)))[1]
+            for w in ([x, y, z - 0.01, 1.0], [x, y, z + 0.2, 1.0])
+        )
+        assert ret > 68.83, (seed, ret)
+
+
 def test_scripted_waypoints_open_the_door_in_most_seeded_episodes():
     env = gym.make("waypoint_rl/Robosuite-DoorSimple", seed=0, num_waypoints=3)
     to_action = env.get_wrapper_attr("to_action")
