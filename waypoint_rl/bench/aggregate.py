@@ -362,7 +362,7 @@ def _mean(values: Iterable[float | None]) -> float:
 @dataclass
 class ReferenceRow:
     """One agent on one task beside a published number (:class:`~waypoint_rl.bench.suites.
-    Reference`): ours pooled over every evaluation episode of every seed.
+    Reference`): this project's runs pooled over every evaluation episode of every seed.
 
     ``mean``/``se`` are the metric's mean and standard error over all ``n_episodes``
     evaluation episodes pooled (the published numbers are one run's 100 episodes);
@@ -384,13 +384,13 @@ class ReferenceRow:
 
     @property
     def difference(self) -> float:
-        """Ours minus the published mean (NaN without either)."""
+        """Here minus the published mean (NaN without either)."""
         return math.nan if self.published is None else self.mean - self.published[0]
 
 
 def reference_table(results: Results, reference: Any) -> list[ReferenceRow]:
     """Every (task, agent) of ``reference.scores`` and every agent with runs on those tasks:
-    ours beside the published number. Rows of a task: published agents in their order,
+    the runs here beside the published number. Rows of a task: published agents in their order,
     then the others; an agent run in several configurations gets a row per label."""
     key = "returns" if reference.metric == "return" else "successes"
     rows = []

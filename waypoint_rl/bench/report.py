@@ -847,10 +847,11 @@ def _reference_blocks(
     what = "return (summed reward of an episode)" if ref.metric == "return" else "success rate"
     per_step = ref.metric == "return" and ref.horizon is not None
     text = (
-        f"Evaluation {what} of {suite_name} beside {ref.source}. Ours: mean ± standard "
+        f"Evaluation {what} of {suite_name} beside {ref.source}. Here (the runs of this "
+        "report): mean ± standard "
         "error over every evaluation episode of every seed pooled (episodes = seeds x "
         "evaluation episodes), and each seed's mean. Every agent the source lists has a row, "
-        "run here or not; a difference is ours minus the published mean."
+        "run here or not; a difference is here minus the published mean."
     )
     if per_step:
         text += (
@@ -859,10 +860,10 @@ def _reference_blocks(
             "episode length)."
         )
     digits = 2 if ref.metric == "return" else 3
-    headers = ["Task", "Agent", "Seeds", "Episodes", f"Ours: {ref.metric} ± s.e."]
+    headers = ["Task", "Agent", "Seeds", "Episodes", f"Here: {ref.metric} ± s.e."]
     headers += ["Per seed", "Published ± s.e.", "Difference", "Eval success"]
     if per_step:
-        headers += ["Steps / episode", "Ours / step", "Published / step"]
+        headers += ["Steps / episode", "Here / step", "Published / step"]
     table_rows = []
     for r in rows:
         pub = (
