@@ -54,12 +54,16 @@ class Results:
     labels: list[str]
     sources: list[str] = field(default_factory=list)
 
-    def of(self, label: str | None = None, task: str | None = None) -> list[dict[str, Any]]:
-        """The runs of one label and/or task, sorted by seed."""
+    def of(
+        self, label: str | None = None, task: str | None = None, suite: str | None = None
+    ) -> list[dict[str, Any]]:
+        """The runs of one label, task and/or suite, sorted by seed."""
         out = [
             r
             for r in self.runs
-            if (label is None or r["label"] == label) and (task is None or r["task"] == task)
+            if (label is None or r["label"] == label)
+            and (task is None or r["task"] == task)
+            and (suite is None or r["suite"] == suite)
         ]
         return sorted(out, key=lambda r: (r["task"], r["seed"]))
 
@@ -388,22 +392,25 @@ class ReferenceRow:
         return math.nan if self.published is None else self.mean - self.published[0]
 
 
-def reference_table(results: Results, reference: Any) -> list[ReferenceRow]:
-    """Every (task, agent) of ``reference.scores`` and every agent with runs on those tasks:
-    the runs here beside the published number. Rows of a task: published agents in their order,
-    then the others; an agent run in several configurations gets a row per label."""
+def reference_table(
+    results: Results, reference: Any, suite: str | None = None
+) -> list[ReferenceRow]:
+    """Every (task, agent) of ``reference.scores`` and every agent with runs on those tasks
+    (of ``suite`` only, when given): the runs here beside the published number. Rows of a
+    task: published agents in their order, then the others; an agent run in several
+    configurations gets a row per label."""
     key = "returns" if reference.metric == "return" else "successes"
     rows = []
     tasks = [t for t in results.tasks if t in reference.scores]
     tasks += [t for t in reference.scores if t not in tasks]
     for task in tasks:
         published = reference.scores[task]
-        ran = list(dict.fromkeys(r["agent"] for r in results.of(task=task)))
+        ran = list(dict.fromkeys(r["agent"] for r in results.of(task=task, suite=suite)))
         for agent in list(published) + [a for a in ran if a not in published]:
             labels = [
                 lbl
                 for lbl in results.labels
-                if any(r["agent"] == agent for r in results.of(lbl, task))
+                if any(r["agent"] == agent for r in results.of(lbl, task, suite))
             ]
             pub = published.get(agent)
             if not labels:
@@ -414,7 +421,7 @@ def reference_table(results: Results, reference: Any) -> list[ReferenceRow]:
                 )
                 continue
             for label in labels:
-                runs = results.of(label, task)
+                runs = results.of(label, task, suite)
                 per_seed = [np.asarray(r["eval"][key], dtype=np.float64) for r in runs]
                 pooled = np.concatenate(per_seed)
                 se = (

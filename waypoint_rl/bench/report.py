@@ -838,12 +838,7 @@ def _reference_blocks(
         return []  # a suite of another suites file: nothing published to compare with
     if ref is None:
         return []
-    suite_runs = Results(
-        [r for r in results.runs if r["suite"] == suite_name], [], [], [], [], results.sources
-    )
-    suite_runs.tasks = list(dict.fromkeys(r["task"] for r in suite_runs.runs))
-    suite_runs.labels = list(dict.fromkeys(r["label"] for r in suite_runs.runs))
-    rows = reference_table(suite_runs, ref)
+    rows = reference_table(results, ref, suite=suite_name)
     what = "return (summed reward of an episode)" if ref.metric == "return" else "success rate"
     per_step = ref.metric == "return" and ref.horizon is not None
     text = (
@@ -866,34 +861,28 @@ def _reference_blocks(
         headers += ["Steps / episode", "Here / step", "Published / step"]
     table_rows = []
     for r in rows:
-        pub = (
-            DASH
-            if r.published is None
-            else f"{_f(r.published[0], digits)} ± {_f(r.published[1], digits)}"
-        )
-        if r.label is None:
-            cells = [r.task, r.agent, "not run", DASH, DASH, DASH, pub, DASH, DASH]
-            if per_step:
-                cells += [DASH, DASH, _f(r.published[0] / ref.horizon, 3) if r.published else DASH]
-            table_rows.append(cells)
-            continue
-        cells = [
-            r.task,
-            r.label,
-            f"{len(r.seeds)} ({_seed_list(r.seeds)})",
-            str(r.n_episodes),
-            f"{_f(r.mean, digits)} ± {_f(r.se, digits)}",
-            ", ".join(_f(m, digits) for m in r.seed_means),
-            pub,
-            _f(r.difference, digits),
-            _f(r.success),
-        ]
-        if per_step:
-            cells += [
-                _f(r.steps, 0),
-                _f(r.mean / r.steps, 3) if r.steps else DASH,
-                _f(r.published[0] / ref.horizon, 3) if r.published else DASH,
+        if r.published is None:
+            pub, pub_step = DASH, DASH
+        else:
+            pub = f"{_f(r.published[0], digits)} ± {_f(r.published[1], digits)}"
+            pub_step = _f(r.published[0] / ref.horizon, 3) if per_step else DASH
+        if r.label is None:  # published, not run here
+            here = [r.agent, "not run", DASH, DASH, DASH]
+            here_after = [DASH, DASH]
+            here_step = [DASH, DASH]
+        else:
+            here = [
+                r.label,
+                f"{len(r.seeds)} ({_seed_list(r.seeds)})",
+                str(r.n_episodes),
+                f"{_f(r.mean, digits)} ± {_f(r.se, digits)}",
+                ", ".join(_f(m, digits) for m in r.seed_means),
             ]
+            here_after = [_f(r.difference, digits), _f(r.success)]
+            here_step = [_f(r.steps, 0), _f(r.mean / r.steps, 3) if r.steps else DASH]
+        cells = [r.task, *here, pub, *here_after]
+        if per_step:
+            cells += [*here_step, pub_step]
         table_rows.append(cells)
     numeric = set(range(3, len(headers))) - {5}
     return [
