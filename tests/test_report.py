@@ -327,6 +327,35 @@ def test_malformed_reference_names_the_key(tmp_path, change, message):
         load_suites(path)
 
 
+LINKED_SUITE = """
+[linked]
+suite_env = "metaworld"
+episodes = 40
+reference = "synthetic"
+tasks = [{ task = "reach-v3", num_waypoints = 1, anchors = ["object"] }]
+"""
+
+
+def test_a_suite_can_share_another_suites_published_numbers(tmp_path):
+    from waypoint_rl.bench import load_suites
+
+    path = tmp_path / "suites.toml"
+    path.write_text(REFERENCE_SUITES + LINKED_SUITE)
+    suites = load_suites(path)
+    assert suites["linked"].reference == suites["synthetic"].reference
+    assert suites["linked"].reference.scores["reach-v3"]["ours"] == (9.5, 0.1)
+    # The shared table must still fit the linking suite's tasks.
+    path.write_text(REFERENCE_SUITES + LINKED_SUITE.replace('"reach-v3"', '"pick-place-v3"'))
+    with pytest.raises(ValueError, match=r"suite 'linked' reference: scores: task 'reach-v3'"):
+        load_suites(path)
+    for target in ("nowhere", "linked"):  # no such suite; a suite without its own table
+        path.write_text(REFERENCE_SUITES + LINKED_SUITE.replace('"synthetic"', f'"{target}"'))
+        with pytest.raises(
+            ValueError, match=rf"suite 'linked' reference: .*\['synthetic'\].*'{target}'"
+        ):
+            load_suites(path)
+
+
 def test_report_without_successful_runs_says_so(tmp_path):
     path = tmp_path / "r.jsonl"
     path.write_text(json.dumps(synthetic_record("reach-v3", "ours", 0, "error")) + "\n")

@@ -280,6 +280,22 @@ def test_benchmark_agents_train_and_evaluate_on_a_robosuite_task(name):
         assert all(r["low_level_steps"] == 30 for r in records)
 
 
+def test_the_object_frame_suite_differs_from_the_paper_suite_only_in_its_anchors():
+    from waypoint_rl.baselines.tasks import make_waypoint_env
+    from waypoint_rl.bench.suites import get_suite, task_spec
+
+    paper, objects = get_suite("robosuite-paper"), get_suite("robosuite-objects")
+    assert objects.reference == paper.reference
+    assert objects.episodes == paper.episodes and objects.eval_episodes == paper.eval_episodes
+    for p, o in zip(paper.tasks, objects.tasks, strict=True):
+        assert {**o, "anchors": None, "anchor_box": p["anchor_box"]} == p
+        spec = task_spec(o)
+        assert len(spec.anchors) == spec.num_waypoints
+        env = make_waypoint_env(spec, seed=0)  # the anchors exist in the task's context
+        env.reset(seed=0)
+        env.close()
+
+
 def test_the_robosuite_paper_suite_builds_valid_specs():
     from waypoint_rl.bench.suites import get_suite, task_spec
 

@@ -6,8 +6,8 @@ processes unchanged; :func:`task_spec` turns one into a ``TaskSpec``.
 
 Example:
     >>> from waypoint_rl.bench import get_suite, list_suites
-    >>> list_suites()
-    ['metaworld-learning', 'metaworld-mt10', 'metaworld-smoke', 'robosuite-paper']
+    >>> list_suites()[3:]
+    ['robosuite-objects', 'robosuite-paper']
     >>> suite = get_suite("metaworld-learning")
     >>> [t["task"] for t in suite.tasks][:2], suite.episodes_for(suite.tasks[1])
     (['reach-v3', 'button-press-topdown-v3'], 400)
@@ -275,7 +275,33 @@ def load_suites(path: str | Path | None = None) -> dict[str, Suite]:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{p}: not valid TOML: {e}") from None
-    return {name: _parse_suite(name, raw, str(p)) for name, raw in data.items()}
+    return {
+        name: _parse_suite(name, _linked_reference(name, data, str(p)), str(p))
+        for name, raw in data.items()
+    }
+
+
+def _linked_reference(name: str, data: dict[str, Any], source: str) -> Any:
+    """Suite ``name``'s raw table with ``reference = "<suite>"`` replaced by that suite's own
+    reference table (so two suites can be reported beside the same published numbers)."""
+    raw = data[name]
+    ref = raw.get("reference") if isinstance(raw, dict) else None
+    if not isinstance(ref, str):
+        return raw
+    target = data.get(ref)
+    table = target.get("reference") if isinstance(target, dict) else None
+    if not isinstance(table, dict):
+        with_table = sorted(
+            n
+            for n, r in data.items()
+            if isinstance(r, dict) and isinstance(r.get("reference"), dict)
+        )
+        raise _fail(
+            f"{source}: suite {name!r} reference",
+            f"expected a table or the name of a suite with its own reference table "
+            f"({with_table}), got {ref!r}",
+        )
+    return {**raw, "reference": table}
 
 
 def list_suites(path: str | Path | None = None) -> list[str]:
