@@ -31,7 +31,7 @@ MARKERS = "WAYPOINT_RL_TEST_BENCH_MARKERS"  # folder: one file per executed run
 FAIL = "WAYPOINT_RL_TEST_BENCH_FAIL"  # "task/agent/seed": that run raises in train
 CRASH = "WAYPOINT_RL_TEST_BENCH_CRASH"  # "task/agent/seed": that run kills its worker
 SLOW = "WAYPOINT_RL_TEST_BENCH_SLOW"  # seconds every run sleeps in train
-HOLD = "WAYPOINT_RL_TEST_BENCH_HOLD"  # a path: seed-1 runs wait (up to 60 s) until it exists
+HOLD = "WAYPOINT_RL_TEST_BENCH_HOLD"  # a path: seed-1 runs wait (up to 10 s) until it exists
 FAKE_AGENTS = ("good", "bad")
 SKILL = {"good": 0.9, "bad": 0.2}
 
@@ -71,7 +71,7 @@ class FakeAgent:
             raise RuntimeError(f"boom in {self._run_id()}")
         time.sleep(float(os.environ.get(SLOW, "0")))
         hold, t0 = os.environ.get(HOLD), time.monotonic()
-        while hold and self.seed == 1 and not Path(hold).exists() and time.monotonic() - t0 < 60:
+        while hold and self.seed == 1 and not Path(hold).exists() and time.monotonic() - t0 < 10:
             time.sleep(0.05)
         rng = np.random.default_rng(self.seed)
         for i in range(episodes):
@@ -281,8 +281,8 @@ def test_a_sweep_killed_mid_way_loses_nothing_and_resumes_each_run_once(
         f"t.sweep(t.get_suite('fake-suite', {str(suite_path)!r}), {str(out)!r}, seeds=2, "
         "workers=2)"
     )
-    # Seed-1 runs hold until a file that never appears: at most the 4 seed-0 runs can finish
-    # before the interrupt, however loaded the machine is.
+    # Seed-1 runs hold (10 s) for a file that never appears: only seed-0 runs can finish
+    # before the interrupt, which comes within ~50 ms of the second record.
     env = {**os.environ, SLOW: "0.2", HOLD: str(tmp_path / "never")}
     proc = subprocess.Popen([sys.executable, "-c", code], env=env)
     try:
