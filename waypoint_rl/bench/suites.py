@@ -276,8 +276,7 @@ def load_suites(path: str | Path | None = None) -> dict[str, Suite]:
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{p}: not valid TOML: {e}") from None
     return {
-        name: _parse_suite(name, _linked_reference(name, data, str(p)), str(p))
-        for name, raw in data.items()
+        name: _parse_suite(name, _linked_reference(name, data, str(p)), str(p)) for name in data
     }
 
 
