@@ -22,8 +22,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, invalid, Result};
 
-/// Settings of an ensemble. Defaults are the authors' (REFERENCE.md).
+/// Settings of an ensemble. Defaults are the authors' (the paper's code). Missing fields take
+/// their default when read from Python (the byte format of a saved learner, which holds
+/// every field in order, is not affected).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct EnsembleConfig {
     /// Number of members N.
     pub n_members: usize,

@@ -269,6 +269,51 @@ def test_bad_construction_and_use_are_clear_errors():
         agent.learn(total_episodes=1, callback=42)
 
 
+def test_agent_settings_are_the_learners_less_those_the_agent_sets():
+    from waypoint_rl import SequentialBandit
+    from waypoint_rl.agent import AGENT_FORMAT_VERSION, default_settings, scaled_schedule
+
+    # Exactly the keys, order and values saved in agent.json and the CLI's config.json.
+    expected = {
+        "episodes_per_waypoint": 200,
+        "random_episodes": 75,
+        "thompson_episodes": 100,
+        "noise_episodes": 175,
+        "n_members": 10,
+        "hidden": [128, 128],
+        "lr": 1e-3,
+        "batch_size": 30,
+        "train_steps": 100,
+        "min_samples": 30,
+        "n_starts": 5,
+        "random_starts": 0,
+        "start_sigma": 0.2,
+        "max_iter": 100,
+        "ftol": 1e-6,
+        "noise_prob": 0.5,
+        "noise_sigma": 0.1,
+        "gripper_flip_prob": 0.5,
+        "reset_prob": 0.05,
+        "reset_until": 100,
+        "return_scale": 1.0,
+        "normalize_returns": True,
+    }
+    assert json.dumps(default_settings()) == json.dumps(expected)
+    learner = SequentialBandit.default_settings()
+    assert set(learner) - set(expected) == {"num_waypoints", "gripper_index", "seed"}
+    agent = ThompsonEnsemble(reach_env(), seed=0)
+    assert json.dumps(agent.settings) == json.dumps(expected)
+    assert AGENT_FORMAT_VERSION == 1
+    assert scaled_schedule(200) == {k: expected[k] for k in scaled_schedule(200)}
+    assert scaled_schedule(37) == {
+        "episodes_per_waypoint": 37,
+        "random_episodes": 14,
+        "thompson_episodes": 18,
+        "noise_episodes": 32,
+        "reset_until": 18,
+    }
+
+
 def test_same_seed_same_learning_run():
     def run():
         env = gym.make(

@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from waypoint_rl import FORMAT_VERSION, Ensemble, SequentialBandit
+from waypoint_rl import STATE_FORMAT_VERSION, Ensemble, SequentialBandit
+from waypoint_rl._core import read_obs_part
 
 
 def small_bandit(**overrides) -> SequentialBandit:
@@ -119,7 +120,7 @@ def test_pickle_uses_the_byte_format():
 
 def test_foreign_truncated_and_corrupted_bytes_raise_value_error():
     data = small_bandit().to_bytes()
-    assert data[:8] == b"WPRLBNDT" and int.from_bytes(data[8:12], "little") == FORMAT_VERSION
+    assert data[:8] == b"WPRLBNDT" and int.from_bytes(data[8:12], "little") == STATE_FORMAT_VERSION
     with pytest.raises(ValueError, match="magic"):
         SequentialBandit.from_bytes(b"\x80\x04\x95 a pickle, not a bandit state at all")
     with pytest.raises(ValueError, match="truncated"):
@@ -231,6 +232,160 @@ def test_config_reports_the_authors_defaults():
     assert phases == (75, 100, 175)
     assert cfg["train_steps"] == 100 and cfg["batch_size"] == 30 and cfg["n_starts"] == 5
     assert cfg["reset_prob"] == 0.05 and abs(cfg["lr"] - 1e-3) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "start"),
+    [
+        ({"seed": -3}, ValueError, "seed: expected an integer >= 0, got -3"),
+        ({"train_steps": -1}, ValueError, "train_steps: expected an integer >= 0, got -1"),
+        ({"gripper_index": -1}, ValueError, "gripper_index: expected an integer >= 0, got -1"),
+        ({"episodes_per_waypoint": "many"}, TypeError, "episodes_per_waypoint: invalid type"),
+        ({"episodes_per_waypoint": [10, -1]}, ValueError, "episodes_per_waypoint[1]: expected"),
+        ({"episodes_per_waypoint": [10.0, 3]}, TypeError, "episodes_per_waypoint[0]: "),
+        ({"hidden": [16, -2]}, ValueError, "hidden[1]: expected an integer >= 0, got -2"),
+        ({"hidden": 5}, TypeError, "hidden: "),
+        ({"n_members": "x"}, TypeError, "n_members: "),
+        ({"n_members": 2.0}, TypeError, "n_members: "),
+        ({"lr": "x"}, TypeError, "lr: "),
+        ({"start_sigma": None}, TypeError, "start_sigma: "),
+        ({"normalize_returns": 1}, TypeError, "normalize_returns: "),
+        ({"normalize_returns": "no"}, TypeError, "normalize_returns: "),
+        ({"seed": 2**64}, ValueError, "seed: "),
+    ],
+)
+def test_bad_settings_messages_start_with_the_setting(kwargs, exc, start):
+    with pytest.raises(exc) as info:
+        small_bandit(**kwargs)
+    assert str(info.value).startswith(start), str(info.value)
+
+
+def test_unknown_setting_is_a_type_error_naming_it_and_listing_the_settings():
+    with pytest.raises(TypeError) as info:
+        small_bandit(n_member=3)
+    msg = str(info.value)
+    assert msg.startswith("n_member: not a setting")
+    assert all(k in msg for k in SequentialBandit.default_settings())
+
+
+def test_default_settings_are_the_authors_and_what_the_constructor_uses():
+    d = SequentialBandit.default_settings()
+    assert d == {
+        "num_waypoints": 2,
+        "episodes_per_waypoint": 200,
+        "random_episodes": 75,
+        "thompson_episodes": 100,
+        "noise_episodes": 175,
+        "n_members": 10,
+        "hidden": [128, 128],
+        "lr": 1e-3,
+        "batch_size": 30,
+        "train_steps": 100,
+        "min_samples": 30,
+        "n_starts": 5,
+        "random_starts": 0,
+        "start_sigma": 0.2,
+        "max_iter": 100,
+        "ftol": 1e-6,
+        "noise_prob": 0.5,
+        "noise_sigma": 0.1,
+        "gripper_index": None,
+        "gripper_flip_prob": 0.5,
+        "reset_prob": 0.05,
+        "reset_until": 100,
+        "return_scale": 1.0,
+        "normalize_returns": True,
+        "seed": 0,
+    }
+    assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float
+    assert type(d["normalize_returns"]) is bool
+    d["hidden"].append(1)  # a fresh dict every call
+    assert SequentialBandit.default_settings()["hidden"] == [128, 128]
+    bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
+    implicit = SequentialBandit(*bounds)
+    explicit = SequentialBandit(*bounds, **SequentialBandit.default_settings())
+    assert implicit.to_bytes() == explicit.to_bytes()
+    cfg = implicit.config()
+    assert list(cfg) == [
+        "context_low",
+        "context_high",
+        "waypoint_low",
+        "waypoint_high",
+        *SequentialBandit.default_settings(),
+    ]
+
+
+def test_config_keeps_its_value_forms():
+    bandit = small_bandit(episodes_per_waypoint=np.int64(7), lr=0.003, gripper_index=3)
+    cfg = bandit.config()
+    assert cfg["episodes_per_waypoint"] == [7, 7]
+    assert cfg["lr"] == float(np.float32(0.003)) and type(cfg["lr"]) is float
+    assert cfg["gripper_index"] == 3 and cfg["hidden"] == [16, 16]
+    assert cfg["context_low"] == [0.0, -1.0] and type(cfg["context_low"][0]) is float
+    assert all(type(cfg[k]) is int for k in ("n_members", "seed", "num_waypoints"))
+    # numpy scalars and tuples are read as the Python values they hold.
+    same = small_bandit(
+        episodes_per_waypoint=[np.int64(7), 7],
+        lr=np.float64(0.003),
+        gripper_index=np.int32(3),
+        hidden=(16, np.int64(16)),
+        normalize_returns=np.bool_(True),
+    )
+    assert same.config() == cfg
+
+
+def test_last_phase_follows_every_plan_and_resets_on_load():
+    bandit = small_bandit()
+    assert bandit.last_phase == "random" and bandit.last_member is None
+    run(bandit, 6, seed=0)
+    bandit.plan([0.5, 0.0])
+    assert bandit.last_phase == "thompson" and bandit.last_member in range(3)
+    bandit.plan([0.5, 0.0], explore=False)
+    assert bandit.last_phase == "mean" and bandit.last_member is None
+    bandit.plan([0.5, 0.0], seed=4)
+    assert bandit.last_phase == "thompson"
+    with pytest.raises(ValueError):
+        bandit.plan([0.5])
+    assert bandit.last_phase == "thompson"
+    assert SequentialBandit.from_bytes(bandit.to_bytes()).last_phase == "random"
+    assert pickle.loads(pickle.dumps(bandit)).last_phase == "random"
+
+
+class TestReadObsPart:
+    def test_reads_flat_and_keyed_parts_as_float64_copies(self):
+        flat = np.arange(6.0)
+        out = read_obs_part(flat, 1, 4)
+        np.testing.assert_array_equal(out, [1.0, 2.0, 3.0])
+        assert out.dtype == np.float64
+        out[0] = 99.0
+        assert flat[1] == 1.0
+        obs = {"a": np.arange(4, dtype=np.float32), "b": [[1, 2], [3, 4]]}
+        np.testing.assert_array_equal(read_obs_part(obs, 0, 2, "a"), [0.0, 1.0])
+        np.testing.assert_array_equal(read_obs_part(obs, 1, 4, "b"), [2.0, 3.0, 4.0])
+        # Not contiguous, and in C order as reshape(-1) gives it.
+        strided = np.arange(12.0).reshape(3, 4).T
+        np.testing.assert_array_equal(read_obs_part(strided, 2, 5), strided.reshape(-1)[2:5])
+        np.testing.assert_array_equal(read_obs_part(np.float64(3.5), 0, 1), [3.5])
+
+    def test_errors_name_the_part_and_say_what_the_observation_has(self):
+        with pytest.raises(ValueError) as info:
+            read_obs_part({"x": np.zeros(3), "y": 1}, 0, 3, "eef", "ee_pos")
+        assert str(info.value) == "ee_pos: the observation has no key 'eef' (it has ['x', 'y'])"
+        with pytest.raises(ValueError) as info:
+            read_obs_part(np.zeros(3), 0, 3, "eef", "context")
+        assert str(info.value) == "context: the observation has no key 'eef' (it has ndarray)"
+        with pytest.raises(ValueError) as info:
+            read_obs_part({"eef": np.zeros(3)}, 1, 4, "eef")
+        assert str(info.value) == (
+            "observation: slice 1:4 is out of range for the observation['eef'] of size 3"
+        )
+        with pytest.raises(ValueError) as info:
+            read_obs_part(np.zeros(2), 0, 3, name="ee_pos")
+        assert str(info.value) == (
+            "ee_pos: slice 0:3 is out of range for the observation of size 2"
+        )
+        with pytest.raises(ValueError, match="could not convert"):
+            read_obs_part({"eef": "abc"}, 0, 1, "eef")
 
 
 def test_predict_return_has_one_value_per_member_in_return_units():

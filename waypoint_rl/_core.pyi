@@ -1,6 +1,5 @@
-"""Type stubs of the Rust extension `waypoint_rl._core` (kept in step with rust/lib.rs)."""
+"""Type stubs of the Rust extension `waypoint_rl._core` (kept in step with rust/py/)."""
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -9,23 +8,26 @@ import numpy.typing as npt
 ArrayLike = npt.ArrayLike
 FloatArray = npt.NDArray[np.float64]
 
-FORMAT_VERSION: int
+#: Version of the byte format `SequentialBandit.to_bytes` writes.
+STATE_FORMAT_VERSION: int
 __version__: str
+
+def read_obs_part(
+    obs: Any, start: int, stop: int, key: str | None = None, name: str = "observation"
+) -> FloatArray:
+    """``np.asarray(obs[key], dtype=np.float64).reshape(-1)[start:stop]`` (``obs`` itself
+    when `key` is None), a copy; a missing key or a slice past the end raises ValueError
+    naming `name`."""
 
 class Ensemble:
     """N MLP reward models trained together (Adam, MSE), LeakyReLU, Xavier init."""
 
-    def __init__(
-        self,
-        input_dim: int,
-        *,
-        n_members: int = 10,
-        hidden: Sequence[int] = (128, 128),
-        lr: float = 1e-3,
-        batch_size: int = 30,
-        leaky_slope: float = 0.01,
-        seed: int = 0,
-    ) -> None: ...
+    def __init__(self, input_dim: int, *, seed: int = 0, **settings: Any) -> None:
+        """`settings`: n_members, hidden, lr, batch_size, leaky_slope, beta1, beta2, eps,
+        each defaulting to its value in `Ensemble.default_settings()`."""
+    @staticmethod
+    def default_settings() -> dict[str, Any]:
+        """The settings and their defaults (the authors')."""
     @property
     def input_dim(self) -> int: ...
     @property
@@ -46,7 +48,8 @@ class Ensemble:
         """Re-initialise one member: fresh weights and Adam state."""
 
 class WaypointController:
-    """The controller and segment loop of the waypoint wrapper (see waypoint_rl.envs)."""
+    """The controller and segment loop of the waypoint wrapper (see waypoint_rl.envs); built
+    by WaypointEnv, which passes every argument."""
 
     def __init__(
         self,
@@ -55,30 +58,30 @@ class WaypointController:
         action_high: ArrayLike,
         pos_index: int,
         pos_scale: float,
-        rot_index: int | None = None,
-        rot_scale: float = 1.0,
-        gripper_index: int | None = None,
-        gripper_open: float = -1.0,
-        gripper_close: float = 1.0,
-        absolute: bool = False,
-        ee_pos: tuple[int, int] = (0, 3),
-        ee_key: str | None = None,
-        ee_quat: tuple[int, int] | None = None,
-        ee_quat_key: str | None = None,
-        quat_order: str = "wxyz",
-        steps_per_waypoint: int = 50,
-        grip_steps: int = 10,
-        open_steps: int = 10,
-        tolerance: float | None = None,
-        rot_tolerance: float = 0.05,
-        kp: float = 1.0,
-        kp_rot: float = 1.0,
-        relative_to_start: bool = False,
-        orientation: bool = False,
-        gripper: bool = True,
-        track_while_gripping: bool = False,
-        success_key: str | None = "success",
-        float32_actions: bool = True,
+        rot_index: int | None,
+        rot_scale: float,
+        gripper_index: int | None,
+        gripper_open: float,
+        gripper_close: float,
+        absolute: bool,
+        ee_pos: tuple[int, int],
+        ee_key: str | None,
+        ee_quat: tuple[int, int] | None,
+        ee_quat_key: str | None,
+        quat_order: str,
+        steps_per_waypoint: int,
+        grip_steps: int,
+        open_steps: int,
+        tolerance: float | None,
+        rot_tolerance: float,
+        kp: float,
+        kp_rot: float,
+        relative_to_start: bool,
+        orientation: bool,
+        gripper: bool,
+        track_while_gripping: bool,
+        success_key: str | None,
+        float32_actions: bool,
     ) -> None: ...
     @property
     def waypoint_dim(self) -> int: ...
@@ -86,8 +89,6 @@ class WaypointController:
     def steps_per_waypoint(self) -> int: ...
     @property
     def episode_steps(self) -> int: ...
-    def end_effector(self, obs: Any) -> tuple[FloatArray, FloatArray | None]:
-        """End-effector position (3,) and quaternion (4,, w x y z) or None."""
     def reset(self, obs: Any) -> None:
         """Start an episode from its first observation."""
     def execute(
@@ -105,33 +106,17 @@ class SequentialBandit:
         context_high: ArrayLike,
         waypoint_low: ArrayLike,
         waypoint_high: ArrayLike,
-        *,
-        num_waypoints: int = 2,
-        episodes_per_waypoint: int | Sequence[int] | None = None,
-        random_episodes: int = 75,
-        thompson_episodes: int = 100,
-        noise_episodes: int = 175,
-        n_members: int = 10,
-        hidden: Sequence[int] = (128, 128),
-        lr: float = 1e-3,
-        batch_size: int = 30,
-        train_steps: int = 100,
-        min_samples: int = 30,
-        n_starts: int = 5,
-        random_starts: int = 0,
-        start_sigma: float = 0.2,
-        max_iter: int = 100,
-        ftol: float = 1e-6,
-        noise_prob: float = 0.5,
-        noise_sigma: float = 0.1,
-        gripper_index: int | None = None,
-        gripper_flip_prob: float = 0.5,
-        reset_prob: float = 0.05,
-        reset_until: int = 100,
-        return_scale: float = 1.0,
-        normalize_returns: bool = True,
-        seed: int = 0,
-    ) -> None: ...
+        **settings: Any,
+    ) -> None:
+        """A fresh learner for the context and waypoint bounds. `settings`: keyword
+        arguments named and defaulting as in `default_settings()` (each documented in
+        rust/bandit/config.rs, `Settings`); `episodes_per_waypoint` may also be a list of
+        one count per waypoint. A bad value raises ValueError or TypeError naming the
+        setting; an unknown one raises TypeError."""
+    @staticmethod
+    def default_settings() -> dict[str, Any]:
+        """Every setting the constructor takes besides the bounds, with its default (the
+        authors'), as plain Python values."""
     def plan(self, context: ArrayLike, explore: bool = True, seed: int | None = None) -> FloatArray:
         """(k, waypoint_dim) trajectory for `context`; frozen waypoints first. With `seed`,
         the plan's random choices come from it and the learner is left unchanged."""
@@ -166,7 +151,8 @@ class SequentialBandit:
     def last_member(self) -> int | None: ...
     @property
     def next_phase(self) -> str: ...
-    def config(self) -> dict[str, Any]: ...
+    def config(self) -> dict[str, Any]:
+        """The bounds and the settings (`episodes_per_waypoint` one count per waypoint)."""
     def to_bytes(self) -> bytes: ...
     @staticmethod
     def from_bytes(data: bytes) -> SequentialBandit: ...

@@ -47,33 +47,21 @@ from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
 
 FORMAT = "waypoint_rl.ThompsonEnsemble"
-FORMAT_VERSION = 1
+#: Version of the agent file format (``agent.json`` in the zip); the learner inside has its
+#: own, ``waypoint_rl.STATE_FORMAT_VERSION``.
+AGENT_FORMAT_VERSION = 1
 
-#: Settings and their defaults: the authors' (REFERENCE.md, Lift), plus ours.
-DEFAULTS: dict[str, Any] = {
-    "episodes_per_waypoint": 200,
-    "random_episodes": 75,
-    "thompson_episodes": 100,
-    "noise_episodes": 175,
-    "n_members": 10,
-    "hidden": [128, 128],
-    "lr": 1e-3,
-    "batch_size": 30,
-    "train_steps": 100,
-    "min_samples": 30,
-    "n_starts": 5,
-    "random_starts": 0,
-    "start_sigma": 0.2,
-    "max_iter": 100,
-    "ftol": 1e-6,
-    "noise_prob": 0.5,
-    "noise_sigma": 0.1,
-    "gripper_flip_prob": 0.5,
-    "reset_prob": 0.05,
-    "reset_until": 100,
-    "return_scale": 1.0,
-    "normalize_returns": True,
-}
+#: The learner's settings the agent sets itself, from its env and its seed.
+_OWN_SETTINGS = ("num_waypoints", "gripper_index", "seed")
+
+
+def default_settings() -> dict[str, Any]:
+    """The agent's settings and their defaults (a fresh dict): the learner's
+    (:meth:`SequentialBandit.default_settings`: the authors' for Lift, plus ours)
+    less those the agent sets itself from its env and seed (``num_waypoints``,
+    ``gripper_index``, ``seed``)."""
+    return {k: v for k, v in SequentialBandit.default_settings().items() if k not in _OWN_SETTINGS}
+
 
 #: The schedule settings that scale with the episodes per waypoint.
 _SCHEDULE_KEYS = ("random_episodes", "thompson_episodes", "noise_episodes", "reset_until")
@@ -83,10 +71,11 @@ def scaled_schedule(episodes_per_waypoint: int) -> dict[str, int]:
     """The authors' schedule (75 random / Thompson to 100 / noise to 175 of 200 episodes,
     resets until 100) scaled to ``episodes_per_waypoint`` episodes per waypoint."""
     e = int(episodes_per_waypoint)
-    base = DEFAULTS["episodes_per_waypoint"]
+    defaults = default_settings()
+    base = defaults["episodes_per_waypoint"]
     return {
         "episodes_per_waypoint": e,
-        **{k: round(DEFAULTS[k] / base * e) for k in _SCHEDULE_KEYS},
+        **{k: round(defaults[k] / base * e) for k in _SCHEDULE_KEYS},
     }
 
 
@@ -152,8 +141,8 @@ def _env_spec(env: gym.Env) -> dict[str, Any]:
 class ThompsonEnsemble:
     """The paper's agent: one waypoint at a time, Thompson sampling over reward-model
     ensembles, earlier waypoints frozen. Settings default to the authors' (see
-    :data:`DEFAULTS` and ``SequentialBandit``); the schedule counts episodes within each
-    waypoint. ``seed=None`` draws one.
+    :func:`default_settings`); the schedule counts episodes within each waypoint.
+    ``seed=None`` draws one.
 
     Actions it produces are the env's normalised waypoints ([-1, 1] per entry).
     """
@@ -168,11 +157,12 @@ class ThompsonEnsemble:
         env_kwargs: dict[str, Any] | None = None,
         **settings: Any,
     ) -> None:
-        unknown = sorted(set(settings) - set(DEFAULTS))
+        defaults = default_settings()
+        unknown = sorted(set(settings) - set(defaults))
         if unknown:
             raise TypeError(
                 f"ThompsonEnsemble: unknown setting(s) {unknown}; the settings are "
-                f"{sorted(DEFAULTS)}"
+                f"{sorted(defaults)}"
             )
         if isinstance(env, str):
             env = gym.make(env, **(env_kwargs or {}))
@@ -181,7 +171,7 @@ class ThompsonEnsemble:
         self._check_env_type(env)
         self.env: gym.Env | None = env
         self.spec = _env_spec(env)
-        self.settings = {**DEFAULTS, **settings}
+        self.settings = {**defaults, **settings}
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0]) & 0x7FFFFFFF
         if not isinstance(seed, int | np.integer) or seed < 0:
@@ -595,7 +585,7 @@ class ThompsonEnsemble:
     def _metadata(self) -> dict[str, Any]:
         return {
             "format": FORMAT,
-            "format_version": FORMAT_VERSION,
+            "format_version": AGENT_FORMAT_VERSION,
             "saved_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "versions": _versions(),
             "settings": self.settings,
@@ -673,10 +663,10 @@ class ThompsonEnsemble:
             raise ValueError(
                 f"{path}: not a waypoint_rl agent file (format {meta.get('format')!r})"
             )
-        if meta.get("format_version") != FORMAT_VERSION:
+        if meta.get("format_version") != AGENT_FORMAT_VERSION:
             raise ValueError(
                 f"{path}: agent format version {meta.get('format_version')!r} is not supported "
-                f"(this version reads {FORMAT_VERSION})"
+                f"(this version reads {AGENT_FORMAT_VERSION})"
             )
         try:
             bandit = SequentialBandit.from_bytes(blob)
@@ -685,7 +675,7 @@ class ThompsonEnsemble:
         agent = cls.__new__(cls)
         agent.env = None
         agent.spec = meta["spec"]
-        agent.settings = {**DEFAULTS, **meta["settings"]}
+        agent.settings = {**default_settings(), **meta["settings"]}
         agent.seed = int(meta["seed"])
         agent.verbose = 0
         agent.tensorboard_log = None

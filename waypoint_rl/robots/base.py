@@ -15,7 +15,7 @@ rotation are offsets from the end-effector pose at reset.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,20 +50,13 @@ class ObsPart:
         return self.stop - self.start
 
     def read(self, obs: Any, name: str = "observation") -> np.ndarray:
-        """This part of ``obs`` as a float64 array."""
-        if self.key is not None:
-            if not isinstance(obs, Mapping) or self.key not in obs:
-                keys = list(obs.keys()) if isinstance(obs, Mapping) else type(obs).__name__
-                raise ValueError(f"{name}: the observation has no key {self.key!r} (it has {keys})")
-            obs = obs[self.key]
-        arr = np.asarray(obs, dtype=np.float64).reshape(-1)
-        if self.stop > arr.size:
-            where = "observation" if self.key is None else f"observation[{self.key!r}]"
-            raise ValueError(
-                f"{name}: slice {self.start}:{self.stop} is out of range for the {where} "
-                f"of size {arr.size}"
-            )
-        return arr[self.start : self.stop]
+        """This part of ``obs`` as a float64 array: ``np.asarray(obs[key],
+        dtype=np.float64).reshape(-1)[start:stop]`` (``obs`` itself when ``key`` is None),
+        copied. A missing key and a slice past the end raise ValueError naming ``name``. It is
+        the engine's reader, the one the controller reads the end-effector pose with."""
+        from waypoint_rl._core import read_obs_part
+
+        return read_obs_part(obs, self.start, self.stop, self.key, name)
 
     def space_bounds(self, space: gym.Space) -> tuple[np.ndarray, np.ndarray]:
         """The bounds of this part in an observation space."""
@@ -251,3 +244,19 @@ class RobotInterface:
                     f"{name}: the interface uses action dimension {last}, but the env's action "
                     f"space {space} has only {n}"
                 )
+
+
+def reset_env(
+    env: gym.Env,
+    *,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    seed_fn: Callable[[gym.Env, int], None] | None = None,
+) -> tuple[Any, dict[str, Any]]:
+    """``env.reset(seed=seed, options=options)``, or — for an env that ignores
+    ``reset(seed=…)`` (Meta-World) — ``seed_fn(env, seed)`` then ``env.reset(options=…)``:
+    how every waypoint_rl view of a suite env (waypoints and low-level) seeds an episode."""
+    if seed is not None and seed_fn is not None:
+        seed_fn(env, int(seed))
+        return env.reset(options=options)
+    return env.reset(seed=seed, options=options)

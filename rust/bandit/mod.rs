@@ -2,279 +2,55 @@
 //! Sampling"), one waypoint at a time.
 //!
 //! ```text
-//! for i in 1..=T:                                  # waypoint i is the MAB B_i
-//!     initialise N reward models θ_{i,1..N}, dataset D_i ← {}
-//!     for each interaction of B_i:
-//!         measure the start state s⁰ (the context)
-//!         ξ ← {}
-//!         for each frozen ensemble j < i:          # earlier waypoints, re-solved for s⁰
-//!             s_R^j ← argmax_s mean_n R_θ{j,n}(s⁰, (ξ, s));  ξ ← (ξ, s_R^j)
-//!         sample n ~ uniform(1, N)                 # Thompson sampling
-//!         s_R^i ← argmax_s R_θ{i,n}(s⁰, (ξ, s));   ξ ← (ξ, s_R^i)
-//!         roll out ξ, measure the return R;  D_i ← D_i ∪ {(s⁰, ξ, R)}
-//!         train every θ_{i,n} on D_i (MSE)
-//!     freeze θ_{i,1..N}
+//!  1  for i in 1..=T:                                  # waypoint i is the MAB B_i
+//!  2      initialise N reward models θ_{i,1..N}, dataset D_i ← {}
+//!  3      for each interaction of B_i:
+//!  4          measure the start state s⁰ (the context)
+//!  5          ξ ← {}
+//!  6          for each frozen ensemble j < i:          # earlier waypoints, re-solved for s⁰
+//!  7              s_R^j ← argmax_s mean_n R_θ{j,n}(s⁰, (ξ, s));  ξ ← (ξ, s_R^j)
+//!  8          sample n ~ uniform(1, N)                 # Thompson sampling
+//!  9          s_R^i ← argmax_s R_θ{i,n}(s⁰, (ξ, s));   ξ ← (ξ, s_R^i)
+//! 10          roll out ξ, measure the return R
+//! 11          D_i ← D_i ∪ {(s⁰, ξ, R)}
+//! 12          train every θ_{i,n} on D_i (MSE)
+//! 13      freeze θ_{i,1..N}
 //! ```
 //!
-//! `plan` is lines 8–16 (it returns ξ; the caller rolls it out) and `observe` is lines
-//! 17–21 plus the freeze. As the authors ran it, each waypoint's interactions follow a
-//! schedule: uniform random waypoints first, then Thompson sampling, then the ensemble mean
-//! (optionally with exploration noise, kept inside the box); early on a random member is
-//! re-initialised now and then to keep the ensemble diverse. Every phase is configurable.
+//! [`SequentialBandit::new`] is lines 1–2 for the first waypoint; [`SequentialBandit::plan`]
+//! is lines 5–9 for the context the caller measured (line 4), and returns ξ for the caller to
+//! roll out (line 10); [`SequentialBandit::observe`] is lines 11–12, then — once the
+//! waypoint's interactions are used up — line 13 and line 2 of the next waypoint. As the
+//! authors ran it, each waypoint's interactions follow a schedule: uniform random waypoints
+//! first, then Thompson sampling, then the ensemble mean (optionally with exploration
+//! noise, kept inside the box); early on a random member is re-initialised now and then to
+//! keep the ensemble diverse. Every phase is configurable (see [`Settings`]).
 //!
 //! All model inputs are normalised to [-1, 1] by their known bounds (the context box and
 //! the waypoint box); the maximiser works in those normalised coordinates.
+//!
+//! The settings live in [`config`], the saved byte format in [`state`].
+
+pub mod config;
+pub mod state;
 
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use crate::ensemble::{Ensemble, EnsembleConfig, Head, Scratch};
-use crate::error::{check_finite, check_vector, invalid, Error, Result};
-use crate::maximize::{maximize, MaximizeConfig};
+use crate::ensemble::{Ensemble, Head, Scratch};
+use crate::error::{check_finite, check_vector, invalid, Result};
+use crate::maximize::maximize;
 
-/// Settings of the sequential bandit. [`BanditConfig::new`] fills in the authors' defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BanditConfig {
-    /// Known bounds of the context (each `low <= high`; equal bounds mark a constant entry).
-    pub context_low: Vec<f64>,
-    pub context_high: Vec<f64>,
-    /// The waypoint box (each `low < high`).
-    pub waypoint_low: Vec<f64>,
-    pub waypoint_high: Vec<f64>,
-    /// T, the number of waypoints.
-    pub num_waypoints: usize,
-    /// Interactions spent on each waypoint (T entries).
-    pub episodes_per_waypoint: Vec<usize>,
-    /// Interactions (counted within a waypoint) below this use a uniform random waypoint.
-    pub random_episodes: usize,
-    /// Interactions below this (and at or above `random_episodes`) use Thompson sampling.
-    pub thompson_episodes: usize,
-    /// Interactions in `[thompson_episodes, noise_episodes)` use the ensemble mean plus
-    /// exploration noise; later ones use the ensemble mean alone.
-    pub noise_episodes: usize,
-    /// The reward models.
-    pub ensemble: EnsembleConfig,
-    /// Adam steps per member after each interaction.
-    pub train_steps: usize,
-    /// Training starts once the dataset holds more than this many samples.
-    pub min_samples: usize,
-    /// Starts of the maximiser: the best waypoint seen so far plus `n_starts - 1`
-    /// Gaussian perturbations of it.
-    pub n_starts: usize,
-    /// Extra uniformly random starts on top of `n_starts`.
-    pub random_starts: usize,
-    /// σ of the start perturbations, in normalised box units ([-1, 1] per coordinate).
-    pub start_sigma: f64,
-    /// The maximiser's own settings.
-    pub maximize: MaximizeConfig,
-    /// Probability that exploration noise is added to the position part of a waypoint.
-    pub noise_prob: f64,
-    /// σ of that noise, in normalised box units.
-    pub noise_sigma: f64,
-    /// Coordinate of the waypoint that commands the gripper (its sign opens or closes), if any.
-    pub gripper_index: Option<usize>,
-    /// Probability that exploration flips the gripper command's sign.
-    pub gripper_flip_prob: f64,
-    /// Probability per interaction that one random member is re-initialised …
-    pub reset_prob: f64,
-    /// … while fewer than this many interactions of the waypoint have been observed.
-    pub reset_until: usize,
-    /// Returns are multiplied by this before they become training targets.
-    pub return_scale: f64,
-    /// Standardise each waypoint's targets by the mean and standard deviation of its
-    /// dataset, recomputed at every training round (argmaxes do not change; networks with
-    /// Adam at lr 1e-3 fit returns in the hundreds poorly without it).
-    pub normalize_returns: bool,
-    /// Seed of every random choice the learner makes.
-    pub seed: u64,
-}
-
-impl BanditConfig {
-    /// A configuration with the authors' settings (REFERENCE.md, Lift): N = 10 members of
-    /// 2×128, 200 interactions per waypoint — 75 random, Thompson until 100, mean with
-    /// noise until 175, mean afterwards — 100 Adam steps on minibatches of 30 after each,
-    /// 5 starts.
-    pub fn new(
-        context_low: Vec<f64>,
-        context_high: Vec<f64>,
-        waypoint_low: Vec<f64>,
-        waypoint_high: Vec<f64>,
-        num_waypoints: usize,
-    ) -> Self {
-        Self {
-            context_low,
-            context_high,
-            waypoint_low,
-            waypoint_high,
-            num_waypoints,
-            episodes_per_waypoint: vec![200; num_waypoints],
-            random_episodes: 75,
-            thompson_episodes: 100,
-            noise_episodes: 175,
-            ensemble: EnsembleConfig::default(),
-            train_steps: 100,
-            min_samples: 30,
-            n_starts: 5,
-            random_starts: 0,
-            start_sigma: 0.2,
-            maximize: MaximizeConfig::default(),
-            noise_prob: 0.5,
-            noise_sigma: 0.1,
-            gripper_index: None,
-            gripper_flip_prob: 0.5,
-            reset_prob: 0.05,
-            reset_until: 100,
-            return_scale: 1.0,
-            normalize_returns: true,
-            seed: 0,
-        }
-    }
-
-    pub fn context_dim(&self) -> usize {
-        self.context_low.len()
-    }
-
-    pub fn waypoint_dim(&self) -> usize {
-        self.waypoint_low.len()
-    }
-
-    /// Checks every setting, naming the one at fault.
-    pub fn validate(&self) -> Result<()> {
-        if self.context_low.len() != self.context_high.len() {
-            return Err(invalid(
-                "context_high",
-                format!(
-                    "expected as many entries as context_low ({}), got {}",
-                    self.context_low.len(),
-                    self.context_high.len()
-                ),
-            ));
-        }
-        check_finite("context_low", &self.context_low)?;
-        check_finite("context_high", &self.context_high)?;
-        if let Some(i) =
-            (0..self.context_dim()).find(|&i| self.context_low[i] > self.context_high[i])
-        {
-            return Err(invalid(
-                "context_high",
-                format!(
-                    "expected context_low <= context_high, got {} > {} at index {i}",
-                    self.context_low[i], self.context_high[i]
-                ),
-            ));
-        }
-        if self.waypoint_low.is_empty() {
-            return Err(invalid(
-                "waypoint_low",
-                "expected at least one waypoint coordinate",
-            ));
-        }
-        if self.waypoint_low.len() != self.waypoint_high.len() {
-            return Err(invalid(
-                "waypoint_high",
-                format!(
-                    "expected as many entries as waypoint_low ({}), got {}",
-                    self.waypoint_low.len(),
-                    self.waypoint_high.len()
-                ),
-            ));
-        }
-        check_finite("waypoint_low", &self.waypoint_low)?;
-        check_finite("waypoint_high", &self.waypoint_high)?;
-        if let Some(i) =
-            (0..self.waypoint_dim()).find(|&i| self.waypoint_low[i] >= self.waypoint_high[i])
-        {
-            return Err(invalid(
-                "waypoint_high",
-                format!(
-                    "expected waypoint_low < waypoint_high, got {} >= {} at index {i}",
-                    self.waypoint_low[i], self.waypoint_high[i]
-                ),
-            ));
-        }
-        if self.num_waypoints == 0 {
-            return Err(invalid("num_waypoints", "expected at least 1 waypoint"));
-        }
-        if self.episodes_per_waypoint.len() != self.num_waypoints {
-            return Err(invalid(
-                "episodes_per_waypoint",
-                format!(
-                    "expected one count per waypoint ({}), got {}",
-                    self.num_waypoints,
-                    self.episodes_per_waypoint.len()
-                ),
-            ));
-        }
-        if self.episodes_per_waypoint.contains(&0) {
-            return Err(invalid("episodes_per_waypoint", "expected positive counts"));
-        }
-        if !(self.random_episodes <= self.thompson_episodes
-            && self.thompson_episodes <= self.noise_episodes)
-        {
-            return Err(invalid(
-                "thompson_episodes",
-                format!(
-                    "expected random_episodes <= thompson_episodes <= noise_episodes, got {} / {} / {}",
-                    self.random_episodes, self.thompson_episodes, self.noise_episodes
-                ),
-            ));
-        }
-        self.ensemble.validate()?;
-        self.maximize.validate()?;
-        if self.n_starts == 0 {
-            return Err(invalid("n_starts", "expected at least 1 start"));
-        }
-        let prob = |name: &str, p: f64| -> Result<()> {
-            if (0.0..=1.0).contains(&p) {
-                Ok(())
-            } else {
-                Err(invalid(
-                    name,
-                    format!("expected a probability in [0, 1], got {p}"),
-                ))
-            }
-        };
-        prob("noise_prob", self.noise_prob)?;
-        prob("gripper_flip_prob", self.gripper_flip_prob)?;
-        prob("reset_prob", self.reset_prob)?;
-        for (name, v) in [
-            ("start_sigma", self.start_sigma),
-            ("noise_sigma", self.noise_sigma),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(name, format!("expected a finite σ >= 0, got {v}")));
-            }
-        }
-        if let Some(g) = self.gripper_index {
-            if g >= self.waypoint_dim() {
-                return Err(invalid(
-                    "gripper_index",
-                    format!(
-                        "expected an index below the waypoint size {}, got {g}",
-                        self.waypoint_dim()
-                    ),
-                ));
-            }
-        }
-        if !(self.return_scale.is_finite() && self.return_scale > 0.0) {
-            return Err(invalid(
-                "return_scale",
-                format!(
-                    "expected a positive finite scale, got {}",
-                    self.return_scale
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
+pub use config::{BanditConfig, Bounds, Episodes, Settings};
+pub use state::STATE_FORMAT_VERSION;
 
 /// How a waypoint of a plan was chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Phase {
     /// Uniformly at random in the box.
+    #[default]
     Random,
     /// Maximising one sampled member (Thompson sampling).
     Thompson(usize),
@@ -379,12 +155,11 @@ pub struct Plan {
     pub phase: Phase,
 }
 
-const MAGIC: &[u8; 8] = b"WPRLBNDT";
-/// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const FORMAT_VERSION: u32 = 1;
-
 /// The learner of Algorithm 1.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// Two learners are equal when their saved states are: `last_phase`, a report on the last
+/// plan that is neither saved nor compared, is left out.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SequentialBandit {
     config: BanditConfig,
     /// One ensemble per waypoint started so far: frozen ones, then the current one.
@@ -397,6 +172,33 @@ pub struct SequentialBandit {
     /// Interactions observed in all.
     total_episodes: u64,
     rng: Pcg64,
+    /// How the last plan chose its last waypoint ([`Phase::Random`] before any plan, and
+    /// after loading: it is not part of the saved state).
+    #[serde(skip)]
+    last_phase: Phase,
+}
+
+impl PartialEq for SequentialBandit {
+    fn eq(&self, other: &Self) -> bool {
+        // Taken apart so that a new field has to be placed on one side or the other.
+        let Self {
+            config,
+            ensembles,
+            datasets,
+            waypoint,
+            episode,
+            total_episodes,
+            rng,
+            last_phase: _,
+        } = self;
+        *config == other.config
+            && *ensembles == other.ensembles
+            && *datasets == other.datasets
+            && *waypoint == other.waypoint
+            && *episode == other.episode
+            && *total_episodes == other.total_episodes
+            && *rng == other.rng
+    }
 }
 
 /// Salt of the seed of greedy plans' start perturbations (see [`SequentialBandit::plan`]).
@@ -415,7 +217,7 @@ fn denormalize(u: f64, lo: f64, hi: f64) -> f64 {
 }
 
 impl SequentialBandit {
-    /// A fresh learner at waypoint 0.
+    /// Lines 1–2 of Algorithm 1 for the first waypoint: a fresh learner at waypoint 0.
     pub fn new(config: BanditConfig) -> Result<Self> {
         config.validate()?;
         let mut rng = Pcg64::seed_from_u64(config.seed);
@@ -429,6 +231,7 @@ impl SequentialBandit {
             episode: 0,
             total_episodes: 0,
             rng,
+            last_phase: Phase::Random,
         })
     }
 
@@ -577,7 +380,7 @@ impl SequentialBandit {
         Ok(maximize(&objective, &starts, &lo, &hi, &self.config.maximize)?.x)
     }
 
-    /// Lines 8–16 of Algorithm 1: the trajectory to roll out from `context`.
+    /// Lines 5–9 of Algorithm 1: the trajectory to roll out from `context`.
     ///
     /// With `explore`, the current waypoint follows the schedule (random, Thompson, mean
     /// with noise, mean); without it, every waypoint comes from its ensemble mean (the
@@ -585,24 +388,37 @@ impl SequentialBandit {
     /// maximiser starts are drawn from a fixed seed — so it never changes what the learner
     /// does next and the same context always gets the same plan). Returns
     /// `current_waypoint + 1` waypoints while learning and all `num_waypoints` once done.
+    /// Either way the plan's phase becomes [`SequentialBandit::last_phase`].
     pub fn plan(&mut self, context: &[f64], explore: bool) -> Result<Plan> {
-        if explore {
+        let plan = if explore {
             let ctx = self.normalized_context(context)?;
             let mut rng = self.rng.clone();
             let plan = self.plan_with(&ctx, true, &mut rng)?;
             self.rng = rng;
-            Ok(plan)
+            plan
         } else {
-            self.plan_greedy(context)
-        }
+            self.plan_greedy(context)?
+        };
+        self.last_phase = plan.phase;
+        Ok(plan)
     }
 
     /// A plan like [`SequentialBandit::plan`] whose random choices (member, noise, starts)
-    /// come from `seed` instead of the learner's stream: it changes nothing in the learner.
-    pub fn plan_seeded(&self, context: &[f64], explore: bool, seed: u64) -> Result<Plan> {
+    /// come from `seed` instead of the learner's stream: it changes nothing in the learner
+    /// but [`SequentialBandit::last_phase`].
+    pub fn plan_seeded(&mut self, context: &[f64], explore: bool, seed: u64) -> Result<Plan> {
         let ctx = self.normalized_context(context)?;
         let mut rng = Pcg64::seed_from_u64(seed);
-        self.plan_with(&ctx, explore, &mut rng)
+        let plan = self.plan_with(&ctx, explore, &mut rng)?;
+        self.last_phase = plan.phase;
+        Ok(plan)
+    }
+
+    /// How the last successful plan ([`SequentialBandit::plan`] or
+    /// [`SequentialBandit::plan_seeded`]) chose its last waypoint; [`Phase::Random`] before
+    /// the first one (and after loading: it is not saved).
+    pub fn last_phase(&self) -> Phase {
+        self.last_phase
     }
 
     /// Restarts the learner's random stream from `seed` (data and models are kept).
@@ -611,7 +427,8 @@ impl SequentialBandit {
         self.rng = Pcg64::seed_from_u64(seed);
     }
 
-    /// The greedy plan of [`SequentialBandit::plan`] (`explore = false`), from `&self`.
+    /// The greedy plan of [`SequentialBandit::plan`] (`explore = false`), from `&self`
+    /// (it leaves [`SequentialBandit::last_phase`] alone).
     pub fn plan_greedy(&self, context: &[f64]) -> Result<Plan> {
         let ctx = self.normalized_context(context)?;
         let mut rng = Pcg64::seed_from_u64(self.config.seed ^ GREEDY_SALT);
@@ -623,7 +440,8 @@ impl SequentialBandit {
         let d = c.waypoint_dim();
         let mut prefix = ctx.to_vec();
         let mut traj_n: Vec<f64> = Vec::new();
-        // Earlier waypoints: re-solved for this context on their frozen ensembles' means.
+        // Lines 6–7: earlier waypoints, re-solved for this context on their frozen
+        // ensembles' means.
         let frozen = self.waypoint.min(c.num_waypoints);
         for j in 0..frozen {
             let w = self.maximize_waypoint(j, Head::Mean, &prefix, rng)?;
@@ -639,6 +457,7 @@ impl SequentialBandit {
                 Phase::Mean
             };
             let trained = self.ensembles[i].train_steps() > 0;
+            // Lines 8–9 (Thompson sampling), or the schedule's other phases.
             let w = match phase {
                 Phase::Random => (0..d).map(|_| rng.random_range(-1.0..=1.0)).collect(),
                 Phase::Thompson(_) => {
@@ -727,9 +546,9 @@ impl SequentialBandit {
         x
     }
 
-    /// Lines 17–21 of Algorithm 1: record `(context, trajectory, return)` for the current
-    /// waypoint, train its ensemble, advance the schedule, and freeze the ensemble when the
-    /// waypoint's interactions are used up. `trajectory` holds at least
+    /// Lines 11–12 of Algorithm 1: record `(context, trajectory, return)` for the current
+    /// waypoint, train its ensemble, advance the schedule, and — line 13 — freeze the
+    /// ensemble when the waypoint's interactions are used up. `trajectory` holds at least
     /// `current_waypoint + 1` waypoints (`k × waypoint_dim`, row-major, as executed);
     /// later ones are ignored. Once every waypoint is learned, it only counts the episode.
     pub fn observe(&mut self, context: &[f64], trajectory: &[f64], ret: f64) -> Result<()> {
@@ -788,7 +607,8 @@ impl SequentialBandit {
         Ok(())
     }
 
-    /// Line 22: save the current ensemble and move on to the next waypoint.
+    /// Line 13 of Algorithm 1, then line 2 for the next waypoint: keep the current ensemble
+    /// frozen and start a fresh one and an empty dataset for the next waypoint.
     fn freeze(&mut self) -> Result<()> {
         self.waypoint += 1;
         self.episode = 0;
@@ -879,90 +699,15 @@ impl SequentialBandit {
             .map(|&v| (mean as f64 + std as f64 * v as f64) / self.config.return_scale)
             .collect())
     }
-
-    /// The whole learner as bytes: magic, format version, length, CRC-32, then the state.
-    pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let payload = bincode::serialize(self)
-            .map_err(|e| Error::Decode(format!("cannot encode state: {e}")))?;
-        let mut out = Vec::with_capacity(payload.len() + 24);
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        out.extend_from_slice(&payload);
-        Ok(out)
-    }
-
-    /// Reads bytes written by [`SequentialBandit::to_bytes`]; rejects foreign, truncated,
-    /// corrupted or newer-format data with [`Error::Decode`].
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        if bytes.len() < 24 || &bytes[..8] != MAGIC {
-            return Err(Error::Decode(
-                "not a waypoint_rl bandit state (bad magic bytes)".into(),
-            ));
-        }
-        let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-        if version != FORMAT_VERSION {
-            return Err(Error::Decode(format!(
-                "format version {version} is not supported (this build reads version {FORMAT_VERSION})"
-            )));
-        }
-        let mut len8 = [0u8; 8];
-        len8.copy_from_slice(&bytes[12..20]);
-        let len = u64::from_le_bytes(len8);
-        let crc = u32::from_le_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
-        let payload = &bytes[24..];
-        if payload.len() as u64 != len {
-            return Err(Error::Decode(format!(
-                "truncated or padded data: header says {len} payload bytes, found {}",
-                payload.len()
-            )));
-        }
-        if crc32fast::hash(payload) != crc {
-            return Err(Error::Decode(
-                "checksum mismatch: the data is corrupted".into(),
-            ));
-        }
-        let state: SequentialBandit = bincode::deserialize(payload)
-            .map_err(|e| Error::Decode(format!("malformed state: {e}")))?;
-        state
-            .config
-            .validate()
-            .map_err(|e| Error::Decode(format!("invalid stored configuration: {e}")))?;
-        state.check_consistency()?;
-        Ok(state)
-    }
-
-    fn check_consistency(&self) -> Result<()> {
-        let c = &self.config;
-        let started = self.waypoint.min(c.num_waypoints - 1) + 1;
-        let ok = self.ensembles.len() == started
-            && self.datasets.len() == started
-            && self.ensembles.iter().enumerate().all(|(j, e)| {
-                let dim = c.context_dim() + (j + 1) * c.waypoint_dim();
-                e.input_dim() == dim && e.is_consistent() && self.datasets[j].input_dim == dim
-            })
-            && self
-                .datasets
-                .iter()
-                .all(|ds| ds.x.len() == ds.y.len() * ds.input_dim);
-        if ok {
-            Ok(())
-        } else {
-            Err(Error::Decode(
-                "inconsistent state: ensembles and datasets do not match the configuration".into(),
-            ))
-        }
-    }
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// A small, fast learner for synthetic problems (the authors' 10 × 2×128 is exercised
     /// by the Python tests and the speed benchmark).
-    fn config(
+    pub(super) fn config(
         ctx_dim: usize,
         wp_dim: usize,
         t: usize,
@@ -987,7 +732,7 @@ mod tests {
         c
     }
 
-    fn sq(a: &[f64], b: &[f64]) -> f64 {
+    pub(super) fn sq(a: &[f64], b: &[f64]) -> f64 {
         a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum()
     }
 
@@ -1030,12 +775,12 @@ mod tests {
         }
     }
 
-    fn targets(c: f64) -> ([f64; 2], [f64; 2]) {
+    pub(super) fn targets(c: f64) -> ([f64; 2], [f64; 2]) {
         ([0.5 * c, 0.3], [-0.4, 0.5 * c])
     }
 
     /// Waypoint 2 pays only once waypoint 1 is within 0.25 of its target.
-    fn two_step_return(c: f64, traj: &[f64]) -> f64 {
+    pub(super) fn two_step_return(c: f64, traj: &[f64]) -> f64 {
         let (a, b) = targets(c);
         let d1 = sq(&traj[..2], &a);
         let mut r = 1.0 - d1;
@@ -1071,7 +816,7 @@ mod tests {
         }
     }
 
-    fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {
+    pub(super) fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {
         let mut ctx_rng = Pcg64::seed_from_u64(ctx_seed);
         let mut plans = Vec::new();
         for _ in 0..episodes {
@@ -1094,50 +839,6 @@ mod tests {
         assert_eq!(pa, pb);
         assert_ne!(pa, pc);
         assert_eq!(a.to_bytes().unwrap(), b.to_bytes().unwrap());
-    }
-
-    #[test]
-    fn save_load_continue_equals_never_stopping() {
-        let mk = || SequentialBandit::new(config(1, 2, 2, vec![40, 40], 21)).unwrap();
-        let mut straight = mk();
-        let all = run(&mut straight, 70, 2);
-
-        let mut first = mk();
-        let mut ctx_rng = Pcg64::seed_from_u64(2);
-        let mut plans = Vec::new();
-        for _ in 0..45 {
-            let c = [ctx_rng.random_range(-1.0..1.0)];
-            let plan = first.plan(&c, true).unwrap();
-            first
-                .observe(
-                    &c,
-                    &plan.trajectory,
-                    two_step_return(c[0], &plan.trajectory),
-                )
-                .unwrap();
-            plans.push(plan.trajectory);
-        }
-        // An evaluation plan in between must not change what the learner does next.
-        first.plan(&[0.3], false).unwrap();
-        let bytes = first.to_bytes().unwrap();
-        drop(first);
-        let mut resumed = SequentialBandit::from_bytes(&bytes).unwrap();
-        assert_eq!(resumed.current_waypoint(), 1);
-        for _ in 45..70 {
-            let c = [ctx_rng.random_range(-1.0..1.0)];
-            let plan = resumed.plan(&c, true).unwrap();
-            resumed
-                .observe(
-                    &c,
-                    &plan.trajectory,
-                    two_step_return(c[0], &plan.trajectory),
-                )
-                .unwrap();
-            plans.push(plan.trajectory);
-        }
-        assert_eq!(plans[..45], all[..45]);
-        assert_eq!(plans, all);
-        assert_eq!(straight, resumed);
     }
 
     #[test]
@@ -1288,47 +989,8 @@ mod tests {
     }
 
     #[test]
-    fn foreign_truncated_corrupted_and_newer_bytes_are_rejected() {
-        let mut b = SequentialBandit::new(config(1, 2, 1, vec![10], 0)).unwrap();
-        b.observe(&[0.1], &[0.2, 0.3], 1.0).unwrap();
-        let bytes = b.to_bytes().unwrap();
-        assert_eq!(SequentialBandit::from_bytes(&bytes).unwrap(), b);
-        let msg = |r: Result<SequentialBandit>| r.unwrap_err().to_string();
-        assert!(msg(SequentialBandit::from_bytes(
-            b"PK\x03\x04 not ours at all, no"
-        ))
-        .contains("magic"));
-        assert!(msg(SequentialBandit::from_bytes(&bytes[..bytes.len() - 7])).contains("truncated"));
-        let mut corrupt = bytes.clone();
-        let mid = corrupt.len() / 2;
-        corrupt[mid] ^= 0x40;
-        assert!(msg(SequentialBandit::from_bytes(&corrupt)).contains("checksum"));
-        let mut newer = bytes.clone();
-        newer[8..12].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
-        assert!(msg(SequentialBandit::from_bytes(&newer)).contains("version"));
-    }
-
-    #[test]
-    fn bad_settings_and_inputs_name_the_argument() {
-        let name = |c: BanditConfig| SequentialBandit::new(c).unwrap_err().to_string();
-        let base = config(2, 3, 2, vec![10, 10], 0);
-        let mut c = base.clone();
-        c.waypoint_high[1] = -2.0;
-        assert!(name(c).starts_with("waypoint_high:"));
-        let mut c = base.clone();
-        c.episodes_per_waypoint = vec![10];
-        assert!(name(c).starts_with("episodes_per_waypoint:"));
-        let mut c = base.clone();
-        c.noise_prob = 1.5;
-        assert!(name(c).starts_with("noise_prob:"));
-        let mut c = base.clone();
-        c.gripper_index = Some(3);
-        assert!(name(c).starts_with("gripper_index:"));
-        let mut c = base.clone();
-        c.context_low[0] = f64::NAN;
-        assert!(name(c).starts_with("context_low:"));
-
-        let mut b = SequentialBandit::new(base).unwrap();
+    fn bad_inputs_name_the_argument() {
+        let mut b = SequentialBandit::new(config(2, 3, 2, vec![10, 10], 0)).unwrap();
         let err = |r: Result<()>| r.unwrap_err().to_string();
         assert!(b
             .plan(&[0.0], true)
@@ -1344,5 +1006,38 @@ mod tests {
         assert!(err(b.observe(&[0.0, 0.0], &[0.0, f64::NAN, 0.0], 1.0)).starts_with("trajectory:"));
         assert!(err(b.observe(&[0.0, 0.0], &[0.0, 0.0, 0.0], f64::NAN)).starts_with("ret:"));
         assert_eq!(b.total_episodes(), 0);
+    }
+
+    #[test]
+    fn last_phase_reports_every_plan_and_is_neither_saved_nor_compared() {
+        let mut c = config(1, 2, 1, vec![30], 0);
+        c.random_episodes = 2;
+        c.min_samples = 1;
+        let mut b = SequentialBandit::new(c).unwrap();
+        assert_eq!(b.last_phase(), Phase::Random);
+        run(&mut b, 5, 1);
+        let before = b.clone();
+        let p = b.plan(&[0.2], true).unwrap();
+        assert!(matches!(p.phase, Phase::Thompson(_)));
+        assert_eq!(b.last_phase(), p.phase);
+        // Greedy and seeded plans report their phase too (the binding's last_phase).
+        assert_eq!(b.plan(&[0.2], false).unwrap().phase, Phase::Mean);
+        assert_eq!(b.last_phase(), Phase::Mean);
+        let s = b.plan_seeded(&[0.2], true, 3).unwrap();
+        assert!(matches!(s.phase, Phase::Thompson(_)));
+        assert_eq!(b.last_phase(), s.phase);
+        // A failed plan leaves it alone.
+        assert!(b.plan(&[0.2, 0.3], false).is_err());
+        assert_eq!(b.last_phase(), s.phase);
+        // The exploring plan moved the learner's random stream, so `b` differs from
+        // `before`; a greedy plan changes only last_phase, which equality leaves out.
+        assert_ne!(b, before);
+        let mut same = before.clone();
+        same.plan(&[0.2], false).unwrap();
+        assert_eq!(same, before);
+        assert_ne!(same.last_phase(), before.last_phase());
+        let loaded = SequentialBandit::from_bytes(&b.to_bytes().unwrap()).unwrap();
+        assert_eq!(loaded, b);
+        assert_eq!(loaded.last_phase(), Phase::Random);
     }
 }

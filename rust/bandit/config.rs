@@ -1,0 +1,654 @@
+//! The learner's settings: [`Settings`], what a user chooses (the one home of every
+//! setting's default, documentation and Python name), and [`BanditConfig`], what the learner
+//! runs on — the bounds plus the settings in the engine's shapes — built from them by
+//! [`BanditConfig::from_settings`] and checked by [`BanditConfig::validate`].
+//!
+//! `BanditConfig` is part of the saved state (see [`super::state`]): bincode writes its
+//! fields in declaration order without names, so their order and types are the byte format.
+//! `Settings` is never saved; it is what the Python constructor's keyword arguments are
+//! deserialised into, and what `default_settings()` and `config()` serialise.
+
+use std::fmt;
+
+use serde::de::{self, Deserializer, SeqAccess, Unexpected, Visitor};
+use serde::{Deserialize, Serialize};
+
+use crate::ensemble::EnsembleConfig;
+use crate::error::{check_finite, invalid, Result};
+use crate::maximize::MaximizeConfig;
+
+/// Interactions spent on each waypoint: one count for every waypoint, or one per waypoint.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(untagged)]
+pub enum Episodes {
+    /// The same count for every waypoint.
+    Each(usize),
+    /// One count per waypoint (T entries).
+    PerWaypoint(Vec<usize>),
+}
+
+impl Episodes {
+    /// The count of each of `num_waypoints` waypoints (a list is taken as given; validation
+    /// checks its length).
+    pub fn per_waypoint(&self, num_waypoints: usize) -> Vec<usize> {
+        match self {
+            Episodes::Each(n) => vec![*n; num_waypoints],
+            Episodes::PerWaypoint(v) => v.clone(),
+        }
+    }
+}
+
+/// An int, a sequence of ints, or None (the default). Written by hand rather than derived
+/// (`untagged`) so that a wrong value says what is expected and which entry is at fault.
+impl<'de> Deserialize<'de> for Episodes {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        struct EpisodesVisitor;
+
+        impl<'de> Visitor<'de> for EpisodesVisitor {
+            type Value = Episodes;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an int or a list of ints (one per waypoint)")
+            }
+
+            fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<Episodes, E> {
+                usize::try_from(v)
+                    .map(Episodes::Each)
+                    .map_err(|_| E::invalid_value(Unexpected::Unsigned(v), &self))
+            }
+
+            fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<Episodes, E> {
+                match u64::try_from(v) {
+                    Ok(v) => self.visit_u64(v),
+                    Err(_) => Err(E::invalid_value(Unexpected::Signed(v), &self)),
+                }
+            }
+
+            fn visit_unit<E: de::Error>(self) -> std::result::Result<Episodes, E> {
+                Ok(Settings::default().episodes_per_waypoint)
+            }
+
+            fn visit_none<E: de::Error>(self) -> std::result::Result<Episodes, E> {
+                self.visit_unit()
+            }
+
+            fn visit_seq<A: SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Episodes, A::Error> {
+                let mut counts = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+                while let Some(n) = seq.next_element::<usize>()? {
+                    counts.push(n);
+                }
+                Ok(Episodes::PerWaypoint(counts))
+            }
+        }
+
+        deserializer.deserialize_any(EpisodesVisitor)
+    }
+}
+
+/// A `bool` that must be one: deserialisers that read any value's truth (Python's) would
+/// otherwise turn `"no"` into `true`.
+fn strict_bool<'de, D: Deserializer<'de>>(deserializer: D) -> std::result::Result<bool, D::Error> {
+    struct BoolVisitor;
+
+    impl Visitor<'_> for BoolVisitor {
+        type Value = bool;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("True or False")
+        }
+
+        fn visit_bool<E: de::Error>(self, v: bool) -> std::result::Result<bool, E> {
+            Ok(v)
+        }
+    }
+
+    deserializer.deserialize_any(BoolVisitor)
+}
+
+/// Every setting of the learner other than its bounds, flat, under the names the Python
+/// constructor takes. [`Settings::default`] is the authors' set-up (their code, Lift):
+/// N = 10 members of 2×128, 200 interactions per waypoint — 75 random, Thompson sampling
+/// until 100, the mean with noise until 175, the mean afterwards — 100 Adam steps on
+/// minibatches of 30 after each, 5 maximiser starts. Missing fields take their default;
+/// unknown ones are an error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// T, the number of waypoints.
+    pub num_waypoints: usize,
+    /// Interactions spent on each waypoint: one count for all, or T counts.
+    pub episodes_per_waypoint: Episodes,
+    /// Interactions (counted within a waypoint) below this use a uniform random waypoint.
+    pub random_episodes: usize,
+    /// Interactions below this (and at or above `random_episodes`) use Thompson sampling.
+    pub thompson_episodes: usize,
+    /// Interactions in `[thompson_episodes, noise_episodes)` use the ensemble mean plus
+    /// exploration noise; later ones use the ensemble mean alone.
+    pub noise_episodes: usize,
+    /// Members N of each waypoint's reward-model ensemble.
+    pub n_members: usize,
+    /// Width of each hidden layer of a member.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate (the networks compute in float32: it is rounded to one).
+    pub lr: f64,
+    /// Minibatch size each member draws per Adam step.
+    pub batch_size: usize,
+    /// Adam steps per member after each interaction.
+    pub train_steps: usize,
+    /// Training starts once the dataset holds more than this many samples.
+    pub min_samples: usize,
+    /// Starts of the maximiser: the best waypoint seen so far plus `n_starts - 1` Gaussian
+    /// perturbations of it.
+    pub n_starts: usize,
+    /// Extra uniformly random starts on top of `n_starts`.
+    pub random_starts: usize,
+    /// σ of the start perturbations, in normalised box units ([-1, 1] per coordinate).
+    pub start_sigma: f64,
+    /// The maximiser's iteration limit per start.
+    pub max_iter: usize,
+    /// The maximiser stops when an iteration improves the objective by less than
+    /// `ftol · max(1, |f|)`.
+    pub ftol: f64,
+    /// Probability that exploration noise is added to the non-gripper coordinates.
+    pub noise_prob: f64,
+    /// σ of that noise, in normalised box units.
+    pub noise_sigma: f64,
+    /// Coordinate of the waypoint that commands the gripper (its sign opens or closes), if
+    /// any.
+    pub gripper_index: Option<usize>,
+    /// Probability that exploration flips the gripper command's sign.
+    pub gripper_flip_prob: f64,
+    /// Probability per interaction that one random member is re-initialised …
+    pub reset_prob: f64,
+    /// … while fewer than this many interactions of the waypoint have been observed.
+    pub reset_until: usize,
+    /// Returns are multiplied by this before they become training targets.
+    pub return_scale: f64,
+    /// Standardise each waypoint's targets by the mean and standard deviation of its
+    /// dataset, recomputed at every training round (argmaxes do not change; networks with
+    /// Adam at lr 1e-3 fit returns in the hundreds poorly without it).
+    #[serde(deserialize_with = "strict_bool")]
+    pub normalize_returns: bool,
+    /// Seed of every random choice the learner makes.
+    pub seed: u64,
+}
+
+impl Default for Settings {
+    /// The schedule and planner defaults are written here; the reward models' and the
+    /// maximiser's come from their own components ([`EnsembleConfig::default`],
+    /// [`MaximizeConfig::default`]).
+    fn default() -> Self {
+        let ensemble = EnsembleConfig::default();
+        let maximize = MaximizeConfig::default();
+        Self {
+            num_waypoints: 2,
+            episodes_per_waypoint: Episodes::Each(200),
+            random_episodes: 75,
+            thompson_episodes: 100,
+            noise_episodes: 175,
+            n_members: ensemble.n_members,
+            hidden: ensemble.hidden,
+            // The f32 learning rate as the decimal it was written as (1e-3, not
+            // 0.0010000000474974513): Display prints the shortest text that reads back as
+            // the same f32, and that text read as f64 is the value a user would type.
+            lr: ensemble
+                .lr
+                .to_string()
+                .parse()
+                .unwrap_or(f64::from(ensemble.lr)),
+            batch_size: ensemble.batch_size,
+            train_steps: 100,
+            min_samples: 30,
+            n_starts: 5,
+            random_starts: 0,
+            start_sigma: 0.2,
+            max_iter: maximize.max_iter,
+            ftol: maximize.ftol,
+            noise_prob: 0.5,
+            noise_sigma: 0.1,
+            gripper_index: None,
+            gripper_flip_prob: 0.5,
+            reset_prob: 0.05,
+            reset_until: 100,
+            return_scale: 1.0,
+            normalize_returns: true,
+            seed: 0,
+        }
+    }
+}
+
+/// The known bounds of the learner's inputs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bounds {
+    /// Bounds of the context (each `low <= high`; equal bounds mark a constant entry).
+    pub context_low: Vec<f64>,
+    pub context_high: Vec<f64>,
+    /// The waypoint box (each `low < high`).
+    pub waypoint_low: Vec<f64>,
+    pub waypoint_high: Vec<f64>,
+}
+
+/// What the learner runs on: the [`Bounds`] and the [`Settings`], the ensemble's and the
+/// maximiser's gathered into their own configurations. Each setting means what its
+/// namesake in [`Settings`] documents. Built by [`BanditConfig::from_settings`]; the field
+/// order and types are the saved byte format (see the module doc).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BanditConfig {
+    /// See [`Bounds`].
+    pub context_low: Vec<f64>,
+    pub context_high: Vec<f64>,
+    pub waypoint_low: Vec<f64>,
+    pub waypoint_high: Vec<f64>,
+    pub num_waypoints: usize,
+    /// One count per waypoint (T entries).
+    pub episodes_per_waypoint: Vec<usize>,
+    pub random_episodes: usize,
+    pub thompson_episodes: usize,
+    pub noise_episodes: usize,
+    /// The reward models: `n_members`, `hidden`, `lr` and `batch_size` from the settings,
+    /// the rest [`EnsembleConfig::default`].
+    pub ensemble: EnsembleConfig,
+    pub train_steps: usize,
+    pub min_samples: usize,
+    pub n_starts: usize,
+    pub random_starts: usize,
+    pub start_sigma: f64,
+    /// The maximiser: `max_iter` and `ftol` from the settings, the rest
+    /// [`MaximizeConfig::default`].
+    pub maximize: MaximizeConfig,
+    pub noise_prob: f64,
+    pub noise_sigma: f64,
+    pub gripper_index: Option<usize>,
+    pub gripper_flip_prob: f64,
+    pub reset_prob: f64,
+    pub reset_until: usize,
+    pub return_scale: f64,
+    pub normalize_returns: bool,
+    pub seed: u64,
+}
+
+impl BanditConfig {
+    /// The bounds with the default [`Settings`] for `num_waypoints` waypoints.
+    pub fn new(
+        context_low: Vec<f64>,
+        context_high: Vec<f64>,
+        waypoint_low: Vec<f64>,
+        waypoint_high: Vec<f64>,
+        num_waypoints: usize,
+    ) -> Self {
+        Self::from_settings(
+            Bounds {
+                context_low,
+                context_high,
+                waypoint_low,
+                waypoint_high,
+            },
+            Settings {
+                num_waypoints,
+                ..Settings::default()
+            },
+        )
+    }
+
+    /// The configuration of `bounds` and `settings` (not yet checked: see
+    /// [`BanditConfig::validate`]).
+    pub fn from_settings(bounds: Bounds, settings: Settings) -> Self {
+        let Bounds {
+            context_low,
+            context_high,
+            waypoint_low,
+            waypoint_high,
+        } = bounds;
+        // Taken apart field by field so that a new setting cannot be left out here.
+        let Settings {
+            num_waypoints,
+            episodes_per_waypoint,
+            random_episodes,
+            thompson_episodes,
+            noise_episodes,
+            n_members,
+            hidden,
+            lr,
+            batch_size,
+            train_steps,
+            min_samples,
+            n_starts,
+            random_starts,
+            start_sigma,
+            max_iter,
+            ftol,
+            noise_prob,
+            noise_sigma,
+            gripper_index,
+            gripper_flip_prob,
+            reset_prob,
+            reset_until,
+            return_scale,
+            normalize_returns,
+            seed,
+        } = settings;
+        Self {
+            context_low,
+            context_high,
+            waypoint_low,
+            waypoint_high,
+            num_waypoints,
+            episodes_per_waypoint: episodes_per_waypoint.per_waypoint(num_waypoints),
+            random_episodes,
+            thompson_episodes,
+            noise_episodes,
+            ensemble: EnsembleConfig {
+                n_members,
+                hidden,
+                lr: lr as f32,
+                batch_size,
+                ..EnsembleConfig::default()
+            },
+            train_steps,
+            min_samples,
+            n_starts,
+            random_starts,
+            start_sigma,
+            maximize: MaximizeConfig {
+                max_iter,
+                ftol,
+                ..MaximizeConfig::default()
+            },
+            noise_prob,
+            noise_sigma,
+            gripper_index,
+            gripper_flip_prob,
+            reset_prob,
+            reset_until,
+            return_scale,
+            normalize_returns,
+            seed,
+        }
+    }
+
+    /// The bounds of this configuration.
+    pub fn bounds(&self) -> Bounds {
+        Bounds {
+            context_low: self.context_low.clone(),
+            context_high: self.context_high.clone(),
+            waypoint_low: self.waypoint_low.clone(),
+            waypoint_high: self.waypoint_high.clone(),
+        }
+    }
+
+    /// The settings of this configuration: `episodes_per_waypoint` as one count per
+    /// waypoint, `lr` the float32 rate the ensemble uses.
+    pub fn settings(&self) -> Settings {
+        Settings {
+            num_waypoints: self.num_waypoints,
+            episodes_per_waypoint: Episodes::PerWaypoint(self.episodes_per_waypoint.clone()),
+            random_episodes: self.random_episodes,
+            thompson_episodes: self.thompson_episodes,
+            noise_episodes: self.noise_episodes,
+            n_members: self.ensemble.n_members,
+            hidden: self.ensemble.hidden.clone(),
+            lr: f64::from(self.ensemble.lr),
+            batch_size: self.ensemble.batch_size,
+            train_steps: self.train_steps,
+            min_samples: self.min_samples,
+            n_starts: self.n_starts,
+            random_starts: self.random_starts,
+            start_sigma: self.start_sigma,
+            max_iter: self.maximize.max_iter,
+            ftol: self.maximize.ftol,
+            noise_prob: self.noise_prob,
+            noise_sigma: self.noise_sigma,
+            gripper_index: self.gripper_index,
+            gripper_flip_prob: self.gripper_flip_prob,
+            reset_prob: self.reset_prob,
+            reset_until: self.reset_until,
+            return_scale: self.return_scale,
+            normalize_returns: self.normalize_returns,
+            seed: self.seed,
+        }
+    }
+
+    pub fn context_dim(&self) -> usize {
+        self.context_low.len()
+    }
+
+    pub fn waypoint_dim(&self) -> usize {
+        self.waypoint_low.len()
+    }
+
+    /// Checks every setting, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        if self.context_low.len() != self.context_high.len() {
+            return Err(invalid(
+                "context_high",
+                format!(
+                    "expected as many entries as context_low ({}), got {}",
+                    self.context_low.len(),
+                    self.context_high.len()
+                ),
+            ));
+        }
+        check_finite("context_low", &self.context_low)?;
+        check_finite("context_high", &self.context_high)?;
+        if let Some(i) =
+            (0..self.context_dim()).find(|&i| self.context_low[i] > self.context_high[i])
+        {
+            return Err(invalid(
+                "context_high",
+                format!(
+                    "expected context_low <= context_high, got {} > {} at index {i}",
+                    self.context_low[i], self.context_high[i]
+                ),
+            ));
+        }
+        if self.waypoint_low.is_empty() {
+            return Err(invalid(
+                "waypoint_low",
+                "expected at least one waypoint coordinate",
+            ));
+        }
+        if self.waypoint_low.len() != self.waypoint_high.len() {
+            return Err(invalid(
+                "waypoint_high",
+                format!(
+                    "expected as many entries as waypoint_low ({}), got {}",
+                    self.waypoint_low.len(),
+                    self.waypoint_high.len()
+                ),
+            ));
+        }
+        check_finite("waypoint_low", &self.waypoint_low)?;
+        check_finite("waypoint_high", &self.waypoint_high)?;
+        if let Some(i) =
+            (0..self.waypoint_dim()).find(|&i| self.waypoint_low[i] >= self.waypoint_high[i])
+        {
+            return Err(invalid(
+                "waypoint_high",
+                format!(
+                    "expected waypoint_low < waypoint_high, got {} >= {} at index {i}",
+                    self.waypoint_low[i], self.waypoint_high[i]
+                ),
+            ));
+        }
+        if self.num_waypoints == 0 {
+            return Err(invalid("num_waypoints", "expected at least 1 waypoint"));
+        }
+        if self.episodes_per_waypoint.len() != self.num_waypoints {
+            return Err(invalid(
+                "episodes_per_waypoint",
+                format!(
+                    "expected one count per waypoint ({}), got {}",
+                    self.num_waypoints,
+                    self.episodes_per_waypoint.len()
+                ),
+            ));
+        }
+        if self.episodes_per_waypoint.contains(&0) {
+            return Err(invalid("episodes_per_waypoint", "expected positive counts"));
+        }
+        if !(self.random_episodes <= self.thompson_episodes
+            && self.thompson_episodes <= self.noise_episodes)
+        {
+            return Err(invalid(
+                "thompson_episodes",
+                format!(
+                    "expected random_episodes <= thompson_episodes <= noise_episodes, got {} / {} / {}",
+                    self.random_episodes, self.thompson_episodes, self.noise_episodes
+                ),
+            ));
+        }
+        self.ensemble.validate()?;
+        self.maximize.validate()?;
+        if self.n_starts == 0 {
+            return Err(invalid("n_starts", "expected at least 1 start"));
+        }
+        let prob = |name: &str, p: f64| -> Result<()> {
+            if (0.0..=1.0).contains(&p) {
+                Ok(())
+            } else {
+                Err(invalid(
+                    name,
+                    format!("expected a probability in [0, 1], got {p}"),
+                ))
+            }
+        };
+        prob("noise_prob", self.noise_prob)?;
+        prob("gripper_flip_prob", self.gripper_flip_prob)?;
+        prob("reset_prob", self.reset_prob)?;
+        for (name, v) in [
+            ("start_sigma", self.start_sigma),
+            ("noise_sigma", self.noise_sigma),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(name, format!("expected a finite σ >= 0, got {v}")));
+            }
+        }
+        if let Some(g) = self.gripper_index {
+            if g >= self.waypoint_dim() {
+                return Err(invalid(
+                    "gripper_index",
+                    format!(
+                        "expected an index below the waypoint size {}, got {g}",
+                        self.waypoint_dim()
+                    ),
+                ));
+            }
+        }
+        if !(self.return_scale.is_finite() && self.return_scale > 0.0) {
+            return Err(invalid(
+                "return_scale",
+                format!(
+                    "expected a positive finite scale, got {}",
+                    self.return_scale
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::config;
+    use super::super::SequentialBandit;
+    use super::*;
+
+    #[test]
+    fn bad_settings_name_the_setting() {
+        let name = |c: BanditConfig| SequentialBandit::new(c).unwrap_err().to_string();
+        let base = config(2, 3, 2, vec![10, 10], 0);
+        let mut c = base.clone();
+        c.waypoint_high[1] = -2.0;
+        assert!(name(c).starts_with("waypoint_high:"));
+        let mut c = base.clone();
+        c.episodes_per_waypoint = vec![10];
+        assert!(name(c).starts_with("episodes_per_waypoint:"));
+        let mut c = base.clone();
+        c.noise_prob = 1.5;
+        assert!(name(c).starts_with("noise_prob:"));
+        let mut c = base.clone();
+        c.gripper_index = Some(3);
+        assert!(name(c).starts_with("gripper_index:"));
+        let mut c = base.clone();
+        c.context_low[0] = f64::NAN;
+        assert!(name(c).starts_with("context_low:"));
+    }
+
+    fn bounds(ctx: usize, wp: usize) -> Bounds {
+        Bounds {
+            context_low: vec![-1.0; ctx],
+            context_high: vec![1.0; ctx],
+            waypoint_low: vec![-1.0; wp],
+            waypoint_high: vec![1.0; wp],
+        }
+    }
+
+    #[test]
+    fn defaults_are_the_components_defaults() {
+        assert_eq!(Settings::default().lr, 1e-3);
+        let c = BanditConfig::new(vec![0.0], vec![1.0], vec![-1.0; 2], vec![1.0; 2], 3);
+        assert_eq!(c.ensemble, EnsembleConfig::default());
+        assert_eq!(c.maximize, MaximizeConfig::default());
+        assert_eq!(c.episodes_per_waypoint, vec![200; 3]);
+        let s = c.settings();
+        assert_eq!(
+            s,
+            Settings {
+                num_waypoints: 3,
+                episodes_per_waypoint: Episodes::PerWaypoint(vec![200; 3]),
+                lr: f64::from(1e-3f32),
+                ..Settings::default()
+            }
+        );
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn settings_survive_a_round_trip_through_the_configuration() {
+        let s = Settings {
+            num_waypoints: 3,
+            episodes_per_waypoint: Episodes::PerWaypoint(vec![5, 6, 7]),
+            random_episodes: 1,
+            thompson_episodes: 2,
+            noise_episodes: 3,
+            n_members: 4,
+            hidden: vec![5],
+            lr: 0.25,
+            batch_size: 6,
+            train_steps: 7,
+            min_samples: 8,
+            n_starts: 9,
+            random_starts: 10,
+            start_sigma: 0.5,
+            max_iter: 11,
+            ftol: 0.125,
+            noise_prob: 0.75,
+            noise_sigma: 1.5,
+            gripper_index: Some(1),
+            gripper_flip_prob: 0.0625,
+            reset_prob: 0.375,
+            reset_until: 12,
+            return_scale: 2.5,
+            normalize_returns: false,
+            seed: 13,
+        };
+        let c = BanditConfig::from_settings(bounds(1, 2), s.clone());
+        assert_eq!(c.settings(), s);
+        assert_eq!(c.context_low, vec![-1.0]);
+        assert_eq!(c.waypoint_high, vec![1.0; 2]);
+        // One count for every waypoint becomes one per waypoint.
+        let each = Settings {
+            episodes_per_waypoint: Episodes::Each(4),
+            ..s
+        };
+        let c = BanditConfig::from_settings(bounds(1, 2), each);
+        assert_eq!(c.episodes_per_waypoint, vec![4; 3]);
+        assert_eq!(
+            c.settings().episodes_per_waypoint,
+            Episodes::PerWaypoint(vec![4; 3])
+        );
+    }
+}

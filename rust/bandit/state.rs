@@ -1,0 +1,239 @@
+//! The saved state of a [`SequentialBandit`]: `to_bytes` / `from_bytes`.
+//!
+//! Layout (little-endian): the magic `WPRLBNDT` (8 bytes), the format version
+//! [`STATE_FORMAT_VERSION`] (u32), the payload's length (u64) and CRC-32 (u32), then the
+//! payload: the whole learner in bincode 1 — every serialised field of `SequentialBandit`,
+//! its `BanditConfig` included, in declaration order, without names. Reordering, retyping,
+//! adding or removing such a field changes the format (and must bump the version);
+//! `golden_bytes_do_not_drift` holds a committed example.
+
+use super::SequentialBandit;
+use crate::error::{Error, Result};
+
+const MAGIC: &[u8; 8] = b"WPRLBNDT";
+/// Version of the byte format written by [`SequentialBandit::to_bytes`].
+pub const STATE_FORMAT_VERSION: u32 = 1;
+
+impl SequentialBandit {
+    /// The whole learner as bytes: magic, format version, length, CRC-32, then the state.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let payload = bincode::serialize(self)
+            .map_err(|e| Error::Decode(format!("cannot encode state: {e}")))?;
+        let mut out = Vec::with_capacity(payload.len() + 24);
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&STATE_FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        Ok(out)
+    }
+
+    /// Reads bytes written by [`SequentialBandit::to_bytes`]; rejects foreign, truncated,
+    /// corrupted or newer-format data with [`Error::Decode`].
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        if bytes.len() < 24 || &bytes[..8] != MAGIC {
+            return Err(Error::Decode(
+                "not a waypoint_rl bandit state (bad magic bytes)".into(),
+            ));
+        }
+        let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+        if version != STATE_FORMAT_VERSION {
+            return Err(Error::Decode(format!(
+                "format version {version} is not supported (this build reads version {STATE_FORMAT_VERSION})"
+            )));
+        }
+        let mut len8 = [0u8; 8];
+        len8.copy_from_slice(&bytes[12..20]);
+        let len = u64::from_le_bytes(len8);
+        let crc = u32::from_le_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
+        let payload = &bytes[24..];
+        if payload.len() as u64 != len {
+            return Err(Error::Decode(format!(
+                "truncated or padded data: header says {len} payload bytes, found {}",
+                payload.len()
+            )));
+        }
+        if crc32fast::hash(payload) != crc {
+            return Err(Error::Decode(
+                "checksum mismatch: the data is corrupted".into(),
+            ));
+        }
+        let state: SequentialBandit = bincode::deserialize(payload)
+            .map_err(|e| Error::Decode(format!("malformed state: {e}")))?;
+        state
+            .config
+            .validate()
+            .map_err(|e| Error::Decode(format!("invalid stored configuration: {e}")))?;
+        state.check_consistency()?;
+        Ok(state)
+    }
+
+    fn check_consistency(&self) -> Result<()> {
+        let c = &self.config;
+        let started = self.waypoint.min(c.num_waypoints - 1) + 1;
+        let ok = self.ensembles.len() == started
+            && self.datasets.len() == started
+            && self.ensembles.iter().enumerate().all(|(j, e)| {
+                let dim = c.context_dim() + (j + 1) * c.waypoint_dim();
+                e.input_dim() == dim && e.is_consistent() && self.datasets[j].input_dim == dim
+            })
+            && self
+                .datasets
+                .iter()
+                .all(|ds| ds.x.len() == ds.y.len() * ds.input_dim);
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::Decode(
+                "inconsistent state: ensembles and datasets do not match the configuration".into(),
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    use super::super::tests::{config, run, two_step_return};
+    use super::super::{BanditConfig, Bounds, Episodes, Settings};
+    use super::*;
+
+    #[test]
+    fn save_load_continue_equals_never_stopping() {
+        let mk = || SequentialBandit::new(config(1, 2, 2, vec![40, 40], 21)).unwrap();
+        let mut straight = mk();
+        let all = run(&mut straight, 70, 2);
+
+        let mut first = mk();
+        let mut ctx_rng = Pcg64::seed_from_u64(2);
+        let mut plans = Vec::new();
+        for _ in 0..45 {
+            let c = [ctx_rng.random_range(-1.0..1.0)];
+            let plan = first.plan(&c, true).unwrap();
+            first
+                .observe(
+                    &c,
+                    &plan.trajectory,
+                    two_step_return(c[0], &plan.trajectory),
+                )
+                .unwrap();
+            plans.push(plan.trajectory);
+        }
+        // An evaluation plan in between must not change what the learner does next.
+        first.plan(&[0.3], false).unwrap();
+        let bytes = first.to_bytes().unwrap();
+        drop(first);
+        let mut resumed = SequentialBandit::from_bytes(&bytes).unwrap();
+        assert_eq!(resumed.current_waypoint(), 1);
+        for _ in 45..70 {
+            let c = [ctx_rng.random_range(-1.0..1.0)];
+            let plan = resumed.plan(&c, true).unwrap();
+            resumed
+                .observe(
+                    &c,
+                    &plan.trajectory,
+                    two_step_return(c[0], &plan.trajectory),
+                )
+                .unwrap();
+            plans.push(plan.trajectory);
+        }
+        assert_eq!(plans[..45], all[..45]);
+        assert_eq!(plans, all);
+        assert_eq!(straight, resumed);
+    }
+
+    #[test]
+    fn foreign_truncated_corrupted_and_newer_bytes_are_rejected() {
+        let mut b = SequentialBandit::new(config(1, 2, 1, vec![10], 0)).unwrap();
+        b.observe(&[0.1], &[0.2, 0.3], 1.0).unwrap();
+        let bytes = b.to_bytes().unwrap();
+        assert_eq!(SequentialBandit::from_bytes(&bytes).unwrap(), b);
+        let msg = |r: Result<SequentialBandit>| r.unwrap_err().to_string();
+        assert!(msg(SequentialBandit::from_bytes(
+            b"PK\x03\x04 not ours at all, no"
+        ))
+        .contains("magic"));
+        assert!(msg(SequentialBandit::from_bytes(&bytes[..bytes.len() - 7])).contains("truncated"));
+        let mut corrupt = bytes.clone();
+        let mid = corrupt.len() / 2;
+        corrupt[mid] ^= 0x40;
+        assert!(msg(SequentialBandit::from_bytes(&corrupt)).contains("checksum"));
+        let mut newer = bytes.clone();
+        newer[8..12].copy_from_slice(&(STATE_FORMAT_VERSION + 1).to_le_bytes());
+        assert!(msg(SequentialBandit::from_bytes(&newer)).contains("version"));
+    }
+
+    /// FNV-1a, 64 bits: a hash with a fixed definition (std's may change between releases).
+    fn fnv1a64(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+
+    /// A learner with every setting off its default, two waypoints, a freeze and member
+    /// resets behind it.
+    fn golden_learner() -> SequentialBandit {
+        let bounds = Bounds {
+            context_low: vec![-1.0, 0.0],
+            context_high: vec![1.0, 0.5],
+            waypoint_low: vec![-0.5, -0.5, -1.0],
+            waypoint_high: vec![0.5, 0.5, 1.0],
+        };
+        let settings = Settings {
+            num_waypoints: 2,
+            episodes_per_waypoint: Episodes::PerWaypoint(vec![6, 8]),
+            random_episodes: 2,
+            thompson_episodes: 4,
+            noise_episodes: 5,
+            n_members: 3,
+            hidden: vec![8, 4],
+            lr: 3e-3,
+            batch_size: 4,
+            train_steps: 3,
+            min_samples: 2,
+            n_starts: 2,
+            random_starts: 1,
+            start_sigma: 0.3,
+            max_iter: 20,
+            ftol: 1e-5,
+            noise_prob: 0.7,
+            noise_sigma: 0.2,
+            gripper_index: Some(2),
+            gripper_flip_prob: 0.4,
+            reset_prob: 0.5,
+            reset_until: 7,
+            return_scale: 0.5,
+            normalize_returns: true,
+            seed: 12345,
+        };
+        let mut b = SequentialBandit::new(BanditConfig::from_settings(bounds, settings)).unwrap();
+        for e in 0..10 {
+            let ctx = [0.1 * e as f64 - 0.4, 0.05 * e as f64];
+            let plan = b.plan(&ctx, true).unwrap();
+            let ret = -plan
+                .trajectory
+                .iter()
+                .map(|v| (v - 0.1).powi(2))
+                .sum::<f64>()
+                + ctx[0];
+            b.observe(&ctx, &plan.trajectory, ret).unwrap();
+        }
+        b
+    }
+
+    /// The byte format and the learning it records, pinned: these values were written by
+    /// the engine before its settings and bindings were reorganised (bandit.rs of commit
+    /// 09a6220, the same learner built field by field from `BanditConfig::new`). A change
+    /// here means saved learners no longer load as they were, or learning changed.
+    #[test]
+    fn golden_bytes_do_not_drift() {
+        let bytes = golden_learner().to_bytes().unwrap();
+        assert_eq!(bytes.len(), 8464);
+        assert_eq!(crc32fast::hash(&bytes), 0x19f6_463e);
+        assert_eq!(fnv1a64(&bytes), 0x1b31_c8a6_f90f_b80b);
+        let loaded = SequentialBandit::from_bytes(&bytes).unwrap();
+        assert_eq!(loaded.to_bytes().unwrap(), bytes);
+    }
+}

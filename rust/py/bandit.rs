@@ -1,0 +1,280 @@
+//! `waypoint_rl._core.SequentialBandit`: the learner of Algorithm 1.
+
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+use super::convert::{
+    array2, count, detached, flat, from_kwargs, seed_of, to_dict, to_py, ArrayIn,
+};
+use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings};
+
+/// The sequential waypoint bandit of the paper (Algorithm 1): plan a trajectory of
+/// waypoints from a context, observe its return, learn one waypoint at a time. Built from
+/// the context and waypoint bounds and keyword settings (see `default_settings()`).
+#[pyclass(name = "SequentialBandit", module = "waypoint_rl._core")]
+pub struct PyBandit {
+    inner: SequentialBandit,
+}
+
+#[pymethods]
+impl PyBandit {
+    /// A fresh learner for the given bounds; `settings` are keyword arguments named as in
+    /// `default_settings()`, each defaulting to its value there.
+    #[new]
+    #[pyo3(signature = (context_low, context_high, waypoint_low, waypoint_high, **settings))]
+    fn new(
+        py: Python<'_>,
+        context_low: ArrayIn<'_>,
+        context_high: ArrayIn<'_>,
+        waypoint_low: ArrayIn<'_>,
+        waypoint_high: ArrayIn<'_>,
+        settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let (cl, _) = flat("context_low", &context_low, &[None])?;
+        let (ch, _) = flat("context_high", &context_high, &[Some(cl.len())])?;
+        let (wl, _) = flat("waypoint_low", &waypoint_low, &[None])?;
+        let (wh, _) = flat("waypoint_high", &waypoint_high, &[Some(wl.len())])?;
+        let bounds = Bounds {
+            context_low: cl,
+            context_high: ch,
+            waypoint_low: wl,
+            waypoint_high: wh,
+        };
+        let settings: Settings = from_kwargs(py, settings)?;
+        let config = BanditConfig::from_settings(bounds, settings);
+        let inner = SequentialBandit::new(config).map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    /// The settings and their defaults (the authors'), as a dict of plain Python values:
+    /// every keyword argument the constructor takes besides the bounds.
+    #[staticmethod]
+    fn default_settings(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        to_dict(py, &Settings::default())
+    }
+
+    /// The trajectory to roll out from `context` (context_dim,): an (k, waypoint_dim)
+    /// array, frozen waypoints first. `explore=False` gives the greedy plan (every
+    /// waypoint from its ensemble mean) without touching the learning random stream. With
+    /// `seed`, the plan's random choices come from that seed and the learner is unchanged
+    /// (a sample of the exploring policy, for evaluation).
+    #[pyo3(signature = (context, explore=true, seed=None))]
+    fn plan<'py>(
+        &mut self,
+        py: Python<'py>,
+        context: ArrayIn<'py>,
+        explore: bool,
+        seed: Option<i64>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let (cv, _) = flat(
+            "context",
+            &context,
+            &[Some(self.inner.config().context_dim())],
+        )?;
+        let seed = seed.map(seed_of).transpose()?;
+        let inner = &mut self.inner;
+        let plan = detached(py, move || match seed {
+            Some(s) => inner.plan_seeded(&cv, explore, s),
+            None => inner.plan(&cv, explore),
+        })?;
+        let d = self.inner.config().waypoint_dim();
+        array2(py, plan.trajectory, plan.num_waypoints, d)
+    }
+
+    /// Records the executed `trajectory` (k, waypoint_dim) with k >= current_waypoint + 1
+    /// and its return `ret` for `context`, trains, and advances the schedule.
+    fn observe(
+        &mut self,
+        py: Python<'_>,
+        context: ArrayIn<'_>,
+        trajectory: ArrayIn<'_>,
+        ret: f64,
+    ) -> PyResult<()> {
+        let (cv, _) = flat(
+            "context",
+            &context,
+            &[Some(self.inner.config().context_dim())],
+        )?;
+        let (tv, _) = flat(
+            "trajectory",
+            &trajectory,
+            &[None, Some(self.inner.config().waypoint_dim())],
+        )?;
+        let inner = &mut self.inner;
+        detached(py, move || inner.observe(&cv, &tv, ret))
+    }
+
+    /// Appends `contexts` (n, context_dim), `trajectories` (n, k, waypoint_dim) and
+    /// `returns` (n,) to the current waypoint's dataset, without training.
+    fn add_samples(
+        &mut self,
+        contexts: ArrayIn<'_>,
+        trajectories: ArrayIn<'_>,
+        returns: ArrayIn<'_>,
+    ) -> PyResult<()> {
+        let c = self.inner.config().context_dim();
+        let d = self.inner.config().waypoint_dim();
+        let (rv, _) = flat("returns", &returns, &[None])?;
+        let n = rv.len();
+        let (cv, _) = flat("contexts", &contexts, &[Some(n), Some(c)])?;
+        let (tv, ts) = flat("trajectories", &trajectories, &[Some(n), None, Some(d)])?;
+        self.inner.add_samples(&cv, &tv, ts[1], &rv).map_err(to_py)
+    }
+
+    /// Each member's predicted return for `(context, trajectory)` under the ensemble of
+    /// `waypoint` (default: the current one, or the last once done): an (n_members,) array.
+    #[pyo3(signature = (context, trajectory, waypoint=None))]
+    fn predict_return<'py>(
+        &self,
+        py: Python<'py>,
+        context: ArrayIn<'py>,
+        trajectory: ArrayIn<'py>,
+        waypoint: Option<i64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (cv, _) = flat(
+            "context",
+            &context,
+            &[Some(self.inner.config().context_dim())],
+        )?;
+        let (tv, _) = flat(
+            "trajectory",
+            &trajectory,
+            &[None, Some(self.inner.config().waypoint_dim())],
+        )?;
+        let last = self
+            .inner
+            .current_waypoint()
+            .min(self.inner.config().num_waypoints - 1);
+        let j = match waypoint {
+            None => last,
+            Some(w) => count("waypoint", w, 0)?,
+        };
+        let p = self.inner.predict_return(j, &cv, &tv).map_err(to_py)?;
+        Ok(PyArray1::from_vec(py, p))
+    }
+
+    /// Restarts the learner's random stream from `seed`; data and models are kept.
+    fn reseed(&mut self, seed: i64) -> PyResult<()> {
+        self.inner.reseed(seed_of(seed)?);
+        Ok(())
+    }
+
+    /// Samples in a waypoint's dataset (default: the current one).
+    #[pyo3(signature = (waypoint=None))]
+    fn dataset_size(&self, waypoint: Option<i64>) -> PyResult<usize> {
+        let last = self
+            .inner
+            .current_waypoint()
+            .min(self.inner.config().num_waypoints - 1);
+        let j = match waypoint {
+            None => last,
+            Some(w) => count("waypoint", w, 0)?,
+        };
+        self.inner.dataset_len(j).map_err(to_py)
+    }
+
+    /// 0-based index of the waypoint being learned (num_waypoints once done).
+    #[getter]
+    fn current_waypoint(&self) -> usize {
+        self.inner.current_waypoint()
+    }
+
+    #[getter]
+    fn episode_in_waypoint(&self) -> usize {
+        self.inner.episode_in_waypoint()
+    }
+
+    #[getter]
+    fn total_episodes(&self) -> u64 {
+        self.inner.total_episodes()
+    }
+
+    #[getter]
+    fn done(&self) -> bool {
+        self.inner.done()
+    }
+
+    #[getter]
+    fn num_waypoints(&self) -> usize {
+        self.inner.config().num_waypoints
+    }
+
+    #[getter]
+    fn context_dim(&self) -> usize {
+        self.inner.config().context_dim()
+    }
+
+    #[getter]
+    fn waypoint_dim(&self) -> usize {
+        self.inner.config().waypoint_dim()
+    }
+
+    /// How the last plan chose its last waypoint: "random", "thompson", "mean+noise",
+    /// "mean" or "done".
+    #[getter]
+    fn last_phase(&self) -> &'static str {
+        self.inner.last_phase().name()
+    }
+
+    /// The member sampled by the last plan, if it was a Thompson-sampling plan.
+    #[getter]
+    fn last_member(&self) -> Option<usize> {
+        match self.inner.last_phase() {
+            Phase::Thompson(k) => Some(k),
+            _ => None,
+        }
+    }
+
+    /// The phase the next exploring plan will use.
+    #[getter]
+    fn next_phase(&self) -> &'static str {
+        self.inner.next_phase().name()
+    }
+
+    /// The bounds and the settings, as a dict of plain Python values (the settings as in
+    /// `default_settings()`, with `episodes_per_waypoint` one count per waypoint and `lr`
+    /// the float32 rate the networks use).
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.inner.config();
+        let d = to_dict(py, &c.bounds())?;
+        d.update(to_dict(py, &c.settings())?.as_mapping())?;
+        Ok(d)
+    }
+
+    /// The whole learner as bytes (versioned, checksummed; loading executes nothing).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let b = self.inner.to_bytes().map_err(to_py)?;
+        Ok(PyBytes::new(py, &b))
+    }
+
+    /// A learner from bytes written by `to_bytes`; a foreign, truncated, corrupted or
+    /// newer-format input raises ValueError.
+    #[staticmethod]
+    fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
+        let inner = detached(py, || SequentialBandit::from_bytes(data))?;
+        Ok(Self { inner })
+    }
+
+    /// Pickle support, through the same byte format.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let py = slf.py();
+        let ctor = slf.get_type().getattr("from_bytes")?;
+        let bytes = slf.borrow().to_bytes(py)?;
+        Ok((ctor, (bytes,)))
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.inner.config();
+        format!(
+            "SequentialBandit(context_dim={}, waypoint_dim={}, num_waypoints={}, current_waypoint={}, episode_in_waypoint={})",
+            c.context_dim(),
+            c.waypoint_dim(),
+            c.num_waypoints,
+            self.inner.current_waypoint(),
+            self.inner.episode_in_waypoint()
+        )
+    }
+}

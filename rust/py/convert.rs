@@ -1,0 +1,204 @@
+//! Conversions and checks shared by the bindings: array-likes in (shapes and finiteness
+//! checked, the argument named), arrays out, engine errors to Python exceptions, engine work
+//! run without the GIL, and settings deserialised from keyword arguments.
+
+use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn, PyArrayMethods};
+use pyo3::exceptions::{PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyInt};
+use pythonize::{Depythonizer, PythonizeError};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_path_to_error::{Path, Segment};
+
+use crate::error::Error;
+
+/// An array-like argument: any numpy array or nested sequence of numbers, as float64.
+pub type ArrayIn<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
+
+/// An engine error as a Python exception: `ValueError("name: message")`.
+pub fn to_py(e: Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Runs engine work without the GIL; a panic (a bug) becomes a RuntimeError, never a
+/// crash or a PanicException.
+pub fn detached<T: Send, F: FnOnce() -> Result<T, Error> + Send>(
+    py: Python<'_>,
+    f: F,
+) -> PyResult<T> {
+    py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)))
+        .map_err(|_| {
+            PyRuntimeError::new_err("internal error in waypoint_rl._core (a bug: please report it)")
+        })?
+        .map_err(to_py)
+}
+
+pub fn shape_str(shape: &[usize]) -> String {
+    match shape.len() {
+        1 => format!("({},)", shape[0]),
+        _ => format!(
+            "({})",
+            shape
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// Flattens an array-like after checking its shape; `None` in `expected` matches any size.
+pub fn flat(
+    name: &str,
+    a: &ArrayIn<'_>,
+    expected: &[Option<usize>],
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let view = a.as_array();
+    let shape = view.shape().to_vec();
+    let ok = shape.len() == expected.len()
+        && shape
+            .iter()
+            .zip(expected)
+            .all(|(s, e)| e.is_none_or(|e| *s == e));
+    if !ok {
+        let want: Vec<String> = expected
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                e.map_or_else(|| ["n", "k", "m"][i.min(2)].to_string(), |v| v.to_string())
+            })
+            .collect();
+        let want = if want.len() == 1 {
+            format!("({},)", want[0])
+        } else {
+            format!("({})", want.join(", "))
+        };
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape {want}, got {}",
+            shape_str(&shape)
+        )));
+    }
+    let v: Vec<f64> = view.iter().copied().collect();
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected finite values, got {} at flat index {i}",
+            v[i]
+        )));
+    }
+    Ok((v, shape))
+}
+
+/// An integer argument `v >= min` as a count (ValueError naming `name` otherwise).
+pub fn count(name: &str, v: i64, min: i64) -> PyResult<usize> {
+    if v < min {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected an integer >= {min}, got {v}"
+        )));
+    }
+    Ok(v as usize)
+}
+
+/// A seed argument: an integer >= 0.
+pub fn seed_of(v: i64) -> PyResult<u64> {
+    count("seed", v, 0).map(|s| s as u64)
+}
+
+/// `data` (row-major) as a `rows × cols` float64 array.
+pub fn array2<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    PyArray1::from_vec(py, data).reshape([rows, cols])
+}
+
+/// Keyword arguments deserialised into `T` (a `#[serde(default, deny_unknown_fields)]`
+/// settings struct such as [`crate::bandit::Settings`]): missing keys take their default.
+/// numpy scalars count as the Python numbers they hold. Errors name the setting (and the
+/// entry, as in `hidden[1]`): a value of the wrong type raises TypeError, a value out of
+/// range ValueError, an unknown key TypeError listing the known ones.
+pub fn from_kwargs<T: DeserializeOwned + Serialize + Default>(
+    py: Python<'_>,
+    kwargs: Option<&Bound<'_, PyDict>>,
+) -> PyResult<T> {
+    let dict = PyDict::new(py);
+    if let Some(kwargs) = kwargs {
+        let known = to_dict(py, &T::default())?;
+        let generic = py.import("numpy")?.getattr("generic")?;
+        for (k, v) in kwargs.iter() {
+            if !known.contains(&k)? {
+                let names: Vec<String> = known.keys().iter().map(|n| n.to_string()).collect();
+                return Err(PyTypeError::new_err(format!(
+                    "{k}: not a setting (the settings are {})",
+                    names.join(", ")
+                )));
+            }
+            let v = if v.is_instance(&generic)? {
+                v.call_method0("item")?
+            } else {
+                v
+            };
+            dict.set_item(k, v)?;
+        }
+    }
+    let obj = dict.into_any();
+    serde_path_to_error::deserialize(&mut Depythonizer::from_object(&obj))
+        .map_err(|e| settings_error(&obj, e))
+}
+
+/// The value at `path` in `obj`, if it can be found.
+fn locate<'py>(obj: &Bound<'py, PyAny>, path: &Path) -> Option<Bound<'py, PyAny>> {
+    let mut v = obj.clone();
+    for segment in path {
+        v = match segment {
+            Segment::Map { key } => v.get_item(key).ok()?,
+            Segment::Seq { index } => v.get_item(index).ok()?,
+            _ => return None,
+        };
+    }
+    Some(v)
+}
+
+fn settings_error(obj: &Bound<'_, PyAny>, e: serde_path_to_error::Error<PythonizeError>) -> PyErr {
+    let py = obj.py();
+    let path = e.path().clone();
+    let value = locate(obj, &path);
+    let err: PyErr = e.into_inner().into();
+    let msg = err
+        .value(py)
+        .str()
+        .map(|s| s.to_string())
+        .unwrap_or_default();
+    let name = match path.iter().next() {
+        Some(_) => path.to_string(),
+        None => "settings".to_string(),
+    };
+    if err.is_instance_of::<PyOverflowError>(py) {
+        // Python's "can't convert negative int to unsigned", said as the other checks say it.
+        return match value {
+            Some(v) if v.is_instance_of::<PyInt>() && v.lt(0).unwrap_or(false) => {
+                PyValueError::new_err(format!("{name}: expected an integer >= 0, got {v}"))
+            }
+            Some(v) => PyValueError::new_err(format!("{name}: {msg} (got {v})")),
+            None => PyValueError::new_err(format!("{name}: {msg}")),
+        };
+    }
+    // serde's own messages ("invalid type: …", "invalid value: …", "unknown field …") come
+    // as plain Exceptions.
+    let type_error = err.is_instance_of::<PyTypeError>(py)
+        || (!err.is_instance_of::<PyValueError>(py)
+            && (msg.starts_with("invalid type") || msg.starts_with("unknown field")));
+    let text = format!("{name}: {msg}");
+    if type_error {
+        PyTypeError::new_err(text)
+    } else {
+        PyValueError::new_err(text)
+    }
+}
+
+/// `value` serialised into a dict of plain Python values (ints, floats, bools, None, lists).
+pub fn to_dict<'py, T: Serialize>(py: Python<'py>, value: &T) -> PyResult<Bound<'py, PyDict>> {
+    Ok(pythonize::pythonize(py, value)?.cast_into::<PyDict>()?)
+}

@@ -1,0 +1,176 @@
+//! `waypoint_rl._core.Ensemble`: the reward-model ensemble on its own.
+
+use numpy::PyArray1;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+
+use super::convert::{
+    array2, count, detached, flat, from_kwargs, seed_of, to_dict, to_py, ArrayIn,
+};
+use crate::ensemble::{Ensemble, EnsembleConfig, Head};
+
+/// An ensemble of N MLP reward models trained together (Adam, MSE), with per-member and
+/// mean predictions and analytic input gradients.
+#[pyclass(name = "Ensemble", module = "waypoint_rl._core")]
+pub struct PyEnsemble {
+    inner: Ensemble,
+    rng: Pcg64,
+}
+
+#[pymethods]
+impl PyEnsemble {
+    /// A fresh ensemble for inputs of `input_dim` entries; `settings` are keyword arguments
+    /// named as the fields of the engine's `EnsembleConfig` (n_members, hidden, lr,
+    /// batch_size, leaky_slope, beta1, beta2, eps), each defaulting to its value there
+    /// (`Ensemble.default_settings()`).
+    #[new]
+    #[pyo3(signature = (input_dim, *, seed=0, **settings))]
+    fn new(
+        py: Python<'_>,
+        input_dim: i64,
+        seed: i64,
+        settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let cfg: EnsembleConfig = from_kwargs(py, settings)?;
+        let mut rng = Pcg64::seed_from_u64(seed_of(seed)?);
+        let inner =
+            Ensemble::new(cfg, count("input_dim", input_dim, 1)?, &mut rng).map_err(to_py)?;
+        Ok(Self { inner, rng })
+    }
+
+    /// The settings and their defaults, as a dict of plain Python values.
+    #[staticmethod]
+    fn default_settings(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        to_dict(py, &EnsembleConfig::default())
+    }
+
+    #[getter]
+    fn input_dim(&self) -> usize {
+        self.inner.input_dim()
+    }
+
+    #[getter]
+    fn n_members(&self) -> usize {
+        self.inner.n_members()
+    }
+
+    /// Adam steps taken so far (each updates every member once).
+    #[getter]
+    fn train_steps(&self) -> u64 {
+        self.inner.train_steps()
+    }
+
+    /// Trains every member `steps` Adam steps on its own minibatches of `x` (n, d) and
+    /// `y` (n,); returns the mean last-step minibatch loss.
+    #[pyo3(signature = (x, y, steps=100))]
+    fn train(
+        &mut self,
+        py: Python<'_>,
+        x: ArrayIn<'_>,
+        y: ArrayIn<'_>,
+        steps: i64,
+    ) -> PyResult<f32> {
+        let d = self.inner.input_dim();
+        let (xv, xs) = flat("x", &x, &[None, Some(d)])?;
+        let (yv, _) = flat("y", &y, &[Some(xs[0])])?;
+        let steps = count("steps", steps, 0)?;
+        let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
+        let yf: Vec<f32> = yv.iter().map(|&v| v as f32).collect();
+        let (inner, rng) = (&mut self.inner, &mut self.rng);
+        detached(py, move || inner.train(&xf, &yf, steps, rng))
+    }
+
+    /// Predictions for `x` (n, d) — of member `member`, or of the ensemble mean when
+    /// `member` is None — as an (n,) array.
+    #[pyo3(signature = (x, member=None))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        x: ArrayIn<'py>,
+        member: Option<i64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let head = self.head(member)?;
+        let d = self.inner.input_dim();
+        let (xv, xs) = flat("x", &x, &[None, Some(d)])?;
+        let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
+        let inner = &self.inner;
+        let p = detached(py, || inner.predict(head, &xf, xs[0]))?;
+        Ok(PyArray1::from_vec(
+            py,
+            p.into_iter().map(f64::from).collect(),
+        ))
+    }
+
+    /// Every member's predictions for `x` (n, d), as an (n_members, n) array.
+    fn predict_members<'py>(
+        &self,
+        py: Python<'py>,
+        x: ArrayIn<'py>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let d = self.inner.input_dim();
+        let (xv, xs) = flat("x", &x, &[None, Some(d)])?;
+        let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
+        let inner = &self.inner;
+        let p = detached(py, || inner.predict_members(&xf, xs[0]))?;
+        array2(
+            py,
+            p.into_iter().map(f64::from).collect(),
+            self.inner.n_members(),
+            xs[0],
+        )
+    }
+
+    /// `(value, d value / d x)` at one input `x` (d,) for a member or the mean.
+    #[pyo3(signature = (x, member=None))]
+    fn value_and_gradient<'py>(
+        &self,
+        py: Python<'py>,
+        x: ArrayIn<'py>,
+        member: Option<i64>,
+    ) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {
+        let head = self.head(member)?;
+        let (xv, _) = flat("x", &x, &[Some(self.inner.input_dim())])?;
+        let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
+        let (v, g) = self.inner.value_and_gradient(head, &xf).map_err(to_py)?;
+        Ok((
+            v as f64,
+            PyArray1::from_vec(py, g.into_iter().map(f64::from).collect()),
+        ))
+    }
+
+    /// Re-initialises one member (fresh weights and Adam state).
+    fn reset_member(&mut self, member: i64) -> PyResult<()> {
+        let k = count("member", member, 0)?;
+        self.inner.reset_member(k, &mut self.rng).map_err(to_py)
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.inner.config();
+        format!(
+            "Ensemble(input_dim={}, n_members={}, hidden={:?}, lr={}, batch_size={})",
+            self.inner.input_dim(),
+            c.n_members,
+            c.hidden,
+            c.lr,
+            c.batch_size
+        )
+    }
+}
+
+impl PyEnsemble {
+    fn head(&self, member: Option<i64>) -> PyResult<Head> {
+        match member {
+            None => Ok(Head::Mean),
+            Some(k) if k >= 0 && (k as usize) < self.inner.n_members() => {
+                Ok(Head::Member(k as usize))
+            }
+            Some(k) => Err(PyValueError::new_err(format!(
+                "member: expected None or an index in [0, {}), got {k}",
+                self.inner.n_members()
+            ))),
+        }
+    }
+}
