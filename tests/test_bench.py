@@ -183,7 +183,7 @@ def test_malformed_suite_names_the_key(tmp_path: Path):
     with pytest.raises(ValueError, match=r"reach-v3.*unknown key\(s\) \['colour'\]"):
         load_suites(path)
     path.write_text(SUITE_TOML.replace('"reach-v3"', '"reach-v9"'))
-    with pytest.raises(ValueError, match=r"reach-v9.*not a Meta-World v3 task"):
+    with pytest.raises(ValueError, match=r"reach-v9.*not a metaworld task"):
         load_suites(path)
 
 

@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import waypoint_rl
 from waypoint_rl import BanditEnv, ObsPart, WaypointEnv, generic_robot
 from waypoint_rl.robots.metaworld import TASKS, make_env
+from waypoint_rl.robots.robosuite import TASKS as ROBOSUITE_TASKS
 
 warnings.filterwarnings("ignore", message=".*Box observation space maximum and minimum.*")
 
@@ -41,8 +42,13 @@ def test_every_metaworld_v3_task_is_registered_in_both_views():
     for task in TASKS:
         assert f"waypoint_rl/MetaWorld-{task}" in ids
         assert f"waypoint_rl/MetaWorldBandit-{task}" in ids
-    assert len(waypoint_rl.list_env_ids("waypoint")) == 50
-    assert len(waypoint_rl.list_env_ids("bandit")) == 50
+    # Every suite's tasks are in the views: the 50 Meta-World tasks and the robosuite ones.
+    every = [("MetaWorld", t) for t in TASKS] + [("Robosuite", t) for t in ROBOSUITE_TASKS]
+    assert waypoint_rl.list_env_ids("waypoint") == sorted(f"waypoint_rl/{p}-{t}" for p, t in every)
+    assert waypoint_rl.list_env_ids("bandit") == sorted(
+        f"waypoint_rl/{p}Bandit-{t}" for p, t in every
+    )
+    assert len(waypoint_rl.list_env_ids("waypoint")) == 50 + len(ROBOSUITE_TASKS)
     assert waypoint_rl.list_env_ids("generic") == [
         "waypoint_rl/Waypoint-v0",
         "waypoint_rl/Bandit-v0",
@@ -505,7 +511,7 @@ def test_bad_wrapper_settings_name_the_setting(kwargs, exc, name):
 
 def test_unknown_task_and_kwarg_are_clear_errors():
     with pytest.raises(ValueError, match="did you mean"):
-        waypoint_rl.envs.make_metaworld("reach-v2")
+        waypoint_rl.registration.make_waypoint_env("metaworld", "reach-v2")
     with pytest.raises(TypeError, match="stepz_per_waypoint"):
         gym.make("waypoint_rl/MetaWorld-reach-v3", stepz_per_waypoint=3)
 

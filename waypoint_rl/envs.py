@@ -17,7 +17,6 @@ would; non-finite ones raise ``ValueError``. The low-level control loop runs in 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -25,11 +24,74 @@ import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
 from waypoint_rl._core import WaypointController
-from waypoint_rl.robots import RobotInterface, robot_for
+from waypoint_rl.config import WaypointConfig, check_bonus
+from waypoint_rl.robots import RobotInterface, reset_env, robot_for
+
+
+class FirstSuccess:
+    """Success within an episode, latched: ``reward(r, success)`` adds ``bonus`` to ``r`` at
+    the first success of the episode (and only then); ``seen`` says whether it has come.
+    The one rule of the success bonus, for waypoint segments and low-level steps alike."""
+
+    def __init__(self, bonus: float) -> None:
+        self.bonus = check_bonus("success_bonus", bonus)
+        self.seen = False
+
+    def reset(self) -> None:
+        self.seen = False
+
+    def reward(self, reward: float, success: bool) -> float:
+        if success and not self.seen:
+            reward = float(reward) + self.bonus
+        self.seen = self.seen or bool(success)
+        return float(reward)
+
+
+class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
+    """Adds ``bonus`` to the reward of the first step at which ``info[success_key]`` is true,
+    once per episode, and makes ``info["success"]`` sticky ("succeeded at any step so far",
+    as :class:`WaypointEnv` reports it); the step's own flag stays in
+    ``info["step_success"]``. The low-level counterpart of ``WaypointEnv(success_bonus=…)``.
+
+    Example:
+        >>> from waypoint_rl.robots.metaworld import make_env
+        >>> env = SuccessBonus(make_env("reach-v3", seed=0), bonus=100.0)
+    """
+
+    def __init__(self, env: gym.Env, bonus: float, success_key: str = "success") -> None:
+        RecordConstructorArgs.__init__(self, bonus=bonus, success_key=success_key)
+        super().__init__(env)
+        self._success = FirstSuccess(bonus)
+        self.bonus = self._success.bonus
+        self.success_key = success_key
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._success.reset()
+        info = dict(info)
+        info["success"] = False
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        now = bool(info.get(self.success_key, False))
+        reward = self._success.reward(reward, now)
+        info["step_success"] = now
+        info["success"] = self._success.seen
+        return obs, reward, terminated, truncated, info
 
 
 class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     """A manipulation env whose actions are waypoints.
+
+    ``WaypointEnv(env, robot=None, config=None, *, robot_overrides=None, **settings)``: the
+    settings are the fields of :class:`~waypoint_rl.config.WaypointConfig` (their defaults
+    and checks live there), given as a ``config`` or as keyword arguments (with a ``config``,
+    keyword arguments change it); ``robot`` defaults to the suite's interface
+    (:func:`~waypoint_rl.robots.robot_for`), ``robot_overrides`` replaces some of its fields.
 
     Each ``step(action)`` drives the arm towards one waypoint for ``steps_per_waypoint``
     low-level steps (proportional control; gripper held open for the first ``open_steps``
@@ -71,49 +133,23 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self,
         env: gym.Env,
         robot: RobotInterface | None = None,
+        config: WaypointConfig | None = None,
         *,
-        num_waypoints: int = 2,
-        steps_per_waypoint: int = 50,
-        grip_steps: int = 10,
-        open_steps: int = 10,
-        tolerance: float | None = None,
-        rot_tolerance: float = 0.05,
-        kp: float | None = None,
-        kp_rot: float | None = None,
-        terminate_on_success: bool = False,
-        success_bonus: float = 0.0,
-        anchors: str | Sequence[str | None] | None = None,
-        anchor_box: float | Sequence[float] = 0.2,
         robot_overrides: dict[str, Any] | None = None,
+        **settings: Any,
     ) -> None:
+        if config is None:
+            config, unknown = WaypointConfig.split(settings)
+            if unknown:
+                raise WaypointConfig.unknown_error(list(unknown), "WaypointEnv")
+        elif not isinstance(config, WaypointConfig):
+            raise TypeError(f"config: expected a WaypointConfig or None, got {config!r}")
+        elif settings:
+            config = config.replace(**settings)
         RecordConstructorArgs.__init__(
-            self,
-            robot=robot,
-            num_waypoints=num_waypoints,
-            steps_per_waypoint=steps_per_waypoint,
-            grip_steps=grip_steps,
-            open_steps=open_steps,
-            tolerance=tolerance,
-            rot_tolerance=rot_tolerance,
-            kp=kp,
-            kp_rot=kp_rot,
-            terminate_on_success=terminate_on_success,
-            success_bonus=success_bonus,
-            anchors=anchors,
-            anchor_box=anchor_box,
-            robot_overrides=robot_overrides,
+            self, robot=robot, robot_overrides=robot_overrides, **config.to_kwargs()
         )
         gym.Wrapper.__init__(self, env)
-        if (
-            isinstance(success_bonus, bool)
-            or not isinstance(success_bonus, int | float | np.integer | np.floating)
-            or not np.isfinite(success_bonus)
-            or success_bonus < 0
-        ):
-            raise ValueError(f"success_bonus: expected a finite number >= 0, got {success_bonus!r}")
-        self.success_bonus = float(success_bonus)
-        if not isinstance(num_waypoints, int | np.integer) or num_waypoints < 1:
-            raise ValueError(f"num_waypoints: expected an integer >= 1, got {num_waypoints!r}")
         if robot is None:
             robot = robot_for(env)
         elif not isinstance(robot, RobotInterface):
@@ -121,9 +157,11 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         if robot_overrides:
             robot = robot.replace(**robot_overrides)
         robot.check_action_space(env.action_space)
+        self.config = config
         self.robot = robot
-        self.num_waypoints = int(num_waypoints)
-        self.terminate_on_success = bool(terminate_on_success)
+        self.num_waypoints = config.num_waypoints
+        self.success_bonus = config.success_bonus
+        self.terminate_on_success = config.terminate_on_success
         space = env.action_space
         self._controller = WaypointController(
             action_low=np.asarray(space.low, dtype=np.float64),
@@ -141,13 +179,13 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             ee_quat=None if robot.ee_quat is None else (robot.ee_quat.start, robot.ee_quat.stop),
             ee_quat_key=None if robot.ee_quat is None else robot.ee_quat.key,
             quat_order=robot.quat_order,
-            steps_per_waypoint=steps_per_waypoint,
-            grip_steps=grip_steps,
-            open_steps=open_steps,
-            tolerance=tolerance,
-            rot_tolerance=rot_tolerance,
-            kp=robot.kp if kp is None else kp,
-            kp_rot=robot.kp_rot if kp_rot is None else kp_rot,
+            steps_per_waypoint=config.steps_per_waypoint,
+            grip_steps=config.grip_steps,
+            open_steps=config.open_steps,
+            tolerance=config.tolerance,
+            rot_tolerance=config.rot_tolerance,
+            kp=robot.kp if config.kp is None else config.kp,
+            kp_rot=robot.kp_rot if config.kp_rot is None else config.kp_rot,
             relative_to_start=robot.relative_to_start,
             orientation=robot.orientation,
             gripper=robot.gripper_action is not None,
@@ -160,12 +198,10 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self.context_low = np.asarray(robot.context_low, dtype=np.float64)
         self.context_high = np.asarray(robot.context_high, dtype=np.float64)
         d = robot.waypoint_dim
-        self.anchors, self.anchor_box = self._check_anchors(robot, anchors, anchor_box)
-        if self.anchors is not None and len(self.anchors) not in (1, self.num_waypoints):
-            raise ValueError(
-                f"anchors: expected one name (or None) per waypoint ({self.num_waypoints}) or a "
-                f"single one, got {len(self.anchors)}"
-            )
+        self.anchors = self._check_anchors(robot, config.anchors)
+        self.anchor_box = np.broadcast_to(
+            np.asarray(config.anchor_box, dtype=np.float64), (3,)
+        ).copy()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(d,), dtype=np.float32)
         if robot.observation_space_fn is not None:
             self.observation_space = robot.observation_space_fn(env)
@@ -173,42 +209,31 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self._context: np.ndarray | None = None
         self._k = 0
         self._done = True
-        self._success = False
+        self._success = FirstSuccess(config.success_bonus)
         self._return = 0.0
         self._steps = 0
 
     @staticmethod
     def _check_anchors(
-        robot: RobotInterface, anchors: Any, anchor_box: Any
-    ) -> tuple[tuple[str | None, ...] | None, np.ndarray]:
-        box = np.asarray(anchor_box, dtype=np.float64)
-        if box.ndim == 0:
-            box = np.full(3, float(box))
-        if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
-            raise ValueError(
-                f"anchor_box: expected a positive half-extent in metres (a number or 3 of "
-                f"them), got {anchor_box!r}"
-            )
+        robot: RobotInterface, anchors: tuple[str | None, ...] | None
+    ) -> tuple[str | None, ...] | None:
         if anchors is None:
-            return None, box
+            return None
         if robot.relative_to_start:
             raise ValueError("anchors: not available with a relative_to_start robot interface")
-        if isinstance(anchors, str):
-            anchors = (anchors,)
-        anchors = tuple(anchors)
         for a in anchors:
             if a is not None and a not in robot.anchors:
                 raise ValueError(
                     f"anchors: {a!r} is not an anchor of {robot.name} (known: "
                     f"{sorted(robot.anchors) or 'none'}; None means the workspace frame)"
                 )
-        return anchors, box
+        return anchors
 
     def _anchor(self, k: int) -> np.ndarray | None:
         """The anchor position of waypoint ``k`` this episode (None: workspace frame)."""
         if self.anchors is None or self._context is None:
             return None
-        name = self.anchors[min(k, len(self.anchors) - 1)]
+        name = self.config.anchor_of(k)
         if name is None:
             return None
         i = self.robot.anchors[name]
@@ -268,17 +293,13 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None and self.robot.seed_fn is not None:
-            self.robot.seed_fn(self.env, seed)
-            obs, info = self.env.reset(options=options)
-        else:
-            obs, info = self.env.reset(seed=seed, options=options)
+        obs, info = reset_env(self.env, seed=seed, options=options, seed_fn=self.robot.seed_fn)
         self._controller.reset(obs)
         self._obs = obs
         self._context = self.robot.read_context(obs)
         self._k = 0
         self._done = False
-        self._success = False
+        self._success.reset()
         self._return = 0.0
         self._steps = 0
         info = dict(info)
@@ -304,19 +325,19 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self._obs = obs
         self._k += 1
         self._steps += steps
-        if success and not self._success:
-            reward += self.success_bonus
+        reward = self._success.reward(reward, success)
         self._return += reward
-        self._success = self._success or success
         terminated = bool(
-            term or self._k >= self.num_waypoints or (self.terminate_on_success and self._success)
+            term
+            or self._k >= self.num_waypoints
+            or (self.terminate_on_success and self._success.seen)
         )
         truncated = bool(trunc) and not terminated
         self._done = terminated or truncated
         info = dict(inner_info) if isinstance(inner_info, dict) else {}
         info.update(
             context=self._context.copy(),
-            success=self._success,
+            success=self._success.seen,
             segment_success=bool(success),
             low_level_steps=int(steps),
             total_low_level_steps=self._steps,
@@ -423,73 +444,3 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
             "truncated_inner": truncated_inner,
         }
         return self._context.copy(), float(ret), True, False, out
-
-
-def _split_wrapper_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
-    names = (
-        "robot",
-        "num_waypoints",
-        "steps_per_waypoint",
-        "grip_steps",
-        "open_steps",
-        "tolerance",
-        "rot_tolerance",
-        "kp",
-        "kp_rot",
-        "terminate_on_success",
-        "success_bonus",
-        "anchors",
-        "anchor_box",
-        "robot_overrides",
-    )
-    return {k: kwargs.pop(k) for k in names if k in kwargs}
-
-
-def make_metaworld(
-    task: str,
-    seed: int | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-    render_mode: str | None = None,
-    **kwargs: Any,
-) -> WaypointEnv:
-    """Entry point of ``waypoint_rl/MetaWorld-<task>``: a Meta-World MT1 env as waypoints.
-    ``env_kwargs`` go to ``gym.make("Meta-World/MT1", …)``; the other kwargs to
-    :class:`WaypointEnv`."""
-    from waypoint_rl.robots.metaworld import make_env
-
-    wrapper = _split_wrapper_kwargs(kwargs)
-    if kwargs:
-        raise TypeError(f"unexpected keyword argument(s) {sorted(kwargs)} for {task}")
-    inner_kwargs = dict(env_kwargs or {})
-    if render_mode is not None:
-        inner_kwargs["render_mode"] = render_mode
-    return WaypointEnv(make_env(task, seed=seed, **inner_kwargs), **wrapper)
-
-
-def make_metaworld_bandit(task: str, **kwargs: Any) -> BanditEnv:
-    """Entry point of ``waypoint_rl/MetaWorldBandit-<task>``."""
-    return BanditEnv(make_metaworld(task, **kwargs))
-
-
-def make_waypoint_env(
-    env_id: str | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-    render_mode: str | None = None,
-    **kwargs: Any,
-) -> WaypointEnv:
-    """Entry point of ``waypoint_rl/Waypoint-v0``: any registered env id as waypoints,
-    e.g. ``gym.make("waypoint_rl/Waypoint-v0", env_id="MyArm-v0", robot=my_robot)``."""
-    if not isinstance(env_id, str):
-        raise TypeError(f"env_id: expected the id of a registered env, got {env_id!r}")
-    wrapper = _split_wrapper_kwargs(kwargs)
-    if kwargs:
-        raise TypeError(f"unexpected keyword argument(s) {sorted(kwargs)} for {env_id}")
-    inner_kwargs = dict(env_kwargs or {})
-    if render_mode is not None:
-        inner_kwargs["render_mode"] = render_mode
-    return WaypointEnv(gym.make(env_id, **inner_kwargs), **wrapper)
-
-
-def make_bandit_env(**kwargs: Any) -> BanditEnv:
-    """Entry point of ``waypoint_rl/Bandit-v0``."""
-    return BanditEnv(make_waypoint_env(**kwargs))

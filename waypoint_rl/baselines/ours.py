@@ -1,7 +1,7 @@
 """``ours``: the paper's agent (:class:`waypoint_rl.ThompsonEnsemble`) behind the benchmark
 interface.
 
-Hyperparameters: the authors' (``waypoint_rl.agent.DEFAULTS``: ensembles of 10 × 2×128,
+Hyperparameters: the authors' (``waypoint_rl.agent.default_settings()``: ensembles of 10 × 2×128,
 Adam 1e-3, 100 steps of minibatch 30 per episode, 5 maximiser starts, …), with the schedule
 scaled to the budget. The authors give each waypoint 200 episodes — uniform random below 75,
 Thompson sampling below 100, the mean with exploration noise below 175, random member resets
@@ -33,8 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from waypoint_rl.agent import DEFAULTS as THOMPSON_DEFAULTS
-from waypoint_rl.agent import scaled_schedule
+from waypoint_rl.agent import default_settings, scaled_schedule
 from waypoint_rl.baselines.base import BenchAgent, check_count, resolve_config, run_evaluation
 from waypoint_rl.baselines.tasks import TaskSpec, make_waypoint_env
 from waypoint_rl.baselines.types import EpisodeRecord
@@ -54,7 +53,7 @@ class OursAgent(BenchAgent):
     ) -> None:
         super().__init__(task, seed)
         # Check the keys now; the values are resolved once the budget is known.
-        resolve_config(self.name, {**THOMPSON_DEFAULTS, "budget": None}, overrides)
+        resolve_config(self.name, {**default_settings(), "budget": None}, overrides)
         self._overrides = dict(overrides or {})
         if budget is not None and "budget" not in self._overrides:
             self._overrides["budget"] = budget
@@ -73,12 +72,12 @@ class OursAgent(BenchAgent):
             e = check_count("episodes_per_waypoint", self._overrides["episodes_per_waypoint"])
         else:
             budget = check_count("budget", budget)
-            e = budget // t
+            e = self.task.waypoint_config.per_waypoint(budget)
         if e < 1:
             raise ValueError(
                 f"budget: {budget} episodes cannot give each of the {t} waypoints one episode"
             )
-        defaults = {**THOMPSON_DEFAULTS, **scaled_schedule(e), "budget": budget}
+        defaults = {**default_settings(), **scaled_schedule(e), "budget": budget}
         cfg = resolve_config(self.name, defaults, self._overrides)
         cfg["hidden"] = [int(h) for h in cfg["hidden"]]
         settings = {k: v for k, v in cfg.items() if k != "budget"}

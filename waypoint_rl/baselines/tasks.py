@@ -20,28 +20,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.utils import RecordConstructorArgs
 
-#: Suites a TaskSpec can name.
-SUITES: tuple[str, ...] = ("metaworld", "robosuite")
+from waypoint_rl.config import WaypointConfig
+from waypoint_rl.envs import SuccessBonus
+from waypoint_rl.registration import SUITES, env_id, suite_tasks
+from waypoint_rl.robots import reset_env
 
-
-def _suite_tasks(suite_env: str) -> tuple[str, ...]:
-    if suite_env == "metaworld":
-        from waypoint_rl.robots.metaworld import TASKS
-
-        return TASKS
-    if suite_env == "robosuite":
-        from waypoint_rl.robots.robosuite import TASKS as ROBOSUITE_TASKS
-
-        return tuple(ROBOSUITE_TASKS)
-    raise AssertionError(suite_env)  # pragma: no cover - checked by TaskSpec
+#: The wrapper settings a TaskSpec carries (the others keep WaypointConfig's defaults).
+WAYPOINT_FIELDS = ("num_waypoints", "steps_per_waypoint", "success_bonus", "anchors", "anchor_box")
+_DEFAULT = WaypointConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,65 +64,33 @@ class TaskSpec:
     suite_env: str
     task: str
     num_waypoints: int
-    steps_per_waypoint: int = 50
-    success_bonus: float = 0.0
-    anchors: tuple[str | None, ...] | None = None
-    anchor_box: float = 0.2
+    steps_per_waypoint: int = _DEFAULT.steps_per_waypoint
+    success_bonus: float = _DEFAULT.success_bonus
+    anchors: tuple[str | None, ...] | None = _DEFAULT.anchors
+    anchor_box: float | tuple[float, float, float] = _DEFAULT.anchor_box
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.suite_env not in SUITES:
             raise ValueError(f"suite_env: expected one of {list(SUITES)}, got {self.suite_env!r}")
-        tasks = _suite_tasks(self.suite_env)
+        tasks = suite_tasks(self.suite_env)
         if self.task not in tasks:
             import difflib
 
             close = difflib.get_close_matches(str(self.task), tasks, n=3)
             hint = f"; did you mean {close}?" if close else f"; the tasks are {list(tasks)}"
             raise ValueError(f"task: {self.task!r} is not a {self.suite_env} task{hint}")
-        for name in ("num_waypoints", "steps_per_waypoint"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
-            object.__setattr__(self, name, int(v))
-        b = self.success_bonus
-        if (
-            isinstance(b, bool)
-            or not isinstance(b, int | float | np.integer | np.floating)
-            or not math.isfinite(b)
-            or b < 0
-        ):
-            raise ValueError(f"success_bonus: expected a finite number >= 0, got {b!r}")
-        object.__setattr__(self, "success_bonus", float(b))
-        anchors = self.anchors
-        if anchors is not None:
-            if isinstance(anchors, str):
-                anchors = (anchors,)
-            if not isinstance(anchors, Sequence) or not all(
-                a is None or isinstance(a, str) for a in anchors
-            ):
-                raise ValueError(
-                    f"anchors: expected None, a name, or a sequence of names (or None), got "
-                    f"{self.anchors!r}"
-                )
-            if len(anchors) not in (1, self.num_waypoints):
-                raise ValueError(
-                    f"anchors: expected one entry or one per waypoint ({self.num_waypoints}), "
-                    f"got {len(anchors)}"
-                )
-            object.__setattr__(self, "anchors", tuple(anchors))
-        ab = self.anchor_box
-        if (
-            isinstance(ab, bool)
-            or not isinstance(ab, int | float | np.integer | np.floating)
-            or not math.isfinite(ab)
-            or ab <= 0
-        ):
-            raise ValueError(f"anchor_box: expected a positive number of metres, got {ab!r}")
-        object.__setattr__(self, "anchor_box", float(ab))
+        config = WaypointConfig(**{k: getattr(self, k) for k in WAYPOINT_FIELDS})
+        for k in WAYPOINT_FIELDS:
+            object.__setattr__(self, k, getattr(config, k))
         if not isinstance(self.env_kwargs, Mapping):
             raise ValueError(f"env_kwargs: expected a dict, got {self.env_kwargs!r}")
         object.__setattr__(self, "env_kwargs", dict(self.env_kwargs))
+
+    @property
+    def waypoint_config(self) -> WaypointConfig:
+        """The wrapper settings of the waypoint view."""
+        return WaypointConfig(**{k: getattr(self, k) for k in WAYPOINT_FIELDS})
 
     def __hash__(self) -> int:  # env_kwargs is a dict: hash the JSON form instead
         return hash(json.dumps(self.to_dict(), sort_keys=True, default=repr))
@@ -138,7 +98,7 @@ class TaskSpec:
     @property
     def episode_steps(self) -> int:
         """Low-level steps of one episode: ``num_waypoints * steps_per_waypoint``."""
-        return self.num_waypoints * self.steps_per_waypoint
+        return self.waypoint_config.episode_steps
 
     @property
     def name(self) -> str:
@@ -148,49 +108,10 @@ class TaskSpec:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict; ``TaskSpec(**spec.to_dict())`` rebuilds the spec."""
         d = dataclasses.asdict(self)
-        d["anchors"] = None if self.anchors is None else list(self.anchors)
+        for k in ("anchors", "anchor_box"):
+            if isinstance(d[k], tuple):
+                d[k] = list(d[k])
         return d
-
-
-class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
-    """Adds ``bonus`` to the reward of the first step at which ``info[success_key]`` is true,
-    once per episode, and makes ``info["success"]`` sticky ("succeeded at any step so far",
-    as :class:`~waypoint_rl.envs.WaypointEnv` reports it); the step's own flag stays in
-    ``info["step_success"]``.
-
-    Example:
-        >>> from waypoint_rl.robots.metaworld import make_env
-        >>> env = SuccessBonus(make_env("reach-v3", seed=0), bonus=100.0)
-    """
-
-    def __init__(self, env: gym.Env, bonus: float, success_key: str = "success") -> None:
-        RecordConstructorArgs.__init__(self, bonus=bonus, success_key=success_key)
-        super().__init__(env)
-        if isinstance(bonus, bool) or not math.isfinite(float(bonus)) or bonus < 0:
-            raise ValueError(f"bonus: expected a finite number >= 0, got {bonus!r}")
-        self.bonus = float(bonus)
-        self.success_key = success_key
-        self._success = False
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(seed=seed, options=options)
-        self._success = False
-        info = dict(info)
-        info["success"] = False
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info = dict(info)
-        now = bool(info.get(self.success_key, False))
-        if now and not self._success:
-            reward = float(reward) + self.bonus
-        self._success = self._success or now
-        info["step_success"] = now
-        info["success"] = self._success
-        return obs, float(reward), terminated, truncated, info
 
 
 class _SeededLowLevel(gym.Wrapper):
@@ -214,11 +135,7 @@ class _SeededLowLevel(gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None and self._seed_fn is not None:
-            self._seed_fn(self.env, int(seed))
-            obs, info = self.env.reset(options=options)
-        else:
-            obs, info = self.env.reset(seed=seed, options=options)
+        obs, info = reset_env(self.env, seed=seed, options=options, seed_fn=self._seed_fn)
         return np.asarray(obs, dtype=np.float32), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -234,21 +151,13 @@ def make_waypoint_env(spec: TaskSpec, seed: int) -> gym.Env:
     import waypoint_rl  # noqa: F401  (registers the ids)
 
     _check_spec(spec)
-    env_id = {
-        "metaworld": f"waypoint_rl/MetaWorld-{spec.task}",
-        "robosuite": f"waypoint_rl/Robosuite-{spec.task}",
-    }[spec.suite_env]
     extra: dict[str, Any] = {}
     if spec.suite_env == "robosuite":
         extra["gym_wrapper"] = True  # flat observations, as the SB3 / rsl-rl MLP policies need
     return gym.make(
-        env_id,
+        env_id(spec.suite_env, spec.task),
         **extra,
-        num_waypoints=spec.num_waypoints,
-        steps_per_waypoint=spec.steps_per_waypoint,
-        success_bonus=spec.success_bonus,
-        anchors=spec.anchors,
-        anchor_box=spec.anchor_box,
+        **{k: getattr(spec, k) for k in WAYPOINT_FIELDS},
         seed=int(seed),
         env_kwargs=dict(spec.env_kwargs),
     )

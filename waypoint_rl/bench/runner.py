@@ -177,30 +177,23 @@ def _limit_threads() -> None:
     os.environ.update(WORKER_ENV)
 
 
-def default_agent_factory(
-    name: str,
-    task: Any,
-    seed: int,
-    overrides: dict[str, Any] | None = None,
-    *,
-    budget: int | None = None,
-) -> Any:
-    """``waypoint_rl.baselines.make_agent`` (imported in the worker); ``budget`` is the
-    run's training episodes (``ours`` sizes its per-waypoint schedule by it)."""
-    return _baselines().make_agent(name, task, seed, overrides, budget=budget)
+def default_agent_factory(*args: Any, **kwargs: Any) -> Any:
+    """``waypoint_rl.baselines.make_agent`` (same arguments), imported in the worker when
+    the first agent is made; the runner passes ``budget``, the run's training episodes
+    (``ours`` sizes its per-waypoint schedule by it)."""
+    return _baselines().make_agent(*args, **kwargs)
 
 
 def _baselines() -> Any:
-    """The module that provides ``make_agent`` and ``AGENTS``."""
+    """The agent registry, :mod:`waypoint_rl.baselines.registry` (``make_agent`` and
+    ``AGENTS``), imported on first use."""
     try:
-        import waypoint_rl.baselines as mod
+        from waypoint_rl.baselines import registry
     except ImportError as e:
         raise ImportError(
             f"the benchmark agents come from waypoint_rl.baselines, which failed to import: {e}"
         ) from e
-    if not hasattr(mod, "make_agent") or not hasattr(mod, "AGENTS"):
-        import waypoint_rl.baselines.base as mod  # type: ignore[no-redef]
-    return mod
+    return registry
 
 
 def known_agent_names() -> tuple[str, ...]:
@@ -413,12 +406,7 @@ def plan_runs(
     runs = []
     for seed in seeds:
         for t in selected:
-            if episodes is not None:
-                e = episodes
-            elif episodes_per_waypoint is not None:
-                e = episodes_per_waypoint * t["num_waypoints"]
-            else:
-                e = suite.episodes_for(t)
+            e = episodes if episodes is not None else suite.episodes_for(t, episodes_per_waypoint)
             for agent in agents:
                 runs.append(
                     RunSpec(

@@ -1,6 +1,6 @@
 """Benchmark suites: named lists of tasks with default budgets, read from ``suites.toml``.
 
-A suite's tasks are :class:`waypoint_rl.baselines.base.TaskSpec` fields, kept here as plain
+A suite's tasks are :class:`waypoint_rl.baselines.tasks.TaskSpec` fields, kept here as plain
 JSON-able dicts (:attr:`Suite.tasks`) so they hash into a run's config and travel to worker
 processes unchanged; :func:`task_spec` turns one into a ``TaskSpec``.
 
@@ -16,47 +16,45 @@ Example:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-#: The simulator families a suite may name (``TaskSpec.suite_env``).
-SUITE_ENVS = ("metaworld", "robosuite")
+from waypoint_rl.baselines.tasks import TaskSpec
 
-#: TaskSpec fields and their defaults (``waypoint_rl.baselines.base.TaskSpec``).
+#: A task's keys in a suites file: the fields of ``TaskSpec`` (with its defaults; the wrapper
+#: settings among them are ``WaypointConfig``'s), plus a per-task budget.
 TASK_FIELDS: dict[str, Any] = {
-    "suite_env": None,
-    "task": None,
-    "num_waypoints": None,
-    "steps_per_waypoint": 50,
-    "success_bonus": 0.0,
-    "anchors": None,
-    "anchor_box": 0.2,
-    "env_kwargs": {},
+    f.name: (
+        None
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        else f.default
+        if f.default is not dataclasses.MISSING
+        else f.default_factory()
+    )
+    for f in dataclasses.fields(TaskSpec)
 }
-_SUITE_KEYS = {
+_TASK_KEYS = set(TASK_FIELDS) | {"episodes"}
+#: A suite's own keys; any TaskSpec field but ``task`` may also stand at suite level, as the
+#: default of its tasks.
+_SUITE_OWN_KEYS = {
     "description",
-    "suite_env",
     "episodes_per_waypoint",
     "episodes",
     "eval_episodes",
     "seeds",
     "agents",
-    "steps_per_waypoint",
-    "success_bonus",
-    "env_kwargs",
     "tasks",
     "reference",
 }
+_SUITE_KEYS = _SUITE_OWN_KEYS | (set(TASK_FIELDS) - {"task"})
 _REFERENCE_KEYS = {"source", "metric", "scores", "horizon"}
 #: What a suite's published reference numbers measure: the evaluation return (the summed
 #: reward of an episode) or the evaluation success rate.
 REFERENCE_METRICS = ("return", "success")
-_TASK_KEYS = set(TASK_FIELDS) | {"episodes"}
-#: The name a suite file uses for "no anchor: the workspace box" (TOML has no null).
-WORKSPACE = "workspace"
 
 
 @dataclass(frozen=True)
@@ -108,10 +106,20 @@ class Suite:
         """The task names, in suite order."""
         return [t["task"] for t in self.tasks]
 
-    def episodes_for(self, task: dict[str, Any] | str) -> int:
-        """The suite's training budget (episodes) of one task."""
+    def episodes_for(self, task: dict[str, Any] | str, per_waypoint: int | None = None) -> int:
+        """The training budget (episodes) of one task: the suite's, or ``per_waypoint``
+        episodes for each of its waypoints."""
         name = task if isinstance(task, str) else task["task"]
+        if per_waypoint is not None:
+            fields = next(t for t in self.tasks if t["task"] == name)
+            return budget_of(fields, per_waypoint)
         return self.episodes[name]
+
+
+def budget_of(task: dict[str, Any], per_waypoint: int) -> int:
+    """The episodes that give each waypoint of a task (its TaskSpec fields) ``per_waypoint``
+    episodes."""
+    return TaskSpec(**task_values(task)).waypoint_config.episodes(per_waypoint)
 
 
 def _fail(where: str, message: str) -> ValueError:
@@ -125,6 +133,8 @@ def _positive_int(where: str, key: str, value: Any) -> int:
 
 
 def _parse_task(where: str, raw: Any, defaults: dict[str, Any]) -> dict[str, Any]:
+    """A task table's TaskSpec fields, checked by TaskSpec itself and returned in its JSON
+    form (``TaskSpec.to_dict``; anchors as a list, None for the workspace frame)."""
     if not isinstance(raw, dict):
         raise _fail(where, f"expected a table of TaskSpec fields, got {raw!r}")
     if isinstance(raw.get("task"), str):
@@ -132,38 +142,15 @@ def _parse_task(where: str, raw: Any, defaults: dict[str, Any]) -> dict[str, Any
     unknown = sorted(set(raw) - _TASK_KEYS)
     if unknown:
         raise _fail(where, f"unknown key(s) {unknown}; a task takes {sorted(_TASK_KEYS)}")
-    spec = {k: copy.deepcopy(v) for k, v in TASK_FIELDS.items()}
-    spec.update({k: copy.deepcopy(v) for k, v in defaults.items() if k in TASK_FIELDS})
-    spec.update({k: copy.deepcopy(v) for k, v in raw.items() if k in TASK_FIELDS})
-    if not isinstance(spec["task"], str) or not spec["task"]:
-        raise _fail(where, f"task: expected a task name, got {spec['task']!r}")
-    if spec["suite_env"] not in SUITE_ENVS:
-        raise _fail(where, f"suite_env: expected one of {SUITE_ENVS}, got {spec['suite_env']!r}")
-    if spec["suite_env"] == "metaworld":
-        from waypoint_rl.robots.metaworld import TASKS
-
-        if spec["task"] not in TASKS:
-            raise _fail(where, f"task: {spec['task']!r} is not a Meta-World v3 task")
-    t = _positive_int(where, "num_waypoints", spec["num_waypoints"])
-    _positive_int(where, "steps_per_waypoint", spec["steps_per_waypoint"])
-    bonus = spec["success_bonus"]
-    if isinstance(bonus, bool) or not isinstance(bonus, int | float) or bonus < 0:
-        raise _fail(where, f"success_bonus: expected a number >= 0, got {bonus!r}")
-    spec["success_bonus"] = float(bonus)
-    anchors = spec["anchors"]
-    if anchors is not None:
-        if isinstance(anchors, str):
-            anchors = [anchors]
-        if not isinstance(anchors, list) or not all(isinstance(a, str) for a in anchors):
-            raise _fail(where, f"anchors: expected a list of names, got {anchors!r}")
-        if len(anchors) not in (1, t):
-            raise _fail(
-                where, f"anchors: expected 1 or num_waypoints ({t}) names, got {len(anchors)}"
-            )
-        spec["anchors"] = [None if a == WORKSPACE else a for a in anchors]
-    if not isinstance(spec["env_kwargs"], dict):
-        raise _fail(where, f"env_kwargs: expected a table, got {spec['env_kwargs']!r}")
-    return spec
+    values = {k: copy.deepcopy(v) for k, v in defaults.items() if k in TASK_FIELDS}
+    values.update({k: copy.deepcopy(v) for k, v in raw.items() if k in TASK_FIELDS})
+    for key in ("suite_env", "task", "num_waypoints"):
+        if key not in values:
+            raise _fail(where, f"{key}: missing (a task needs suite_env, task and num_waypoints)")
+    try:
+        return TaskSpec(**values).to_dict()
+    except (TypeError, ValueError) as e:
+        raise _fail(where, str(e)) from None
 
 
 def _number(value: Any) -> bool:
@@ -235,7 +222,7 @@ def _parse_suite(name: str, raw: Any, source: str) -> Suite:
                 raise _fail(
                     where, f"{spec['task']}: no budget (give episodes or episodes_per_waypoint)"
                 )
-            e = per_waypoint * spec["num_waypoints"]
+            e = budget_of(spec, per_waypoint)
         episodes[spec["task"]] = _positive_int(where, "episodes", e)
     agents = raw.get("agents")
     if agents is not None and (
@@ -316,18 +303,16 @@ def get_suite(name: str, path: str | Path | None = None) -> Suite:
     return suites[name]
 
 
-def task_spec(fields: dict[str, Any]) -> Any:
-    """A ``waypoint_rl.baselines.base.TaskSpec`` of a suite task's fields (anchors as a
-    tuple). Without the baselines package (a custom agent factory needs none) the fields come
-    back as a ``types.SimpleNamespace`` with the same attribute names."""
+def task_values(fields: dict[str, Any]) -> dict[str, Any]:
+    """A suite task's fields as ``TaskSpec`` kwargs (lists as tuples)."""
     values = dict(fields)
-    if values.get("anchors") is not None:
-        values["anchors"] = tuple(values["anchors"])
+    for key in ("anchors", "anchor_box"):
+        if isinstance(values.get(key), list):
+            values[key] = tuple(values[key])
     values["env_kwargs"] = dict(values.get("env_kwargs") or {})
-    try:
-        from waypoint_rl.baselines.base import TaskSpec
-    except ImportError:
-        import types
+    return values
 
-        return types.SimpleNamespace(**values)
-    return TaskSpec(**values)
+
+def task_spec(fields: dict[str, Any]) -> TaskSpec:
+    """The ``TaskSpec`` of a suite task's fields."""
+    return TaskSpec(**task_values(fields))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from waypoint_rl.robots.base import ObsPart, RobotInterface
+from waypoint_rl.robots.base import ObsPart, RobotInterface, reset_env
 from waypoint_rl.robots.generic import generic_robot
 
 
@@ -36,4 +36,4 @@ def robot_for(env: gym.Env) -> RobotInterface:
     )
 
 
-__all__ = ["ObsPart", "RobotInterface", "generic_robot", "robot_for"]
+__all__ = ["ObsPart", "RobotInterface", "generic_robot", "reset_env", "robot_for"]

@@ -62,11 +62,6 @@ def preset(task: str) -> dict[str, Any]:
     return {**p, "success_bonus": SUCCESS_BONUS}
 
 
-def is_metaworld(env: gym.Env) -> bool:
-    """Whether ``env`` is (a wrapped) Meta-World Sawyer env."""
-    return type(env.unwrapped).__module__.startswith("metaworld.")
-
-
 def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
     """The env ``gym.make("Meta-World/MT1", env_name=task, seed=seed, **kwargs)`` builds — the
     same wrapper stack, through ``metaworld.make_mt_envs`` — without Gymnasium's make-time
@@ -91,6 +86,24 @@ def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
     if seed is None:
         env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
     return env
+
+
+def waypoint_parts(
+    task: str,
+    config: Any,
+    *,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    render_mode: str | None = None,
+    robot: RobotInterface | None = None,
+) -> tuple[gym.Env, RobotInterface | None]:
+    """The env behind ``waypoint_rl/MetaWorld-<task>`` (``env_kwargs`` go to
+    :func:`make_env`) and its robot interface (None: :func:`metaworld_robot`, found by the
+    wrapper). ``config`` (the ``WaypointConfig``) is not needed here."""
+    inner_kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        inner_kwargs["render_mode"] = render_mode
+    return make_env(task, seed=seed, **inner_kwargs), robot
 
 
 def _seed(env: gym.Env, seed: int) -> None:

@@ -391,7 +391,7 @@ def robosuite_robot(env: gym.Env, orientation: bool | None = None) -> RobotInter
 
 
 def _paper_placement(rs_env: Any, task: str) -> None:
-    """Object placement as the authors set it (REFERENCE.md), by narrowing robosuite's own
+    """Object placement as the authors set it (in their code), by narrowing robosuite's own
     samplers in place (they persist across resets; with ``hard_reset=True`` PickPlace rebuilds
     its sampler at every reset and falls back to robosuite's ranges). Rotations fixed at 0,
     but Door keeps robosuite's sampler. Not reproduced: Lift's fixed cube size (robosuite
@@ -511,40 +511,32 @@ def make_env(
     return RobosuiteGymEnv(rs, task=task)
 
 
-def is_robosuite(env: gym.Env) -> bool:
-    """Whether ``env`` is (a wrapped) :class:`RobosuiteGymEnv`."""
-    return isinstance(env.unwrapped, RobosuiteGymEnv)
+# ---------------------------------------------------------------- waypoint_rl ids
 
 
-# ---------------------------------------------------------------- Gymnasium entry points
-
-
-def make_waypoint(
+def waypoint_parts(
     task: str,
+    config: Any,
+    *,
     seed: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     render_mode: str | None = None,
+    robot: RobotInterface | None = None,
     reward: str | None = None,
     gym_wrapper: bool | Sequence[str] = False,
     orientation: bool | None = None,
     paper_placement: bool = True,
-    **kwargs: Any,
-) -> Any:
-    """Entry point of ``waypoint_rl/Robosuite-<task>``: a robosuite task as waypoints.
+) -> tuple[gym.Env, RobotInterface]:
+    """The env and robot interface behind ``waypoint_rl/Robosuite-<task>``.
 
     ``env_kwargs`` go to ``robosuite.make`` (over ``PAPER_DEFAULTS``); robosuite's
-    ``horizon`` defaults to ``num_waypoints * steps_per_waypoint`` control steps (the paper:
-    2 × 50 = 100). ``reward="authors"`` applies the authors' reward changes
-    (:mod:`waypoint_rl.robots.robosuite_rewards`; Stack, NutAssemblyRound and PickPlace*).
-    ``gym_wrapper`` (True or its ``keys``) builds robosuite's flat-observation ``GymWrapper``
-    instead of the Dict-observation adapter; ``orientation`` adds rotation waypoints (default
-    True for Door, DoorSimple). The other kwargs go to :class:`waypoint_rl.WaypointEnv`.
+    ``horizon`` defaults to the episode's ``num_waypoints * steps_per_waypoint`` control
+    steps of ``config`` (the paper: 2 × 50 = 100). ``reward="authors"`` applies the authors'
+    reward changes (:mod:`waypoint_rl.robots.robosuite_rewards`; Stack, NutAssemblyRound and
+    PickPlace*). ``gym_wrapper`` (True or its ``keys``) builds robosuite's flat-observation
+    ``GymWrapper`` instead of the Dict-observation adapter; ``orientation`` adds rotation
+    waypoints (default True for Door, DoorSimple).
     """
-    from waypoint_rl.envs import WaypointEnv, _split_wrapper_kwargs
-
-    wrapper = _split_wrapper_kwargs(kwargs)
-    if kwargs:
-        raise TypeError(f"unexpected keyword argument(s) {sorted(kwargs)} for Robosuite-{task}")
     if render_mode is not None:
         raise ValueError(
             f"render_mode: the waypoint_rl robosuite envs render through robosuite "
@@ -553,11 +545,9 @@ def make_waypoint(
     if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
         raise TypeError(f"env_kwargs: expected a dict of robosuite kwargs, got {env_kwargs!r}")
     inner_kwargs = dict(env_kwargs or {})
-    n = wrapper.get("num_waypoints", 2)
-    per = wrapper.get("steps_per_waypoint", 50)
     horizon = inner_kwargs.pop("horizon", None)
-    if horizon is None and isinstance(n, int | np.integer) and isinstance(per, int | np.integer):
-        horizon = int(n) * int(per)
+    if horizon is None:
+        horizon = config.episode_steps
     env: gym.Env = make_env(
         task,
         seed=seed,
@@ -570,15 +560,8 @@ def make_waypoint(
         from waypoint_rl.robots.robosuite_rewards import reward_wrapper
 
         env = reward_wrapper(env, reward)
-    if wrapper.get("robot") is None:
-        wrapper["robot"] = robosuite_robot(env, orientation=orientation)
+    if robot is None:
+        robot = robosuite_robot(env, orientation=orientation)
     elif orientation is not None:
         raise ValueError("orientation: give it or a robot=, not both")
-    return WaypointEnv(env, **wrapper)
-
-
-def make_bandit(task: str, **kwargs: Any) -> Any:
-    """Entry point of ``waypoint_rl/RobosuiteBandit-<task>``."""
-    from waypoint_rl.envs import BanditEnv
-
-    return BanditEnv(make_waypoint(task, **kwargs))
+    return env, robot

@@ -1,8 +1,8 @@
 """The authors' reward changes for robosuite Stack, NutAssemblyRound and PickPlace, as opt-in
 Gymnasium reward wrappers (robosuite itself is unmodified).
 
-The paper's authors vendored robosuite 1.4 and edited these rewards (REFERENCE.md, "Reward
-changes"); Lift and Door are unchanged. Each wrapper recomputes the reward of every low-level
+The paper's authors vendored robosuite 1.4 and edited these rewards; Lift and Door
+are unchanged. Each wrapper recomputes the reward of every low-level
 step from the simulator state after it, with robosuite's own helpers (``_check_grasp``,
 ``check_contact``, ``_gripper_to_target``), and returns it instead of robosuite's:
 
@@ -42,12 +42,13 @@ REWARDS = ("authors",)
 
 
 def _rs(env: gym.Env) -> Any:
-    from waypoint_rl.robots.robosuite import RobosuiteGymEnv
-
+    """The robosuite env inside a ``RobosuiteGymEnv`` (the adapter in
+    :mod:`waypoint_rl.robots.robosuite`, which imports this module: read by attribute)."""
     u = env.unwrapped
-    if not isinstance(u, RobosuiteGymEnv):
+    rs = getattr(u, "rs_env", None)
+    if rs is None:
         raise TypeError(f"env: expected a RobosuiteGymEnv, got {type(u).__name__}")
-    return u.rs_env
+    return rs
 
 
 def _euler_xyz(quat_wxyz: np.ndarray) -> np.ndarray:
