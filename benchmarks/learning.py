@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         "--out", default="benchmarks/results/learning", help="writes OUT.md and OUT.json"
     )
     args = p.parse_args(argv)
-    from waypoint_rl.cli import mean_interval
+    from waypoint_rl.stats import mean_interval
 
     tasks = [t for t in args.tasks.split(",") if t]
     seeds = [int(s) for s in args.seeds.split(",") if s]

@@ -291,3 +291,29 @@ def test_bad_names_specs_and_overrides_raise_value_errors_naming_them():
     spec = TaskSpec("metaworld", "push-v3", num_waypoints=2, anchors="object")
     assert TaskSpec(**spec.to_dict()) == spec and spec.anchors == ("object",)
     assert hash(TaskSpec(**spec.to_dict())) == hash(spec)
+
+
+def test_the_registry_imports_agent_modules_only_when_an_agent_is_made():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from waypoint_rl.bench.runner import known_agent_names\n"
+        "import waypoint_rl.baselines as b, waypoint_rl.baselines.base\n"
+        "from waypoint_rl.baselines import registry\n"
+        "assert known_agent_names() == registry.AGENTS == b.AGENTS, known_agent_names()\n"
+        "assert b.make_agent is registry.make_agent\n"
+        "assert not hasattr(waypoint_rl.baselines.base, 'make_agent')\n"
+        "mods = ['torch', 'stable_baselines3', 'rsl_rl'] + [\n"
+        "    f'waypoint_rl.baselines.{m}' for m in ('ours', 'sb3', 'rsl')]\n"
+        "loaded = [m for m in mods if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+        "from waypoint_rl.bench.runner import default_agent_factory\n"
+        "task = b.TaskSpec('metaworld', 'reach-v3', num_waypoints=1)\n"
+        "default_agent_factory('ours', task, 0, {'n_members': 2}, budget=2).close()\n"
+        "assert 'waypoint_rl.baselines.ours' in sys.modules\n"
+        "assert 'waypoint_rl.baselines.sb3' not in sys.modules\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr

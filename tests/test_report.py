@@ -199,6 +199,28 @@ def test_per_task_tables_and_improvement_and_provenance(report, results_file):
     assert len(results.runs) == (len(TASKS) * len(SKILL) + 1) * len(SEEDS)
 
 
+def test_report_sections_come_in_order(report):
+    md = report.markdown.read_text()
+    assert md.startswith("# waypoint_rl benchmark: synthetic\n")
+    assert [line[3:] for line in md.splitlines() if line.startswith("## ")] == [
+        "Leaderboard",
+        "Probability of improvement of ours",
+        "Per task",
+        "Sample efficiency",
+        "Wall-clock",
+        "Failed runs",
+        "How these results were made",
+    ]
+    images = [p.name for p in report.images]
+    assert images == [
+        "leaderboard.png",
+        "improvement.png",
+        "curves_episodes.png",
+        "curves_steps.png",
+        "wallclock.png",
+    ]
+
+
 def test_html_is_self_contained_with_a_real_leaderboard_table(report):
     page = report.html.read_text()
     parser = _Collect()

@@ -13,11 +13,14 @@ Example:
     ...         agent.train(400)
     ...         print(name, agent.evaluate(50, seed=1_000_000)["success_rate"])
 
-The library baselines import torch, Stable-Baselines3 and rsl-rl-lib when first made.
+The registry (:mod:`waypoint_rl.baselines.registry`) imports the agent modules when an agent
+is first made, so the library baselines import torch, Stable-Baselines3 and rsl-rl-lib only
+then. Evaluation episodes are played by :func:`waypoint_rl.evaluation.evaluate`.
 """
 
-from waypoint_rl.baselines.base import AGENTS, BenchAgent, make_agent, run_evaluation
+from waypoint_rl.baselines.base import BenchAgent, run_evaluation
 from waypoint_rl.baselines.recording import EpisodeRecorder
+from waypoint_rl.baselines.registry import AGENTS, make_agent
 from waypoint_rl.baselines.tasks import (
     SuccessBonus,
     TaskSpec,

@@ -3,7 +3,7 @@
 An agent is made for a :class:`~waypoint_rl.baselines.tasks.TaskSpec` and a seed, trains for
 exactly a number of env episodes (calls add up: ``train(a); train(b)`` is ``train(a + b)``),
 reports each training episode as an :class:`EpisodeRecord`, and evaluates its deterministic
-policy on seeded episodes.
+policy on seeded episodes (:func:`run_evaluation`, by :func:`waypoint_rl.evaluation.evaluate`).
 
 Example:
     >>> from waypoint_rl.baselines import AGENTS, TaskSpec, make_agent
@@ -13,9 +13,11 @@ Example:
     ...     result = agent.evaluate(10, seed=1_000_000)
     >>> result["success_rate"], agent.config["learning_starts"]
 
-Agents (:data:`AGENTS`): ``ours`` (the Thompson-ensemble bandit on the waypoint env);
-``sac`` / ``ppo`` (Stable-Baselines3 on low-level actions); ``sac-wp`` / ``ppo-wp`` (SB3 on
-the waypoint env); ``rsl-ppo`` / ``rsl-ppo-wp`` (rsl-rl-lib's PPO, low-level / waypoints).
+Agents (:data:`~waypoint_rl.baselines.registry.AGENTS`, made by
+:func:`~waypoint_rl.baselines.registry.make_agent`): ``ours`` (the Thompson-ensemble bandit
+on the waypoint env); ``sac`` / ``ppo`` (Stable-Baselines3 on low-level actions); ``sac-wp``
+/ ``ppo-wp`` (SB3 on the waypoint env); ``rsl-ppo`` / ``rsl-ppo-wp`` (rsl-rl-lib's PPO,
+low-level / waypoints). This module imports none of them: the registry does, lazily.
 Each module documents its hyperparameters and why; ``agent.config`` holds every value used,
 and ``overrides`` changes any of them (unknown keys raise ``ValueError``).
 """
@@ -32,21 +34,18 @@ import numpy as np
 from waypoint_rl.baselines.recording import EpisodeRecorder, GlobalRng, PausableTraining
 from waypoint_rl.baselines.tasks import TaskSpec, make_lowlevel_env, make_waypoint_env
 from waypoint_rl.baselines.types import EpisodeRecord
+from waypoint_rl.evaluation import Episode, check_count, evaluate
 
 __all__ = [
-    "AGENTS",
     "BenchAgent",
     "EpisodeRecord",
     "LibraryAgent",
     "TaskSpec",
-    "make_agent",
+    "check_count",
     "make_lowlevel_env",
     "make_waypoint_env",
     "run_evaluation",
 ]
-
-#: Every agent :func:`make_agent` builds.
-AGENTS: tuple[str, ...] = ("ours", "sac", "ppo", "sac-wp", "ppo-wp", "rsl-ppo", "rsl-ppo-wp")
 
 #: ``act(obs, info, t)``: the deterministic action at step ``t`` of an episode (``info`` is
 #: the reset info at ``t == 0``, the last step's info afterwards).
@@ -57,7 +56,7 @@ class BenchAgent(abc.ABC):
     """An agent as the benchmark runs it.
 
     Attributes:
-        name: the agent's name in :data:`AGENTS` (``"ours"``, ``"sac"``, …).
+        name: the agent's name in ``AGENTS`` (``"ours"``, ``"sac"``, …).
         config: JSON-able; every hyperparameter actually used.
         task: the :class:`TaskSpec` it trains on; ``seed``: its seed.
         history: the :class:`EpisodeRecord` of every training episode so far.
@@ -225,13 +224,6 @@ def scale_reward(env: gym.Env, scale: float) -> gym.Env:
     return gym.wrappers.TransformReward(env, lambda r: float(r) * scale)
 
 
-def check_count(name: str, value: Any) -> int:
-    """``value`` as a non-negative int, or ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
-    return int(value)
-
-
 def resolve_config(
     agent: str, defaults: Mapping[str, Any], overrides: Mapping[str, Any] | None
 ) -> dict[str, Any]:
@@ -253,61 +245,28 @@ def resolve_config(
 
 
 def run_evaluation(env: Any, act: Policy, episodes: int, seed: int) -> dict[str, Any]:
-    """Runs ``episodes`` episodes of ``env`` with ``act``, episode ``i`` reset with seed
-    ``seed + i``, recorded by an :class:`EpisodeRecorder` like training episodes are."""
-    episodes = check_count("episodes", episodes)
-    seed = check_count("seed", seed)
+    """:func:`waypoint_rl.evaluation.evaluate` of the policy ``act`` on ``env``: episode ``i``
+    reset with seed ``seed + i`` and stepped until it terminates or truncates, recorded by
+    an :class:`EpisodeRecorder` like training episodes are. Returns the dict
+    :meth:`BenchAgent.evaluate` documents."""
     rec = EpisodeRecorder(env)
-    for i in range(episodes):
-        obs, info = rec.reset(seed=seed + i)
+
+    def play(episode_seed: int) -> Episode:
+        obs, info = rec.reset(seed=episode_seed)
         t, done = 0, False
         while not done:
             obs, _, terminated, truncated, info = rec.step(act(obs, info, t))
             t += 1
             done = terminated or truncated
-    returns = [r["ret"] for r in rec.records]
-    successes = [r["success"] for r in rec.records]
-    steps = [r["low_level_steps"] for r in rec.records]
+        last = rec.records[-1]
+        return Episode(last["ret"], last["success"], last["low_level_steps"])
+
+    result = evaluate(play, episodes, seed)
     return {
-        "episodes": episodes,
-        "success_rate": float(np.mean(successes)) if episodes else float("nan"),
-        "mean_return": float(np.mean(returns)) if episodes else float("nan"),
-        "successes": successes,
-        "returns": returns,
-        "low_level_steps": float(np.mean(steps)) if episodes else float("nan"),
+        "episodes": result.episodes,
+        "success_rate": result.success_rate,
+        "mean_return": result.mean_return,
+        "successes": result.successes,
+        "returns": result.returns,
+        "low_level_steps": result.mean_low_level_steps,
     }
-
-
-def make_agent(
-    name: str,
-    task: TaskSpec,
-    seed: int,
-    overrides: dict[str, Any] | None = None,
-    *,
-    budget: int | None = None,
-) -> BenchAgent:
-    """The agent ``name`` (one of :data:`AGENTS`) for ``task``, seeded by ``seed``.
-
-    ``overrides`` changes hyperparameters (see each agent's ``config``; unknown keys raise
-    ``ValueError``). ``budget`` is the total number of training episodes the caller plans:
-    ``ours`` sizes its per-waypoint schedule by it (``budget // num_waypoints`` episodes per
-    waypoint; without it, by its first ``train`` call); the library baselines ignore it.
-    """
-    if not isinstance(name, str) or name not in AGENTS:
-        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
-    if not isinstance(task, TaskSpec):
-        raise ValueError(f"task: expected a TaskSpec, got {type(task).__name__}")
-    seed = check_count("seed", seed)
-    if budget is not None:
-        budget = check_count("budget", budget)
-    if name == "ours":
-        from waypoint_rl.baselines.ours import OursAgent
-
-        return OursAgent(task, seed, overrides, budget=budget)
-    if name.startswith("rsl-"):
-        from waypoint_rl.baselines.rsl import RslPPOAgent
-
-        return RslPPOAgent(name, task, seed, overrides)
-    from waypoint_rl.baselines.sb3 import SB3Agent
-
-    return SB3Agent(name, task, seed, overrides)

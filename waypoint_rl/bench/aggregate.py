@@ -4,7 +4,8 @@ writers are in :mod:`waypoint_rl.bench.report`.
 
 Interval estimates across tasks use rliable (stratified bootstrap over runs,
 ``rliable.library.get_interval_estimates``) with fixed seeds, so a report is reproducible;
-per-task intervals are Student-t intervals over seeds.
+per-task intervals are Student-t intervals over seeds; the statistics themselves (t
+intervals, means, standard errors) are :mod:`waypoint_rl.stats`'s.
 
 Example:
     >>> from waypoint_rl.bench.aggregate import load_results, leaderboard
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from waypoint_rl.bench.results import canonical_json, read_records, run_key
+from waypoint_rl.stats import mean_of, mean_se, standard_error, t_interval
 
 #: The agent the probability of improvement is computed for, against every other one.
 REFERENCE_AGENT = "ours"
@@ -126,20 +128,6 @@ def _label(runs: list[dict[str, Any]]) -> None:
 
 
 # ---------------------------------------------------------------------------- statistics
-def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
-    """Mean and Student-t interval of the mean (``nan`` bounds for fewer than 2 values)."""
-    from scipy import stats
-
-    arr = np.asarray([v for v in values if v is not None], dtype=np.float64)
-    if arr.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(arr.mean())
-    if arr.size < 2:
-        return m, math.nan, math.nan
-    half = float(stats.t.ppf(0.5 + level / 2, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
-    return m, m - half, m + half
-
-
 def _stable_seed(seed: int, *names: str) -> int:
     """A bootstrap seed per estimate: the same whatever else the report contains."""
     return (seed + zlib.crc32("\x1f".join(names).encode())) % (2**32)
@@ -347,7 +335,7 @@ def task_table(results: Results, task: str) -> list[TaskRow]:
                 train_success_end=float(np.mean(late)) if late else math.nan,
                 low_level_steps=float(np.mean([r["train"]["total_low_level_steps"] for r in runs])),
                 episodes=int(runs[0]["episodes"]),
-                train_s=_mean([r.get("train_s") for r in runs]),
+                train_s=mean_of([r.get("train_s") for r in runs]),
             )
         )
     rows.sort(key=lambda r: (-_nan_low(r.success[0]), -_nan_low(r.ret[0]), r.label))
@@ -356,11 +344,6 @@ def task_table(results: Results, task: str) -> list[TaskRow]:
 
 def _nan_low(v: float) -> float:
     return -math.inf if v is None or math.isnan(v) else v
-
-
-def _mean(values: Iterable[float | None]) -> float:
-    vals = [float(v) for v in values if v is not None]
-    return float(np.mean(vals)) if vals else math.nan
 
 
 @dataclass
@@ -424,11 +407,7 @@ def reference_table(
                 runs = results.of(label, task, suite)
                 per_seed = [np.asarray(r["eval"][key], dtype=np.float64) for r in runs]
                 pooled = np.concatenate(per_seed)
-                se = (
-                    float(pooled.std(ddof=1) / math.sqrt(pooled.size))
-                    if pooled.size > 1
-                    else math.nan
-                )
+                se = float(standard_error(pooled)) if pooled.size > 1 else math.nan
                 rows.append(
                     ReferenceRow(
                         task=task,
@@ -478,13 +457,6 @@ class Curve:
     se_steps: np.ndarray
 
 
-def _mean_se(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mean = rows.mean(axis=0)
-    if rows.shape[0] < 2:
-        return mean, np.zeros_like(mean)
-    return mean, rows.std(axis=0, ddof=1) / math.sqrt(rows.shape[0])
-
-
 def training_curve(results: Results, label: str, task: str, points: int = 200) -> Curve | None:
     """The :class:`Curve` of ``label`` on ``task`` (None without training episodes)."""
     runs = [r for r in results.of(label, task) if r["train"]["successes"]]
@@ -495,7 +467,7 @@ def training_curve(results: Results, label: str, task: str, points: int = 200) -
     smooth = np.stack(
         [trailing_mean(np.asarray(r["train"]["successes"][:n], dtype=float), w) for r in runs]
     )
-    mean_e, se_e = _mean_se(smooth)
+    mean_e, se_e = mean_se(smooth)
     cum = np.stack([np.cumsum(np.asarray(r["train"]["low_level_steps"][:n])) for r in runs])
     grid = np.linspace(cum[:, 0].max(), max(cum[:, -1].min(), cum[:, 0].max()), points)
     at = np.stack(
@@ -504,7 +476,7 @@ def training_curve(results: Results, label: str, task: str, points: int = 200) -
             for s, c in zip(smooth, cum, strict=True)
         ]
     )
-    mean_s, se_s = _mean_se(at)
+    mean_s, se_s = mean_se(at)
     return Curve(label, len(runs), w, np.arange(1, n + 1), mean_e, se_e, grid, mean_s, se_s)
 
 
@@ -534,9 +506,9 @@ def wallclock(results: Results) -> list[ClockRow]:
             ClockRow(
                 label=label,
                 runs=len(runs),
-                train_s=_mean(train),
-                eval_s=_mean(r.get("eval_s") for r in runs),
-                wall_s=_mean(r.get("wall_s") for r in runs),
+                train_s=mean_of(train),
+                eval_s=mean_of(r.get("eval_s") for r in runs),
+                wall_s=mean_of(r.get("wall_s") for r in runs),
                 total_h=sum(float(r.get("wall_s") or 0.0) for r in runs) / 3600,
                 steps_per_s=steps / t_sum if t_sum > 0 else math.nan,
             )

@@ -27,6 +27,8 @@ from typing import Any
 from waypoint_rl.bench.aggregate import (
     REFERENCE_AGENT,
     Curve,
+    LeaderRow,
+    Provenance,
     Results,
     leaderboard,
     load_results,
@@ -58,6 +60,9 @@ class Table:
 Block = tuple[
     str, Any
 ]  # ("h1"|"h2"|"h3"|"p"|"code"|"list", text) | ("table", Table) | ("img", (file, alt))
+
+#: One section of the report: its blocks, and the PNGs it wrote, by file name.
+Section = tuple[list[Block], dict[str, bytes]]
 
 
 def _inline_html(text: str) -> str:
@@ -415,7 +420,8 @@ def build_report(
     command: str | None,
     suites_file: str | Path | None = None,
 ) -> tuple[list[Block], dict[str, bytes]]:
-    """The report's blocks, and its PNGs (written into ``out``) by file name."""
+    """The report's blocks, and its PNGs (written into ``out``) by file name: its sections
+    in order."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -423,13 +429,36 @@ def build_report(
     prov = provenance(results)
     board = leaderboard(results, reps=reps, seed=seed)
     colors = _colors([r.label for r in board])
-    images: dict[str, bytes] = {}
+    sections = [
+        _summary_section(results, prov, board, title),
+        _leaderboard_section(results, board, colors, out, reps=reps, seed=seed),
+        _improvement_section(
+            results, colors, out, reference_agent=reference_agent, poi_reps=poi_reps, seed=seed
+        ),
+        _tasks_section(results, prov),
+        _published_section(results, prov, suites_file),
+        _sample_efficiency_section(results, board, colors, out),
+        _wallclock_section(results, prov, colors, out),
+        _failures_section(results),
+        _provenance_section(results, prov, command),
+    ]
     blocks: list[Block] = []
+    images: dict[str, bytes] = {}
+    for section_blocks, section_images in sections:
+        blocks.extend(section_blocks)
+        images.update(section_images)
+    return blocks, images
+
+
+def _summary_section(
+    results: Results, prov: Provenance, board: Sequence[LeaderRow], title: str | None
+) -> Section:
+    """The title and the one-paragraph summary of what was run and how it is scored."""
     suites = ", ".join(prov.suites)
-    blocks.append(("h1", title or f"waypoint_rl benchmark: {suites}"))
     all_seeds = sorted({r["seed"] for r in results.runs})
     eval_eps = sorted({int(r["eval_episodes"]) for r in results.runs})
-    blocks.append(
+    blocks: list[Block] = [
+        ("h1", title or f"waypoint_rl benchmark: {suites}"),
         (
             "p",
             f"{_plural(len(results.runs), 'run')}: {_plural(len(board), 'agent')} x "
@@ -444,12 +473,23 @@ def build_report(
             f"after training on {'/'.join(map(str, eval_eps))} fixed evaluation episodes "
             f"(episode i reset with seed {EVAL_SEED:_} + i, the same start states for every "
             f"agent).",
-        )
-    )
+        ),
+    ]
+    return blocks, {}
 
-    # -- leaderboard
-    blocks.append(("h2", "Leaderboard"))
-    blocks.append(
+
+def _leaderboard_section(
+    results: Results,
+    board: Sequence[LeaderRow],
+    colors: dict[str, Any],
+    out: Path,
+    *,
+    reps: int,
+    seed: int,
+) -> Section:
+    """The leaderboard: its table (``id="leaderboard"``) and ``leaderboard.png``."""
+    blocks: list[Block] = [
+        ("h2", "Leaderboard"),
         (
             "p",
             "Agents ranked by the interquartile mean (IQM) of evaluation success over all "
@@ -458,9 +498,7 @@ def build_report(
             f"`metrics.aggregate_iqm` / `aggregate_mean`, {reps} replications, bootstrap seed "
             f"{seed}). Every agent is listed; one without runs on every task is ranked after "
             "those with (its scores come from other tasks) and flagged in the last column.",
-        )
-    )
-    blocks.append(
+        ),
         (
             "table",
             Table(
@@ -491,88 +529,107 @@ def build_report(
                 numeric={0, 2, 3, 4, 5, 6},
                 row_keys=[r.label for r in board],
             ),
+        ),
+    ]
+    images = {
+        "leaderboard.png": _interval_figure(
+            out / "leaderboard.png",
+            [r.label for r in board],
+            [
+                (
+                    "IQM of evaluation success (95% CI)",
+                    [r.iqm for r in board],
+                    [r.iqm_ci for r in board],
+                ),
+                (
+                    "Mean evaluation success (95% CI)",
+                    [r.mean for r in board],
+                    [r.mean_ci for r in board],
+                ),
+            ],
+            [colors[r.label] for r in board],
         )
-    )
-    images["leaderboard.png"] = _interval_figure(
-        out / "leaderboard.png",
-        [r.label for r in board],
-        [
-            (
-                "IQM of evaluation success (95% CI)",
-                [r.iqm for r in board],
-                [r.iqm_ci for r in board],
-            ),
-            (
-                "Mean evaluation success (95% CI)",
-                [r.mean for r in board],
-                [r.mean_ci for r in board],
-            ),
-        ],
-        [colors[r.label] for r in board],
-    )
+    }
     blocks.append(("img", ("leaderboard.png", "Leaderboard: IQM and mean evaluation success")))
+    return blocks, images
 
-    # -- probability of improvement
-    blocks.append(("h2", f"Probability of improvement of {reference_agent}"))
+
+def _improvement_section(
+    results: Results,
+    colors: dict[str, Any],
+    out: Path,
+    *,
+    reference_agent: str,
+    poi_reps: int,
+    seed: int,
+) -> Section:
+    """The probability of improvement of ``reference_agent`` over every other agent: its
+    table (``id="improvement"``) and ``improvement.png``, or a note that there is none."""
+    blocks: list[Block] = [("h2", f"Probability of improvement of {reference_agent}")]
+    images: dict[str, bytes] = {}
     poi = probability_of_improvement(
         results, reference_agent=reference_agent, reps=poi_reps, seed=seed
     )
-    if poi:
-        blocks.append(
-            (
-                "p",
-                f"P({reference_agent} > X): the probability that a run of {reference_agent} "
-                "scores higher than a run of X on the same task (Mann-Whitney U statistic), "
-                "averaged over their common tasks (rliable `metrics.probability_of_improvement`; "
-                f"95 % stratified independent bootstrap CIs, {poi_reps} replications, seed "
-                f"{seed}). Above 0.5: {reference_agent} is better.",
-            )
-        )
-        blocks.append(
-            (
-                "table",
-                Table(
-                    ["Comparison", "P(improvement) [95% CI]", "Common tasks"],
-                    [
-                        [f"{p.reference} > {p.other}", _ci(p.probability, *p.ci), str(p.tasks)]
-                        for p in poi
-                    ],
-                    id="improvement",
-                    numeric={1, 2},
-                ),
-            )
-        )
-        names = [f"{p.reference} > {p.other}" for p in poi]
-        images["improvement.png"] = _interval_figure(
-            out / "improvement.png",
-            names,
-            [
-                (
-                    "Probability of improvement (95% CI)",
-                    [p.probability for p in poi],
-                    [p.ci for p in poi],
-                )
-            ],
-            [colors.get(p.other, "0.3") for p in poi],
-            vline=0.5,
-        )
-        blocks.append(("img", ("improvement.png", "Probability of improvement")))
-    else:
+    if not poi:
         blocks.append(
             ("p", f"No runs of {reference_agent} together with another agent: nothing to compare.")
         )
-
-    # -- per task
-    blocks.append(("h2", "Per task"))
+        return blocks, images
     blocks.append(
+        (
+            "p",
+            f"P({reference_agent} > X): the probability that a run of {reference_agent} "
+            "scores higher than a run of X on the same task (Mann-Whitney U statistic), "
+            "averaged over their common tasks (rliable `metrics.probability_of_improvement`; "
+            f"95 % stratified independent bootstrap CIs, {poi_reps} replications, seed "
+            f"{seed}). Above 0.5: {reference_agent} is better.",
+        )
+    )
+    blocks.append(
+        (
+            "table",
+            Table(
+                ["Comparison", "P(improvement) [95% CI]", "Common tasks"],
+                [
+                    [f"{p.reference} > {p.other}", _ci(p.probability, *p.ci), str(p.tasks)]
+                    for p in poi
+                ],
+                id="improvement",
+                numeric={1, 2},
+            ),
+        )
+    )
+    names = [f"{p.reference} > {p.other}" for p in poi]
+    images["improvement.png"] = _interval_figure(
+        out / "improvement.png",
+        names,
+        [
+            (
+                "Probability of improvement (95% CI)",
+                [p.probability for p in poi],
+                [p.ci for p in poi],
+            )
+        ],
+        [colors.get(p.other, "0.3") for p in poi],
+        vline=0.5,
+    )
+    blocks.append(("img", ("improvement.png", "Probability of improvement")))
+    return blocks, images
+
+
+def _tasks_section(results: Results, prov: Provenance) -> Section:
+    """Per task: its budget and a table of every agent's statistics over seeds
+    (``id="task-<task>"``)."""
+    blocks: list[Block] = [
+        ("h2", "Per task"),
         (
             "p",
             "Mean over seeds of each run's evaluation success and return; brackets: 95 % "
             "Student-t interval over seeds (n - 1 degrees of freedom; success intervals "
             f"clipped to [0, 1]; {DASH} with a single seed). Late training success: the mean "
             "success of the last 10 % of training episodes.",
-        )
-    )
+        ),
+    ]
     budgets = {b["task"]: b for b in prov.budgets}
     for task in results.tasks:
         b = budgets[task]
@@ -619,13 +676,26 @@ def build_report(
                 ),
             )
         )
+    return blocks, {}
 
-    # -- beside published numbers
+
+def _published_section(
+    results: Results, prov: Provenance, suites_file: str | Path | None
+) -> Section:
+    """Every suite's runs beside its published numbers (:func:`_reference_blocks`; no
+    blocks for a suite without any)."""
+    blocks: list[Block] = []
     for name in prov.suites:
         blocks.extend(_reference_blocks(results, name, suites_file))
+    return blocks, {}
 
-    # -- sample efficiency
-    blocks.append(("h2", "Sample efficiency"))
+
+def _sample_efficiency_section(
+    results: Results, board: Sequence[LeaderRow], colors: dict[str, Any], out: Path
+) -> Section:
+    """Training success curves per task: ``curves_episodes.png`` and ``curves_steps.png``."""
+    blocks: list[Block] = [("h2", "Sample efficiency")]
+    images: dict[str, bytes] = {}
     curves: dict[str, list[Curve]] = {}
     windows = set()
     for task in results.tasks:
@@ -650,20 +720,27 @@ def build_report(
     blocks.append(("img", ("curves_episodes.png", "Training success vs episodes, per task")))
     images["curves_steps.png"] = _curves_figure(out / "curves_steps.png", curves, colors, "steps")
     blocks.append(("img", ("curves_steps.png", "Training success vs low-level steps, per task")))
+    return blocks, images
 
-    # -- wall-clock
-    blocks.append(("h2", "Wall-clock"))
+
+def _machines_text(prov: Provenance) -> str:
+    """The machines the runs ran on, with their number of runs."""
+    return "; ".join(f"{m} ({n} runs)" for m, n in prov.machines)
+
+
+def _wallclock_section(
+    results: Results, prov: Provenance, colors: dict[str, Any], out: Path
+) -> Section:
+    """Time per run of every agent: its table (``id="wallclock"``) and ``wallclock.png``."""
     clock = wallclock(results)
-    machines = "; ".join(f"{m} ({n} runs)" for m, n in prov.machines)
-    blocks.append(
+    blocks: list[Block] = [
+        ("h2", "Wall-clock"),
         (
             "p",
             "Seconds per run (mean over all of the agent's runs): training, evaluation, and "
             "the whole run including set-up; every run in a worker of its own with one thread "
-            f"(engine and BLAS / torch). Machine: {machines}.",
-        )
-    )
-    blocks.append(
+            f"(engine and BLAS / torch). Machine: {_machines_text(prov)}.",
+        ),
         (
             "table",
             Table(
@@ -691,57 +768,68 @@ def build_report(
                 id="wallclock",
                 numeric={1, 2, 3, 4, 5, 6},
             ),
+        ),
+    ]
+    images = {
+        "wallclock.png": _bars_figure(
+            out / "wallclock.png",
+            [r.label for r in clock],
+            [r.train_s for r in clock],
+            [colors[r.label] for r in clock],
+            "mean training seconds per run",
         )
-    )
-    images["wallclock.png"] = _bars_figure(
-        out / "wallclock.png",
-        [r.label for r in clock],
-        [r.train_s for r in clock],
-        [colors[r.label] for r in clock],
-        "mean training seconds per run",
-    )
+    }
     blocks.append(("img", ("wallclock.png", "Mean training seconds per run")))
+    return blocks, images
 
-    # -- failures
-    blocks.append(("h2", "Failed runs"))
-    if results.failures:
-        blocks.append(
-            (
-                "p",
-                f"{_plural(len(results.failures), 'run')} with an error record and no "
-                "successful one (rerunning the same `waypoint-rl bench` command retries them), "
-                "left out of every statistic above.",
-            )
-        )
-        blocks.append(
-            (
-                "table",
-                Table(
-                    ["Task", "Agent", "Seed", "Stage", "Error"],
-                    [
-                        [
-                            f["task"],
-                            f["label"],
-                            str(f["seed"]),
-                            str((f.get("error") or {}).get("stage", "")),
-                            _first_line(f.get("error")),
-                        ]
-                        for f in sorted(
-                            results.failures, key=lambda f: (f["task"], f["agent"], f["seed"])
-                        )
-                    ],
-                    id="failures",
-                    numeric={2},
-                ),
-            )
-        )
-    else:
+
+def _failures_section(results: Results) -> Section:
+    """The runs with an error record and no successful one (``id="failures"``)."""
+    blocks: list[Block] = [("h2", "Failed runs")]
+    if not results.failures:
         blocks.append(("p", "None."))
+        return blocks, {}
+    blocks.append(
+        (
+            "p",
+            f"{_plural(len(results.failures), 'run')} with an error record and no "
+            "successful one (rerunning the same `waypoint-rl bench` command retries them), "
+            "left out of every statistic above.",
+        )
+    )
+    blocks.append(
+        (
+            "table",
+            Table(
+                ["Task", "Agent", "Seed", "Stage", "Error"],
+                [
+                    [
+                        f["task"],
+                        f["label"],
+                        str(f["seed"]),
+                        str((f.get("error") or {}).get("stage", "")),
+                        _first_line(f.get("error")),
+                    ]
+                    for f in sorted(
+                        results.failures, key=lambda f: (f["task"], f["agent"], f["seed"])
+                    )
+                ],
+                id="failures",
+                numeric={2},
+            ),
+        )
+    )
+    return blocks, {}
 
-    # -- provenance
-    blocks.append(("h2", "How these results were made"))
-    blocks.append(("p", "Sweep command(s), with the number of runs each produced:"))
-    blocks.append(("code", "\n".join(f"{c}    # {n} runs" for c, n in prov.commands)))
+
+def _provenance_section(results: Results, prov: Provenance, command: str | None) -> Section:
+    """How the results were made: commands, code, machines, budgets and seeds
+    (``id="budgets"``), versions (``id="versions"``) and every agent's configuration."""
+    blocks: list[Block] = [
+        ("h2", "How these results were made"),
+        ("p", "Sweep command(s), with the number of runs each produced:"),
+        ("code", "\n".join(f"{c}    # {n} runs" for c, n in prov.commands)),
+    ]
     if command:
         blocks.append(("p", "This report:"))
         blocks.append(("code", command))
@@ -753,7 +841,7 @@ def build_report(
                 f"{prov.error_lines} of them error records)",
                 "Code: " + "; ".join(f"{c} ({n} runs)" for c, n in prov.commits),
                 "Backend: " + "; ".join(f"{b} ({n} runs)" for b, n in prov.backends),
-                f"Machine: {machines}",
+                f"Machine: {_machines_text(prov)}",
                 f"Runs finished between {prov.finished[0]} and {prov.finished[1]} (UTC)",
             ],
         )
@@ -823,7 +911,7 @@ def build_report(
     for label in results.labels:
         blocks.append(("p", f"`{label}`:"))
         blocks.append(("code", _format_config(results.of(label))))
-    return blocks, images
+    return blocks, {}
 
 
 def _reference_blocks(

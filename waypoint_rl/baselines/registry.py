@@ -1,0 +1,60 @@
+"""The benchmark's agents by name: :data:`AGENTS` and :func:`make_agent`.
+
+The agent modules (``ours``, and ``sb3`` / ``rsl`` with torch, Stable-Baselines3 and
+rsl-rl-lib) are imported when an agent of theirs is first made, so importing the registry
+(the benchmark runner does, to check agent names) imports no learning library.
+
+Example:
+    >>> from waypoint_rl.baselines import AGENTS, TaskSpec, make_agent
+    >>> task = TaskSpec("metaworld", "reach-v3", num_waypoints=1)
+    >>> with make_agent("sac", task, seed=0) as agent:
+    ...     agent.train(2)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from waypoint_rl.baselines.base import BenchAgent
+from waypoint_rl.baselines.tasks import TaskSpec
+from waypoint_rl.evaluation import check_count
+
+__all__ = ["AGENTS", "make_agent"]
+
+#: Every agent :func:`make_agent` builds.
+AGENTS: tuple[str, ...] = ("ours", "sac", "ppo", "sac-wp", "ppo-wp", "rsl-ppo", "rsl-ppo-wp")
+
+
+def make_agent(
+    name: str,
+    task: TaskSpec,
+    seed: int,
+    overrides: dict[str, Any] | None = None,
+    *,
+    budget: int | None = None,
+) -> BenchAgent:
+    """The agent ``name`` (one of :data:`AGENTS`) for ``task``, seeded by ``seed``.
+
+    ``overrides`` changes hyperparameters (see each agent's ``config``; unknown keys raise
+    ``ValueError``). ``budget`` is the total number of training episodes the caller plans:
+    ``ours`` sizes its per-waypoint schedule by it (``budget // num_waypoints`` episodes per
+    waypoint; without it, by its first ``train`` call); the library baselines ignore it.
+    """
+    if not isinstance(name, str) or name not in AGENTS:
+        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
+    if not isinstance(task, TaskSpec):
+        raise ValueError(f"task: expected a TaskSpec, got {type(task).__name__}")
+    seed = check_count("seed", seed)
+    if budget is not None:
+        budget = check_count("budget", budget)
+    if name == "ours":
+        from waypoint_rl.baselines.ours import OursAgent
+
+        return OursAgent(task, seed, overrides, budget=budget)
+    if name.startswith("rsl-"):
+        from waypoint_rl.baselines.rsl import RslPPOAgent
+
+        return RslPPOAgent(name, task, seed, overrides)
+    from waypoint_rl.baselines.sb3 import SB3Agent
+
+    return SB3Agent(name, task, seed, overrides)
