@@ -5,7 +5,8 @@ import io
 import numpy as np
 import pytest
 
-from waypoint_rl.cli import demo_return, main, run_demo
+from waypoint_rl.cli import main
+from waypoint_rl.demo import demo_return, run_demo
 
 
 def test_demo_learns_the_synthetic_task_it_reports():

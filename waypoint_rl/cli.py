@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
-import math
 import shlex
 import sys
 import time
@@ -32,82 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from waypoint_rl.config import WaypointConfig
+from waypoint_rl.runs import METRIC_FIELDS, plot_learning_curve, read_metrics, write_metrics
+from waypoint_rl.stats import mean_interval, wilson_interval
+
 DEFAULT_TASK = "push-v3"
-METRIC_FIELDS = [
-    "episode",
-    "waypoint",
-    "phase",
-    "member",
-    "return",
-    "success",
-    "low_level_steps",
-    "total_low_level_steps",
-    "waypoints_executed",
-    "seed",
-    "wall_time_s",
-]
-
-
-# ---------------------------------------------------------------------------- the demo
-def _targets(context: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    first = np.array([0.5 * context[0], 0.3, -0.2 * context[1]])
-    second = np.array([-0.4, 0.5 * context[1], 0.2 + 0.3 * context[0]])
-    return first, second
-
-
-def demo_return(context: np.ndarray, trajectory: np.ndarray) -> float:
-    """Return of a trajectory on the demo task (higher is better, at most 3)."""
-    first, second = _targets(context)
-    d1 = float(np.linalg.norm(trajectory[0] - first))
-    ret = 1.0 - d1**2
-    if len(trajectory) > 1 and d1 < 0.25:
-        ret += 2.0 * (1.0 - float(np.sum((trajectory[1] - second) ** 2)))
-    return ret
-
-
-def run_demo(episodes: int, seed: int, out=sys.stdout) -> dict[str, float]:
-    """The engine alone on a synthetic two-waypoint task with a known optimum: waypoint 1
-    must land on a point that depends on the context, waypoint 2 pays only once waypoint 1
-    is within 0.25 of it."""
-    from waypoint_rl import SequentialBandit
-
-    bandit = SequentialBandit(
-        [-1.0, -1.0],
-        [1.0, 1.0],
-        [-1.0] * 3,
-        [1.0] * 3,
-        num_waypoints=2,
-        episodes_per_waypoint=episodes,
-        random_episodes=episodes // 5,
-        thompson_episodes=episodes,
-        noise_episodes=episodes,
-        seed=seed,
-    )
-    rng = np.random.default_rng(seed)
-    start = time.perf_counter()
-    returns: list[float] = []
-    print(f"waypoint_rl demo: 2 waypoints x {episodes} episodes, seed {seed}", file=out)
-    while not bandit.done:
-        context = rng.uniform(-1, 1, size=2)
-        trajectory = bandit.plan(context)
-        ret = demo_return(context, trajectory)
-        bandit.observe(context, trajectory, ret)
-        returns.append(ret)
-    elapsed = time.perf_counter() - start
-    contexts = np.random.default_rng(seed + 1).uniform(-1, 1, size=(50, 2))
-    greedy = [demo_return(c, bandit.plan(c, explore=False)) for c in contexts]
-    result = {
-        "episodes": float(len(returns)),
-        "seconds": elapsed,
-        "eval_mean_return": float(np.mean(greedy)),
-        "eval_success_rate": float(np.mean(np.array(greedy) > 2.5)),
-    }
-    print(
-        f"done in {elapsed:.1f} s; greedy plan on 50 new contexts: mean return "
-        f"{result['eval_mean_return']:.3f} of 3.0",
-        file=out,
-    )
-    return result
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -124,35 +53,61 @@ def env_id_of(name: str) -> str:
     )
 
 
+def _floats(text: str) -> float | tuple[float, ...]:
+    """``0.1`` or ``0.1,0.1,0.2`` (checked by WaypointConfig)."""
+    values = tuple(float(v) for v in text.split(","))
+    return values[0] if len(values) == 1 else values
+
+
+#: How a WaypointConfig field's annotation is read from the command line.
+_OPTION_TYPES: dict[str, Any] = {
+    "int": int,
+    "float": float,
+    "float | None": float,
+    "tuple[str | None, ...] | None": str,
+    "float | tuple[float, float, float]": _floats,
+}
+
+
+def add_wrapper_options(p: argparse.ArgumentParser) -> None:
+    """One option per :class:`~waypoint_rl.config.WaypointConfig` field (``--num-waypoints``,
+    ``--anchors``, …), generated from the fields so the two cannot drift; each defaults to
+    "not given" (the task's preset, else the field's default)."""
+    group = p.add_argument_group(
+        "waypoint settings (waypoint_rl.config.WaypointConfig; default: the task's preset)"
+    )
+    for f in dataclasses.fields(WaypointConfig):
+        flag = "--" + f.name.replace("_", "-")
+        extra = {"metavar": f.metadata["metavar"]} if "metavar" in f.metadata else {}
+        help_text = f"{f.metadata['help']} (default {f.default!r})"
+        if f.type == "bool":
+            group.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=None, help=help_text
+            )
+        else:
+            group.add_argument(flag, type=_OPTION_TYPES[f.type], help=help_text, **extra)
+
+
 def env_kwargs_of(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     """The wrapper kwargs of a training run: the Meta-World task's preset
-    (:data:`waypoint_rl.robots.metaworld.PRESETS`) or, for other ids, 2 workspace-frame
-    waypoints without bonus; each given option wins."""
+    (:data:`waypoint_rl.robots.metaworld.PRESETS`), if it has one, then every option given
+    (extra waypoints beyond a preset's keep its last frame). Checked by WaypointConfig."""
     from waypoint_rl.robots.metaworld import TASKS, preset
 
     task = env_id.removeprefix("waypoint_rl/MetaWorld-")
-    kw: dict[str, Any] = (
-        preset(task) if task in TASKS else {"num_waypoints": 2, "anchors": None, "success_bonus": 0}
-    )
-    kw["steps_per_waypoint"] = args.steps_per_waypoint
-    if args.num_waypoints is not None:
-        if args.anchors is None and kw.get("anchors") is not None:
-            anchors = tuple(kw["anchors"])
-            # keep the preset's frames where they exist; extra waypoints take the last frame
-            kw["anchors"] = (anchors + anchors[-1:] * args.num_waypoints)[: args.num_waypoints]
-        kw["num_waypoints"] = args.num_waypoints
-    if args.anchors is not None:
-        names = [a.strip() for a in args.anchors.split(",")]
-        kw["anchors"] = (
-            None
-            if names == ["none"]
-            else tuple(None if a in ("none", "world") else a for a in names)
-        )
-    if args.success_bonus is not None:
-        kw["success_bonus"] = args.success_bonus
-    if kw.get("anchors") is not None:
-        kw["anchors"] = list(kw["anchors"])  # JSON-able for config.json
-    return kw
+    kw: dict[str, Any] = preset(task) if task in TASKS else {}
+    given = {k: getattr(args, k) for k in WaypointConfig.names() if getattr(args, k) is not None}
+    t = given.get("num_waypoints")
+    if t is not None and "anchors" not in given and kw.get("anchors") is not None:
+        anchors = tuple(kw["anchors"])
+        kw["anchors"] = (anchors + anchors[-1:] * t)[:t]
+    kw.update(given)
+    config = WaypointConfig(**kw)  # a bad value raises ValueError naming the setting
+    return {
+        k: (list(v) if isinstance(v, tuple) else v)
+        for k, v in config.to_kwargs().items()
+        if k in kw
+    }
 
 
 def parse_settings(pairs: list[str]) -> dict[str, Any]:
@@ -167,100 +122,6 @@ def parse_settings(pairs: list[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[key] = value
     return out
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score 95 % interval of a success rate."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def mean_interval(values: list[float]) -> tuple[float, float, float]:
-    """Mean and its 95 % t-interval."""
-    from scipy import stats
-
-    arr = np.asarray(values, dtype=np.float64)
-    m = float(arr.mean())
-    if arr.size < 2:
-        return m, m, m
-    half = float(stats.t.ppf(0.975, arr.size - 1) * arr.std(ddof=1) / math.sqrt(arr.size))
-    return m, m - half, m + half
-
-
-def plot_learning_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
-    """Return and success rate per episode (rolling means), a line where each waypoint began."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    episodes = np.array([int(r["episode"]) for r in rows])
-    returns = np.array([float(r["return"]) for r in rows])
-    success = np.array([str(r["success"]) in ("True", "1", "true") for r in rows], dtype=float)
-    waypoint = np.array([int(r["waypoint"]) for r in rows])
-    w = max(1, min(20, len(rows) // 10))
-    kernel = np.ones(w) / w
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    ax.plot(episodes, returns, color="0.8", lw=0.8, label="return")
-    if len(rows) >= w:
-        ax.plot(
-            episodes[w - 1 :],
-            np.convolve(returns, kernel, "valid"),
-            lw=2,
-            label=f"return ({w}-ep mean)",
-        )
-    ax.set_xlabel("episode")
-    ax.set_ylabel("return")
-    ax2 = ax.twinx()
-    if len(rows) >= w:
-        ax2.plot(
-            episodes[w - 1 :],
-            np.convolve(success, kernel, "valid"),
-            color="tab:green",
-            lw=1.5,
-            label="success rate",
-        )
-    ax2.set_ylim(-0.02, 1.02)
-    ax2.set_ylabel("success rate", color="tab:green")
-    for i in np.flatnonzero(np.diff(waypoint)) + 1:
-        ax.axvline(episodes[i], color="tab:red", ls="--", lw=1)
-        ax.text(
-            episodes[i],
-            ax.get_ylim()[1],
-            f" waypoint {waypoint[i]}",
-            color="tab:red",
-            va="top",
-            fontsize=8,
-        )
-    ax.set_title(title)
-    lines = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
-    ax.legend(lines, [line.get_label() for line in lines], loc="lower right", fontsize=8)
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-
-
-def read_metrics(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
 
 
 # ---------------------------------------------------------------------------- train
@@ -286,8 +147,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         write_metrics(run / "metrics.csv", rows)
         print(f"resuming {run} at episode {agent.num_episodes} of {agent.total_episodes_planned}")
     else:
-        env_id = env_id_of(args.env)
-        env_kwargs = env_kwargs_of(env_id, args)
+        env_id, env_kwargs = args.env_id, args.env_kwargs
         # The authors' schedule (75 / 100 / 175 of 200), scaled to --episodes; --set wins.
         from waypoint_rl.agent import scaled_schedule
 
@@ -362,24 +222,30 @@ def cmd_train(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- eval
 def evaluate(agent: Any, episodes: int, seed: int = 1_000_000) -> dict[str, Any]:
     """Success rate and return over ``episodes`` seeded episodes (seeds ``seed + i``), each
-    executing every learned waypoint with the greedy plan (ensemble means)."""
-    successes, returns, steps = 0, [], []
-    for i in range(episodes):
-        row = agent.run_episode(explore=False, seed=seed + i)
-        row.pop("_steps", None)
-        successes += int(row["success"])
-        returns.append(row["return"])
-        steps.append(row["low_level_steps"])
-    lo, hi = wilson_interval(successes, episodes)
-    m, mlo, mhi = mean_interval(returns)
+    executing every learned waypoint with the greedy plan (ensemble means), played by
+    :func:`waypoint_rl.evaluation.evaluate`; with 95 % intervals (Wilson for the success
+    rate, Student-t for the return). ``episodes`` must be positive, ``seed`` non-negative
+    (else ``ValueError``)."""
+    from waypoint_rl.evaluation import Episode
+    from waypoint_rl.evaluation import evaluate as play_seeded
+
+    def play(episode_seed: int) -> Episode:
+        row = agent.run_episode(explore=False, seed=episode_seed)
+        return Episode(row["return"], row["success"], row["low_level_steps"])
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
+        raise ValueError(f"episodes: expected a positive integer, got {episodes!r}")
+    result = play_seeded(play, episodes, seed)
+    lo, hi = wilson_interval(sum(result.successes), result.episodes)
+    m, mlo, mhi = mean_interval(result.returns)
     return {
-        "episodes": episodes,
-        "seeds": [seed, seed + episodes - 1],
-        "success_rate": successes / episodes,
+        "episodes": result.episodes,
+        "seeds": [result.seeds[0], result.seeds[-1]],
+        "success_rate": result.success_rate,
         "success_ci95": [lo, hi],
         "mean_return": m,
         "return_ci95": [mlo, mhi],
-        "mean_low_level_steps": float(np.mean(steps)),
+        "mean_low_level_steps": result.mean_low_level_steps,
         "waypoints_learned": min(agent.bandit.current_waypoint, agent.spec["num_waypoints"]),
     }
 
@@ -426,33 +292,21 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- main
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``waypoint-rl`` parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="waypoint-rl", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="learn a task one waypoint at a time")
     p.add_argument("--env", default=DEFAULT_TASK, help="a Meta-World v3 task or an env id")
     p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
-    p.add_argument("--num-waypoints", type=int, help="default: the task's preset (push-v3: 2)")
-    p.add_argument(
-        "--anchors",
-        help="frame of each waypoint, comma-separated: object, object2, goal or none "
-        "(workspace); 'none' alone puts every waypoint in the workspace frame (the paper's "
-        "set-up); default: the task's preset",
-    )
-    p.add_argument(
-        "--success-bonus",
-        type=float,
-        help="reward added once at the first success (default: 500 for Meta-World tasks)",
-    )
-    p.add_argument("--steps-per-waypoint", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="an agent setting, e.g. --set n_members=5",
+        help="a learner setting (waypoint_rl.agent.default_settings()), e.g. --set n_members=5",
     )
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--run-name")
@@ -465,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--eval-seed", type=int, default=1_000_000)
     p.add_argument("--no-progress", action="store_true")
+    add_wrapper_options(p)
 
     p = sub.add_parser("eval", help="evaluate a run folder or an agent file")
     p.add_argument("target", metavar="RUN_OR_CHECKPOINT")
@@ -479,19 +334,42 @@ def main(argv: list[str] | None = None) -> int:
     from waypoint_rl.bench import cli as bench_cli
 
     bench_cli.add_parsers(sub)
+    return parser
 
+
+def _check_train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Checks a new training run's options (the env's settings by WaypointConfig, the
+    learner's keys against its settings) before anything is built."""
+    for name in ("episodes", "checkpoint_every"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')}: expected an integer >= 1")
+    if args.resume:
+        return
+    args.env_id = env_id_of(args.env)
+    try:
+        args.env_kwargs = env_kwargs_of(args.env_id, args)
+    except ValueError as e:
+        name, _, message = str(e).partition(": ")
+        parser.error(f"--{name.replace('_', '-')}: {message}")
+    from waypoint_rl.agent import default_settings
+
+    known = default_settings()
+    unknown = sorted(set(parse_settings(args.set)) - set(known))
+    if unknown:
+        parser.error(
+            f"--set: unknown learner setting(s) {unknown}; the settings are {sorted(known)}"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    from waypoint_rl.bench import cli as bench_cli
+
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.command in bench_cli.COMMANDS:
         return bench_cli.dispatch(args, parser, argv)
     if args.command == "train":
-        for name in ("episodes", "num_waypoints", "steps_per_waypoint", "checkpoint_every"):
-            v = getattr(args, name)
-            if v is not None and v < 1:
-                parser.error(f"--{name.replace('_', '-')}: expected an integer >= 1")
-        if args.success_bonus is not None and not (
-            math.isfinite(args.success_bonus) and args.success_bonus >= 0
-        ):
-            parser.error("--success-bonus: expected a finite number >= 0")
+        _check_train(args, parser)
         return cmd_train(args)
     if args.command == "eval":
         if args.episodes < 1:
@@ -499,6 +377,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_eval(args)
     if args.episodes < 2:
         parser.error("--episodes: expected an integer >= 2")
+    from waypoint_rl.demo import run_demo
+
     run_demo(args.episodes, args.seed)
     return 0
 
