@@ -1,0 +1,346 @@
+"""Why the learner fails: what it believed and did, episode by episode.
+
+Re-runs the learning benchmark's ``preset`` runs (``benchmarks/learning.py``: the task's
+object frames and success bonus, the authors' schedule scaled to ``--episodes`` per
+waypoint; runs are deterministic per seed, so these are the same runs) and, after every
+training episode, probes the learner without changing it:
+
+- the greedy plan (every waypoint from its ensemble mean) on ``--probes`` fixed contexts, and
+  each greedy waypoint's distance in metres to a *scripted* waypoint that solves the task
+  (:data:`ORACLES`, offsets in the waypoint's own frame; its scripted success rate is
+  measured and reported beside it, since a scripted solution is one of several);
+- the ensemble's spread (standard deviation of the members' predicted returns) at the
+  greedy plan and at the scripted prefix, and the gap between their mean predictions (does
+  the learner believe the scripted waypoint is worse?);
+- the phase of the schedule the episode ran in.
+
+Writes ``OUT/diagnosis.json`` (every series), ``OUT/diagnosis.md`` (one row per run and
+waypoint: when the greedy waypoint first came within ``--tolerance`` of the scripted one
+and in which phase, whether it left again, its final distance, the spread and the belief
+gap at the end) and ``OUT/<task>.png`` (distance of the waypoint being learned over training
+episodes, per seed, the phases shaded).
+
+Reproduce::
+
+    .venv/bin/python benchmarks/diagnose.py --tasks reach-v3,button-press-topdown-v3,push-v3,\\
+        drawer-open-v3,pick-place-v3 --seeds 0,1,2 --episodes 200 --workers 2 \\
+        --out benchmarks/results/diagnosis
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TASKS = ("reach-v3", "button-press-topdown-v3", "push-v3", "drawer-open-v3", "pick-place-v3")
+
+#: Seed of the first probe context (probe j resets a separate env with PROBE_SEED + j).
+PROBE_SEED = 2_000_000
+
+
+def _push(context: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Behind the puck on the line to the goal (5 cm), then 2 cm short of the goal."""
+    puck, goal = context[0:3], context[6:9]
+    u = np.r_[(goal - puck)[:2], 0.0]
+    u /= max(np.linalg.norm(u), 1e-9)
+    return [(-0.05 * u, -1.0), (-0.02 * u, -1.0)]
+
+
+#: Scripted waypoints per task, in the preset's frames: ``fn(context) -> [(offset, grip)]``
+#: (offset in metres from the waypoint's anchor at reset; grip > 0 closes).
+ORACLES: dict[str, Callable[[np.ndarray], list[tuple[np.ndarray, float]]]] = {
+    "reach-v3": lambda c: [(np.zeros(3), -1.0)],  # at the goal
+    # above the button, then 5 cm below its top (pressing)
+    "button-press-topdown-v3": lambda c: [(np.r_[0, 0, 0.1], -1.0), (np.r_[0, 0, -0.05], -1.0)],
+    "push-v3": _push,
+    # above the handle, down to it, pull 15 cm towards -y
+    "drawer-open-v3": lambda c: [
+        (np.r_[0, 0, 0.12], -1.0),
+        (np.r_[0, 0, -0.02], -1.0),
+        (np.r_[0, -0.15, -0.02], -1.0),
+    ],
+    # grasp at the puck (closing), carry it to the goal (closed)
+    "pick-place-v3": lambda c: [(np.zeros(3), 1.0), (np.zeros(3), 1.0)],
+}
+
+
+def _env(task: str) -> Any:
+    import gymnasium as gym
+
+    import waypoint_rl  # noqa: F401  (registers the ids)
+    from waypoint_rl.robots.metaworld import preset
+
+    return gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
+
+
+def _box(env: Any) -> np.ndarray:
+    return np.asarray(env.get_wrapper_attr("anchor_box"), dtype=np.float64)
+
+
+def oracle_actions(task: str, context: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """The scripted waypoints as the agent's normalised actions (anchored frames)."""
+    return np.array(
+        [np.r_[np.clip(off / box, -1, 1), grip] for off, grip in ORACLES[task](context)]
+    )
+
+
+def scripted_success(task: str, episodes: int) -> float:
+    """Success rate of the scripted waypoints on seeded episodes (seeds PROBE_SEED + i)."""
+    env = _env(task)
+    box = _box(env)
+    wins = 0
+    for i in range(episodes):
+        _, info = env.reset(seed=PROBE_SEED + 10_000 + i)
+        for a in oracle_actions(task, info["context"], box):
+            _, _, _, _, info = env.step(a.astype(np.float32))
+        wins += bool(info["success"])
+    env.close()
+    return wins / episodes
+
+
+def run_one(task: str, seed: int, episodes: int, probes: int, eval_episodes: int) -> dict:
+    os.environ.setdefault("RAYON_NUM_THREADS", "1")
+    warnings.filterwarnings("ignore")
+    from waypoint_rl import ThompsonEnsemble
+    from waypoint_rl.agent import scaled_schedule
+    from waypoint_rl.cli import evaluate
+
+    t0 = time.perf_counter()
+    env = _env(task)
+    agent = ThompsonEnsemble(env, seed=seed, **scaled_schedule(episodes))
+    box = _box(env)
+    probe_env = _env(task)
+    contexts = [probe_env.reset(seed=PROBE_SEED + j)[1]["context"] for j in range(probes)]
+    probe_env.close()
+    oracles = [oracle_actions(task, c, box) for c in contexts]
+    t_max = len(oracles[0])
+    series: list[dict[str, Any]] = []
+
+    def probe(row: dict[str, Any]) -> None:
+        bandit = agent.bandit
+        i = row["waypoint"] - 1  # the waypoint this episode learned (0-based)
+        dists = np.full((probes, t_max), np.nan)
+        spread, spread_oracle, gap = [], [], []
+        for j, (c, o) in enumerate(zip(contexts, oracles, strict=True)):
+            plan = bandit.plan(c, explore=False)
+            k = min(len(plan), i + 1)
+            dists[j, :k] = np.linalg.norm((plan[:k, :3] - o[:k, :3]) * box, axis=1)
+            p_plan = bandit.predict_return(c, plan[: i + 1], waypoint=i)
+            p_oracle = bandit.predict_return(c, np.vstack([plan[:i], o[i : i + 1]]), waypoint=i)
+            spread.append(float(np.std(p_plan)))
+            spread_oracle.append(float(np.std(p_oracle)))
+            gap.append(float(np.mean(p_plan) - np.mean(p_oracle)))
+        series.append(
+            {
+                "episode": row["episode"],
+                "waypoint": row["waypoint"],
+                "phase": row["phase"],
+                "return": row["return"],
+                "success": row["success"],
+                "distance": np.nanmean(dists, axis=0).tolist(),
+                "spread": float(np.mean(spread)),
+                "spread_at_oracle": float(np.mean(spread_oracle)),
+                "belief_gap": float(np.mean(gap)),
+            }
+        )
+
+    agent.learn(on_episode=probe)
+    train_s = time.perf_counter() - t0
+    result = evaluate(agent, eval_episodes, seed=1_000_000)
+    env.close()
+    return {
+        "task": task,
+        "seed": seed,
+        "num_waypoints": t_max,
+        "episodes_per_waypoint": episodes,
+        "train_seconds": train_s,
+        "eval_success": result["success_rate"],
+        "eval_return": result["mean_return"],
+        "series": series,
+    }
+
+
+def summarise(run: dict[str, Any], tolerance: float) -> list[dict[str, Any]]:
+    """Per waypoint: when the greedy waypoint first came within ``tolerance`` of the scripted
+    one (episode and phase), whether it left again, and the state at the waypoint's end."""
+    rows = []
+    for w in range(1, run["num_waypoints"] + 1):
+        eps = [s for s in run["series"] if s["waypoint"] == w]
+        d = np.array([s["distance"][w - 1] for s in eps])
+        near = d <= tolerance
+        found = int(np.argmax(near)) if near.any() else None
+        lost = None
+        if found is not None and not near[found:].all():
+            lost = found + int(np.argmax(~near[found:]))
+        rows.append(
+            {
+                "task": run["task"],
+                "seed": run["seed"],
+                "waypoint": w,
+                "eval_success": run["eval_success"],
+                "found_at": None if found is None else found,
+                "found_phase": None if found is None else eps[found]["phase"],
+                "lost_at": lost,
+                "lost_phase": None if lost is None else eps[lost]["phase"],
+                "near_at_end": bool(near[-1]),
+                "final_distance": float(d[-1]),
+                "min_distance": float(d.min()),
+                "final_spread": eps[-1]["spread"],
+                "final_belief_gap": eps[-1]["belief_gap"],
+            }
+        )
+    return rows
+
+
+def plot(task: str, runs: list[dict[str, Any]], tolerance: float, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t_max = runs[0]["num_waypoints"]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    colors = {"random": "0.92", "thompson": "#dbe9f6", "mean+noise": "#fdebd3", "mean": "white"}
+    first = runs[0]["series"]
+    start = 0
+    for k in range(1, len(first) + 1):
+        if k == len(first) or first[k]["phase"] != first[start]["phase"]:
+            for ax in axes:
+                ax.axvspan(start, k, color=colors.get(first[start]["phase"], "white"), lw=0)
+            start = k
+    for run in runs:
+        s = run["series"]
+        x = [r["episode"] for r in s]
+        d = [r["distance"][r["waypoint"] - 1] for r in s]
+        line = axes[0].plot(x, d, lw=1.2, label=f"seed {run['seed']} ({run['eval_success']:.0%})")
+        axes[1].plot(x, [r["spread"] for r in s], lw=1, color=line[0].get_color())
+    axes[0].axhline(tolerance, color="k", ls=":", lw=1)
+    axes[0].set_ylabel("greedy waypoint to scripted (m)")
+    axes[0].set_title(
+        f"{task}: the waypoint being learned, T = {t_max} (shading: random / Thompson / "
+        "mean+noise / mean)"
+    )
+    axes[0].legend(fontsize=8, title="seed (eval success)", title_fontsize=8)
+    axes[1].set_ylabel("ensemble spread at greedy plan")
+    axes[1].set_xlabel("training episode")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    return str(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tasks", default=",".join(TASKS))
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
+    p.add_argument("--probes", type=int, default=10, help="fixed probe contexts")
+    p.add_argument("--tolerance", type=float, default=0.03, help="metres: 'found'")
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--scripted-episodes", type=int, default=20)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", default="benchmarks/results/diagnosis")
+    args = p.parse_args(argv)
+    tasks = [t for t in args.tasks.split(",") if t]
+    for t in tasks:
+        if t not in TASKS:
+            raise SystemExit(f"--tasks: {t!r} is not one of {list(TASKS)}")
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from waypoint_rl.bench.runner import git_commit
+
+    git = git_commit(Path(__file__).resolve().parent)  # the tree the runs start from
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        scripted = {t: pool.submit(scripted_success, t, args.scripted_episodes) for t in tasks}
+        futures = [
+            pool.submit(run_one, t, s, args.episodes, args.probes, args.eval_episodes)
+            for t in tasks
+            for s in seeds
+        ]
+        runs = [f.result() for f in futures]
+        scripted_rate = {t: f.result() for t, f in scripted.items()}
+    wall = time.perf_counter() - t0
+    command = " ".join([".venv/bin/python", "benchmarks/diagnose.py", *sys.argv[1:]])
+    meta = {
+        "command": command,
+        "git": git,
+        "episodes_per_waypoint": args.episodes,
+        "probes": args.probes,
+        "probe_seed": PROBE_SEED,
+        "tolerance_m": args.tolerance,
+        "seeds": seeds,
+        "scripted_success": scripted_rate,
+        "wall_seconds": wall,
+        "versions": {
+            "waypoint_rl": version("waypoint_rl"),
+            "metaworld": version("metaworld"),
+            "mujoco": version("mujoco"),
+            "python": platform.python_version(),
+        },
+    }
+    (out / "diagnosis.json").write_text(json.dumps({"meta": meta, "runs": runs}))
+    lines = [
+        "# Diagnosis: what the learner believed and did",
+        "",
+        f"Command: `{command}`  ",
+        f"Budget: {args.episodes} episodes per waypoint, the authors' schedule scaled; the "
+        "tasks' presets (object frames, success bonus 500). Probes: the greedy plan on "
+        f"{args.probes} fixed contexts (reset seeds {PROBE_SEED}…) after every training "
+        f"episode. 'Found': the greedy waypoint within {args.tolerance * 100:.0f} cm of the "
+        "scripted one (mean over probes). Spread: standard deviation of the members' "
+        "predicted returns at the greedy plan (return units); belief gap: mean prediction at "
+        "the greedy plan minus at the scripted waypoint (> 0: the learner prefers its own).  ",
+        f"Wall time {wall / 60:.1f} min, {args.workers} workers. Git: "
+        f"{json.dumps(meta['git'])}. Versions: {json.dumps(meta['versions'])}.",
+        "",
+        "Scripted waypoints' own success rate ("
+        f"{args.scripted_episodes} seeded episodes): "
+        + ", ".join(f"{t} {100 * r:.0f} %" for t, r in scripted_rate.items())
+        + ".",
+        "",
+        "| task | seed | eval success | waypoint | found at (phase) | lost at (phase) | "
+        "near at end | final dist (m) | min dist (m) | final spread | belief gap |",
+        "|---|---:|---:|---:|---|---|---|---:|---:|---:|---:|",
+    ]
+    for run in runs:
+        for r in summarise(run, args.tolerance):
+            found = "never" if r["found_at"] is None else f"{r['found_at']} ({r['found_phase']})"
+            lost = "—" if r["lost_at"] is None else f"{r['lost_at']} ({r['lost_phase']})"
+            lines.append(
+                f"| {r['task']} | {r['seed']} | {100 * r['eval_success']:.0f} % | "
+                f"{r['waypoint']} | {found} | {lost} | {'yes' if r['near_at_end'] else 'no'} | "
+                f"{_cell(r['final_distance'])} | {_cell(r['min_distance'])} | "
+                f"{r['final_spread']:.2f} | {r['final_belief_gap']:.2f} |"
+            )
+    lines.append("")
+    for t in tasks:
+        plot(t, [r for r in runs if r["task"] == t], args.tolerance, out / f"{t}.png")
+        lines.append(f"![{t}]({t}.png)")
+    (out / "diagnosis.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
