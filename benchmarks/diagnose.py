@@ -7,6 +7,7 @@ training episode, probes the learner without changing it:
 
 - the greedy plan (every waypoint from its ensemble mean) on ``--probes`` fixed contexts, and
   each greedy waypoint's distance in metres to a *scripted* waypoint that solves the task
+  (between the positions the hand is sent to, after the waypoint box clips them)
   (:data:`ORACLES`, offsets in the waypoint's own frame; its scripted success rate is
   measured and reported beside it, since a scripted solution is one of several);
 - the ensemble's spread (standard deviation of the members' predicted returns) at the
@@ -89,6 +90,26 @@ def _box(env: Any) -> np.ndarray:
     return np.asarray(env.get_wrapper_attr("anchor_box"), dtype=np.float64)
 
 
+def positions(env: Any, context: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Where the hand is sent: the workspace positions of normalised waypoints for
+    ``context`` (the anchor at reset plus the offset, clipped to the waypoint box, as the
+    wrapper executes them). Offsets alone would mislead where the box clips them."""
+    robot = env.get_wrapper_attr("robot")
+    names = env.get_wrapper_attr("config").anchors
+    box = _box(env)
+    lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+    out = []
+    for k, a in enumerate(actions):
+        name = None if names is None else names[min(k, len(names) - 1)]
+        a = np.clip(a[:3], -1.0, 1.0)
+        if name is None:
+            out.append(lo + (a + 1.0) * 0.5 * (hi - lo))
+        else:
+            i = robot.anchors[name]
+            out.append(np.clip(context[i : i + 3] + a * box, lo, hi))
+    return np.array(out)
+
+
 def oracle_actions(task: str, context: np.ndarray, box: np.ndarray) -> np.ndarray:
     """The scripted waypoints as the agent's normalised actions (anchored frames)."""
     return np.array(
@@ -136,7 +157,8 @@ def run_one(task: str, seed: int, episodes: int, probes: int, eval_episodes: int
         for j, (c, o) in enumerate(zip(contexts, oracles, strict=True)):
             plan = bandit.plan(c, explore=False)
             k = min(len(plan), i + 1)
-            dists[j, :k] = np.linalg.norm((plan[:k, :3] - o[:k, :3]) * box, axis=1)
+            where = positions(env, c, plan[:k]) - positions(env, c, o[:k])
+            dists[j, :k] = np.linalg.norm(where, axis=1)
             p_plan = bandit.predict_return(c, plan[: i + 1], waypoint=i)
             p_oracle = bandit.predict_return(c, np.vstack([plan[:i], o[i : i + 1]]), waypoint=i)
             spread.append(float(np.std(p_plan)))
