@@ -131,7 +131,14 @@ def scripted_success(task: str, episodes: int) -> float:
     return wins / episodes
 
 
-def run_one(task: str, seed: int, episodes: int, probes: int, eval_episodes: int) -> dict:
+def run_one(
+    task: str,
+    seed: int,
+    episodes: int,
+    probes: int,
+    eval_episodes: int,
+    settings: dict[str, Any] | None = None,
+) -> dict:
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
     warnings.filterwarnings("ignore")
     from waypoint_rl import ThompsonEnsemble
@@ -140,7 +147,7 @@ def run_one(task: str, seed: int, episodes: int, probes: int, eval_episodes: int
 
     t0 = time.perf_counter()
     env = _env(task)
-    agent = ThompsonEnsemble(env, seed=seed, **scaled_schedule(episodes))
+    agent = ThompsonEnsemble(env, seed=seed, **{**scaled_schedule(episodes), **(settings or {})})
     box = _box(env)
     probe_env = _env(task)
     contexts = [probe_env.reset(seed=PROBE_SEED + j)[1]["context"] for j in range(probes)]
@@ -251,8 +258,9 @@ def plot(task: str, runs: list[dict[str, Any]], tolerance: float, path: Path) ->
     axes[0].axhline(tolerance, color="k", ls=":", lw=1)
     axes[0].set_ylabel("greedy waypoint to scripted (m)")
     axes[0].set_title(
-        f"{task}: the waypoint being learned, T = {t_max} (shading: random / Thompson / "
-        "mean+noise / mean)"
+        f"{task}, T = {t_max}: the waypoint being learned\n(shading: random, Thompson, "
+        "mean+noise, mean)",
+        fontsize=10,
     )
     axes[0].legend(fontsize=8, title="seed (eval success)", title_fontsize=8)
     axes[1].set_ylabel("ensemble spread at greedy plan")
@@ -280,8 +288,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-episodes", type=int, default=50)
     p.add_argument("--scripted-episodes", type=int, default=20)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a learner setting over the scaled schedule (an ablation), e.g. random_starts=10",
+    )
     p.add_argument("--out", default="benchmarks/results/diagnosis")
     args = p.parse_args(argv)
+    from waypoint_rl.cli import parse_settings
+
+    settings = parse_settings(args.set)
     tasks = [t for t in args.tasks.split(",") if t]
     for t in tasks:
         if t not in TASKS:
@@ -296,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         scripted = {t: pool.submit(scripted_success, t, args.scripted_episodes) for t in tasks}
         futures = [
-            pool.submit(run_one, t, s, args.episodes, args.probes, args.eval_episodes)
+            pool.submit(run_one, t, s, args.episodes, args.probes, args.eval_episodes, settings)
             for t in tasks
             for s in seeds
         ]
@@ -308,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": command,
         "git": git,
         "episodes_per_waypoint": args.episodes,
+        "settings": settings,
         "probes": args.probes,
         "probe_seed": PROBE_SEED,
         "tolerance_m": args.tolerance,
@@ -326,7 +345,9 @@ def main(argv: list[str] | None = None) -> int:
         "# Diagnosis: what the learner believed and did",
         "",
         f"Command: `{command}`  ",
-        f"Budget: {args.episodes} episodes per waypoint, the authors' schedule scaled; the "
+        f"Budget: {args.episodes} episodes per waypoint, the authors' schedule scaled"
+        + (f", with {json.dumps(settings)}" if settings else "")
+        + "; the "
         "tasks' presets (object frames, success bonus 500). Probes: the greedy plan on "
         f"{args.probes} fixed contexts (reset seeds {PROBE_SEED}…) after every training "
         f"episode. 'Found': the greedy waypoint within {args.tolerance * 100:.0f} cm of the "
