@@ -44,6 +44,13 @@ pub struct EnsembleConfig {
     pub beta2: f32,
     /// Adam ε.
     pub eps: f32,
+    /// Scale β of each member's randomised prior function (Osband et al., "Randomized Prior
+    /// Functions for Deep Reinforcement Learning", 2018): a member predicts
+    /// `f_θ(x) + β p(x)`, where `p` is a network of the same shape with fixed random
+    /// weights, drawn once per member, and only `f_θ` is trained (on `y − β p(x)`). Where
+    /// there is no data the members keep disagreeing as their priors do, so sampling one of
+    /// them keeps exploring there. 0 (the authors'): no prior.
+    pub prior_scale: f32,
 }
 
 impl Default for EnsembleConfig {
@@ -57,6 +64,7 @@ impl Default for EnsembleConfig {
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
+            prior_scale: 0.0,
         }
     }
 }
@@ -107,17 +115,24 @@ impl EnsembleConfig {
                 format!("expected a positive Adam epsilon, got {}", self.eps),
             ));
         }
+        if !(self.prior_scale.is_finite() && self.prior_scale >= 0.0) {
+            return Err(invalid(
+                "prior_scale",
+                format!("expected a finite scale >= 0, got {}", self.prior_scale),
+            ));
+        }
         Ok(())
     }
 }
 
-/// One MLP with its Adam state.
+/// One MLP with its Adam state, and its fixed random prior network (empty without one).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Member {
     params: Vec<f32>,
     adam_m: Vec<f32>,
     adam_v: Vec<f32>,
     adam_t: u64,
+    prior: Vec<f32>,
 }
 
 /// Layer sizes `[input, hidden…, 1]` and where each layer's weights and bias start.
@@ -250,13 +265,36 @@ fn xavier_params(layout: &Layout, rng: &mut Pcg64) -> Vec<f32> {
     p
 }
 
+/// A prior network: Xavier weights and, unlike a fresh member, random biases in [-1, 1]
+/// for the hidden layers. With zero biases a LeakyReLU network is positively homogeneous
+/// (a cone through the origin), which a trained member cancels with a linear trend; the
+/// biases put its kinks inside the normalised input box, where they shape the posterior.
+fn prior_params(layout: &Layout, rng: &mut Pcg64) -> Vec<f32> {
+    let mut p = xavier_params(layout, rng);
+    for l in 0..layout.n_layers() - 1 {
+        let (_, b) = layout.ranges(l);
+        for v in &mut p[b] {
+            *v = rng.random_range(-1.0..1.0);
+        }
+    }
+    p
+}
+
 impl Member {
-    fn new(layout: &Layout, rng: &mut Pcg64) -> Self {
+    /// Fresh Xavier weights and Adam state; with `prior`, a prior network drawn after them
+    /// (so an ensemble without priors draws exactly what it always drew).
+    fn new(layout: &Layout, rng: &mut Pcg64, prior: bool) -> Self {
+        let params = xavier_params(layout, rng);
         Self {
-            params: xavier_params(layout, rng),
+            params,
             adam_m: vec![0.0; layout.n_params],
             adam_v: vec![0.0; layout.n_params],
             adam_t: 0,
+            prior: if prior {
+                prior_params(layout, rng)
+            } else {
+                Vec::new()
+            },
         }
     }
 }
@@ -511,8 +549,9 @@ impl Ensemble {
             return Err(invalid("input_dim", "expected at least 1 input feature"));
         }
         let layout = Layout::new(input_dim, &config.hidden);
+        let prior = config.prior_scale > 0.0;
         let members = (0..config.n_members)
-            .map(|_| Member::new(&layout, rng))
+            .map(|_| Member::new(&layout, rng, prior))
             .collect();
         Ok(Self {
             config,
@@ -549,10 +588,13 @@ impl Ensemble {
         let n = self.n_params();
         self.config.validate().is_ok()
             && self.members.len() == self.config.n_members
-            && self
-                .members
-                .iter()
-                .all(|m| m.params.len() == n && m.adam_m.len() == n && m.adam_v.len() == n)
+            && self.members.iter().all(|m| {
+                let prior = if self.config.prior_scale > 0.0 { n } else { 0 };
+                m.params.len() == n
+                    && m.adam_m.len() == n
+                    && m.adam_v.len() == n
+                    && m.prior.len() == prior
+            })
     }
 
     /// Parameters per member.
@@ -572,7 +614,7 @@ impl Ensemble {
             ));
         }
         let layout = self.layout();
-        self.members[k] = Member::new(&layout, rng);
+        self.members[k] = Member::new(&layout, rng, self.config.prior_scale > 0.0);
         Ok(())
     }
 
@@ -639,6 +681,16 @@ impl Ensemble {
                             ws.y[r] = y[idx];
                         }
                     }
+                    if !m.prior.is_empty() {
+                        // The trained network fits what the fixed prior leaves: y − β p(x).
+                        let xs = std::mem::take(&mut ws.x);
+                        forward_batch(&layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
+                        ws.x = xs;
+                        let out = &ws.z[layout.n_layers() - 1][..b];
+                        for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
+                            *yi -= cfg.prior_scale * p;
+                        }
+                    }
                     last = train_step(&layout, cfg, m, b, &mut ws);
                 }
                 last
@@ -670,7 +722,25 @@ impl Ensemble {
                         rows,
                         &mut ws,
                     );
+                    let at = preds.len();
                     preds.extend_from_slice(&ws.z[layout.n_layers() - 1][..rows]);
+                    if !m.prior.is_empty() {
+                        let beta = self.config.prior_scale;
+                        forward_batch(
+                            &layout,
+                            &m.prior,
+                            self.config.leaky_slope,
+                            xs,
+                            rows,
+                            &mut ws,
+                        );
+                        for (p, &q) in preds[at..]
+                            .iter_mut()
+                            .zip(&ws.z[layout.n_layers() - 1][..rows])
+                        {
+                            *p += beta * q;
+                        }
+                    }
                 }
                 preds
             })
@@ -689,13 +759,7 @@ impl Ensemble {
                 Ok((0..n)
                     .map(|r| {
                         let xr = &x[r * d..(r + 1) * d];
-                        value_and_input_grad(
-                            &self.members[k].params,
-                            self.config.leaky_slope,
-                            xr,
-                            &mut sc,
-                            false,
-                        )
+                        self.member_value_grad(&self.members[k], xr, &mut sc, false)
                     })
                     .collect())
             }
@@ -732,10 +796,9 @@ impl Ensemble {
         grad: &mut [f32],
         sc: &mut Scratch,
     ) -> f32 {
-        let slope = self.config.leaky_slope;
         match head {
             Head::Member(k) => {
-                let v = value_and_input_grad(&self.members[k].params, slope, x, sc, true);
+                let v = self.member_value_grad(&self.members[k], x, sc, true);
                 grad.copy_from_slice(&sc.dz);
                 v
             }
@@ -744,12 +807,31 @@ impl Ensemble {
                 grad.fill(0.0);
                 let mut v = 0.0;
                 for m in &self.members {
-                    v += value_and_input_grad(&m.params, slope, x, sc, true);
+                    v += self.member_value_grad(m, x, sc, true);
                     axpy(1.0 / nm, &sc.dz, grad);
                 }
                 v / nm
             }
         }
+    }
+
+    /// Value of member `m` at one input — its network plus its scaled prior — and, with
+    /// `want_grad`, its input gradient in `sc.dz`.
+    fn member_value_grad(&self, m: &Member, x: &[f32], sc: &mut Scratch, want_grad: bool) -> f32 {
+        let slope = self.config.leaky_slope;
+        let v = value_and_input_grad(&m.params, slope, x, sc, want_grad);
+        if m.prior.is_empty() {
+            return v;
+        }
+        let beta = self.config.prior_scale;
+        if !want_grad {
+            return v + beta * value_and_input_grad(&m.prior, slope, x, sc, false);
+        }
+        let mut g = std::mem::take(&mut sc.dz);
+        let p = value_and_input_grad(&m.prior, slope, x, sc, true);
+        axpy(beta, &sc.dz, &mut g);
+        sc.dz = g;
+        v + beta * p
     }
 
     /// Checked value and input gradient of `head` at one input.
@@ -793,6 +875,78 @@ impl Scratch {
             act: Vec::new(),
             dz: Vec::new(),
             da: Vec::new(),
+        }
+    }
+}
+
+/// The ensemble as version 1 of the saved-learner format holds it (before randomised prior
+/// functions): read by [`crate::bandit::SequentialBandit::from_bytes`] and upgraded to a
+/// prior-free ensemble that behaves exactly as it did.
+pub(crate) mod v1 {
+    use serde::Deserialize;
+
+    #[derive(Debug, Clone, PartialEq, Deserialize)]
+    pub struct EnsembleConfig {
+        pub n_members: usize,
+        pub hidden: Vec<usize>,
+        pub lr: f32,
+        pub batch_size: usize,
+        pub leaky_slope: f32,
+        pub beta1: f32,
+        pub beta2: f32,
+        pub eps: f32,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct Member {
+        pub params: Vec<f32>,
+        pub adam_m: Vec<f32>,
+        pub adam_v: Vec<f32>,
+        pub adam_t: u64,
+    }
+
+    #[derive(Debug, Deserialize)]
+    pub struct Ensemble {
+        pub config: EnsembleConfig,
+        pub input_dim: usize,
+        pub members: Vec<Member>,
+        pub train_steps: u64,
+    }
+}
+
+impl From<v1::EnsembleConfig> for EnsembleConfig {
+    fn from(c: v1::EnsembleConfig) -> Self {
+        Self {
+            n_members: c.n_members,
+            hidden: c.hidden,
+            lr: c.lr,
+            batch_size: c.batch_size,
+            leaky_slope: c.leaky_slope,
+            beta1: c.beta1,
+            beta2: c.beta2,
+            eps: c.eps,
+            prior_scale: 0.0,
+        }
+    }
+}
+
+impl From<v1::Ensemble> for Ensemble {
+    fn from(e: v1::Ensemble) -> Self {
+        Self {
+            config: e.config.into(),
+            input_dim: e.input_dim,
+            members: e
+                .members
+                .into_iter()
+                .map(|m| Member {
+                    params: m.params,
+                    adam_m: m.adam_m,
+                    adam_v: m.adam_v,
+                    adam_t: m.adam_t,
+                    prior: Vec::new(),
+                })
+                .collect(),
+            train_steps: e.train_steps,
         }
     }
 }
@@ -850,6 +1004,84 @@ mod tests {
                 let fa = e.predict(head, &a, 1).unwrap()[0] as f64;
                 let fb = e.predict(head, &b, 1).unwrap()[0] as f64;
                 let fd = (fa - fb) / (2.0 * h as f64);
+                assert!(
+                    (fd - g[i] as f64).abs() < 2e-2 * (1.0 + fd.abs()),
+                    "head {head:?} dim {i}: fd {fd} analytic {}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    fn with_prior(input_dim: usize, seed: u64, prior_scale: f32) -> (Ensemble, Pcg64) {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let cfg = EnsembleConfig {
+            prior_scale,
+            ..EnsembleConfig::default()
+        };
+        (Ensemble::new(cfg, input_dim, &mut rng).unwrap(), rng)
+    }
+
+    #[test]
+    fn prior_functions_fit_the_data_and_keep_members_apart_away_from_it() {
+        // Data on x0 in [-0.2, 0.2] only; predictions compared far from it (x0 = ±1).
+        let spread_far = |prior_scale: f32| {
+            let (mut e, mut rng) = with_prior(2, 4, prior_scale);
+            let mut x = Vec::new();
+            let mut y = Vec::new();
+            for _ in 0..200 {
+                let (a, b): (f32, f32) = (rng.random_range(-0.2..0.2), rng.random_range(-1.0..1.0));
+                x.extend([a, b]);
+                y.push(a + 0.5 * b);
+            }
+            for _ in 0..20 {
+                e.train(&x, &y, 100, &mut rng).unwrap();
+            }
+            let mean = e.predict(Head::Mean, &x, 200).unwrap();
+            let mse = mean
+                .iter()
+                .zip(&y)
+                .map(|(p, t)| (p - t).powi(2))
+                .sum::<f32>()
+                / 200.0;
+            let far = [1.0f32, 0.0, -1.0, 0.0];
+            let p = e.predict_members(&far, 2).unwrap();
+            let std = |j: usize| {
+                let v: Vec<f32> = (0..e.n_members()).map(|k| p[k * 2 + j]).collect();
+                let m = v.iter().sum::<f32>() / v.len() as f32;
+                (v.iter().map(|a| (a - m).powi(2)).sum::<f32>() / v.len() as f32).sqrt()
+            };
+            (mse, 0.5 * (std(0) + std(1)))
+        };
+        let (mse0, far0) = spread_far(0.0);
+        let (mse1, far1) = spread_far(1.0);
+        assert!(mse0 < 0.01 && mse1 < 0.01, "fit: {mse0} {mse1}");
+        assert!(
+            far1 > 2.0 * far0,
+            "spread away from the data: prior {far1}, none {far0}"
+        );
+    }
+
+    #[test]
+    fn input_gradient_with_priors_matches_finite_differences() {
+        let (mut e, mut rng) = with_prior(3, 5, 2.0);
+        let x: Vec<f32> = (0..90)
+            .map(|i| ((i * 13 % 61) as f32 / 30.0) - 1.0)
+            .collect();
+        let y: Vec<f32> = (0..30).map(|i| (i as f32 / 7.0).cos()).collect();
+        e.train(&x, &y, 30, &mut rng).unwrap();
+        let p = [0.2f32, -0.6, 0.4];
+        for head in [Head::Member(1), Head::Mean] {
+            let (v, g) = e.value_and_gradient(head, &p).unwrap();
+            assert!((v - e.predict(head, &p, 1).unwrap()[0]).abs() < 1e-5);
+            for i in 0..3 {
+                let h = 1e-2f32;
+                let (mut a, mut b) = (p, p);
+                a[i] += h;
+                b[i] -= h;
+                let fd = (e.predict(head, &a, 1).unwrap()[0] as f64
+                    - e.predict(head, &b, 1).unwrap()[0] as f64)
+                    / (2.0 * h as f64);
                 assert!(
                     (fd - g[i] as f64).abs() < 2e-2 * (1.0 + fd.abs()),
                     "head {head:?} dim {i}: fd {fd} analytic {}",

@@ -280,6 +280,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "hidden": [128, 128],
         "lr": 1e-3,
         "batch_size": 30,
+        "prior_scale": 0.0,
         "train_steps": 100,
         "min_samples": 30,
         "n_starts": 5,

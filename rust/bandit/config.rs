@@ -136,6 +136,9 @@ pub struct Settings {
     pub lr: f64,
     /// Minibatch size each member draws per Adam step.
     pub batch_size: usize,
+    /// Scale of each member's randomised prior function, in units of the (standardised)
+    /// targets; 0: none (see the engine's `EnsembleConfig::prior_scale`).
+    pub prior_scale: f64,
     /// Adam steps per member after each interaction.
     pub train_steps: usize,
     /// Training starts once the dataset holds more than this many samples.
@@ -200,6 +203,7 @@ impl Default for Settings {
                 .parse()
                 .unwrap_or(f64::from(ensemble.lr)),
             batch_size: ensemble.batch_size,
+            prior_scale: f64::from(ensemble.prior_scale),
             train_steps: 100,
             min_samples: 30,
             n_starts: 5,
@@ -235,8 +239,12 @@ pub struct Bounds {
 /// maximiser's gathered into their own configurations. Each setting means what its
 /// namesake in [`Settings`] documents. Built by [`BanditConfig::from_settings`]; the field
 /// order and types are the saved byte format (see the module doc).
+///
+/// Generic over the reward models' configuration only so that an older saved format (whose
+/// `EnsembleConfig` had fewer fields) can be read as `BanditConfig<v1::EnsembleConfig>` and
+/// upgraded ([`BanditConfig::map_ensemble`]); everything else uses the default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BanditConfig {
+pub struct BanditConfig<E = EnsembleConfig> {
     /// See [`Bounds`].
     pub context_low: Vec<f64>,
     pub context_high: Vec<f64>,
@@ -250,7 +258,7 @@ pub struct BanditConfig {
     pub noise_episodes: usize,
     /// The reward models: `n_members`, `hidden`, `lr` and `batch_size` from the settings,
     /// the rest [`EnsembleConfig::default`].
-    pub ensemble: EnsembleConfig,
+    pub ensemble: E,
     pub train_steps: usize,
     pub min_samples: usize,
     pub n_starts: usize,
@@ -268,6 +276,66 @@ pub struct BanditConfig {
     pub return_scale: f64,
     pub normalize_returns: bool,
     pub seed: u64,
+}
+
+impl<E> BanditConfig<E> {
+    /// The same configuration with its reward models' configuration mapped by `f`.
+    pub fn map_ensemble<F>(self, f: impl FnOnce(E) -> F) -> BanditConfig<F> {
+        let Self {
+            context_low,
+            context_high,
+            waypoint_low,
+            waypoint_high,
+            num_waypoints,
+            episodes_per_waypoint,
+            random_episodes,
+            thompson_episodes,
+            noise_episodes,
+            ensemble,
+            train_steps,
+            min_samples,
+            n_starts,
+            random_starts,
+            start_sigma,
+            maximize,
+            noise_prob,
+            noise_sigma,
+            gripper_index,
+            gripper_flip_prob,
+            reset_prob,
+            reset_until,
+            return_scale,
+            normalize_returns,
+            seed,
+        } = self;
+        BanditConfig {
+            context_low,
+            context_high,
+            waypoint_low,
+            waypoint_high,
+            num_waypoints,
+            episodes_per_waypoint,
+            random_episodes,
+            thompson_episodes,
+            noise_episodes,
+            ensemble: f(ensemble),
+            train_steps,
+            min_samples,
+            n_starts,
+            random_starts,
+            start_sigma,
+            maximize,
+            noise_prob,
+            noise_sigma,
+            gripper_index,
+            gripper_flip_prob,
+            reset_prob,
+            reset_until,
+            return_scale,
+            normalize_returns,
+            seed,
+        }
+    }
 }
 
 impl BanditConfig {
@@ -313,6 +381,7 @@ impl BanditConfig {
             hidden,
             lr,
             batch_size,
+            prior_scale,
             train_steps,
             min_samples,
             n_starts,
@@ -345,6 +414,7 @@ impl BanditConfig {
                 hidden,
                 lr: lr as f32,
                 batch_size,
+                prior_scale: prior_scale as f32,
                 ..EnsembleConfig::default()
             },
             train_steps,
@@ -392,6 +462,7 @@ impl BanditConfig {
             hidden: self.ensemble.hidden.clone(),
             lr: f64::from(self.ensemble.lr),
             batch_size: self.ensemble.batch_size,
+            prior_scale: f64::from(self.ensemble.prior_scale),
             train_steps: self.train_steps,
             min_samples: self.min_samples,
             n_starts: self.n_starts,
@@ -618,6 +689,7 @@ mod tests {
             hidden: vec![5],
             lr: 0.25,
             batch_size: 6,
+            prior_scale: 1.5,
             train_steps: 7,
             min_samples: 8,
             n_starts: 9,

@@ -6,13 +6,52 @@
 //! its `BanditConfig` included, in declaration order, without names. Reordering, retyping,
 //! adding or removing such a field changes the format (and must bump the version);
 //! `golden_bytes_do_not_drift` holds a committed example.
+//!
+//! Versions: 1 (the first), 2 (randomised prior functions: `EnsembleConfig::prior_scale` and
+//! each member's prior network). Version 1 data still loads, as a learner without priors
+//! that continues exactly as it would have (`rust/testdata/bandit-v1.bin`, a learner written
+//! by the version-1 engine, is the committed test of it).
 
-use super::SequentialBandit;
+use rand_pcg::Pcg64;
+use serde::Deserialize;
+
+use super::{BanditConfig, Dataset, Phase, SequentialBandit};
+use crate::ensemble::{v1 as ensemble_v1, Ensemble};
 use crate::error::{Error, Result};
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 1;
+pub const STATE_FORMAT_VERSION: u32 = 2;
+/// The oldest version [`SequentialBandit::from_bytes`] reads.
+const OLDEST_READABLE: u32 = 1;
+
+/// A learner as version 1 wrote it: the fields of [`SequentialBandit`], in order, with the
+/// reward models of that version.
+#[derive(Deserialize)]
+struct SequentialBanditV1 {
+    config: BanditConfig<ensemble_v1::EnsembleConfig>,
+    ensembles: Vec<ensemble_v1::Ensemble>,
+    datasets: Vec<Dataset>,
+    waypoint: usize,
+    episode: usize,
+    total_episodes: u64,
+    rng: Pcg64,
+}
+
+impl From<SequentialBanditV1> for SequentialBandit {
+    fn from(v: SequentialBanditV1) -> Self {
+        Self {
+            config: v.config.map_ensemble(Into::into),
+            ensembles: v.ensembles.into_iter().map(Ensemble::from).collect(),
+            datasets: v.datasets,
+            waypoint: v.waypoint,
+            episode: v.episode,
+            total_episodes: v.total_episodes,
+            rng: v.rng,
+            last_phase: Phase::Random,
+        }
+    }
+}
 
 impl SequentialBandit {
     /// The whole learner as bytes: magic, format version, length, CRC-32, then the state.
@@ -37,9 +76,9 @@ impl SequentialBandit {
             ));
         }
         let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-        if version != STATE_FORMAT_VERSION {
+        if !(OLDEST_READABLE..=STATE_FORMAT_VERSION).contains(&version) {
             return Err(Error::Decode(format!(
-                "format version {version} is not supported (this build reads version {STATE_FORMAT_VERSION})"
+                "format version {version} is not supported (this build reads versions {OLDEST_READABLE} to {STATE_FORMAT_VERSION})"
             )));
         }
         let mut len8 = [0u8; 8];
@@ -58,8 +97,14 @@ impl SequentialBandit {
                 "checksum mismatch: the data is corrupted".into(),
             ));
         }
-        let state: SequentialBandit = bincode::deserialize(payload)
-            .map_err(|e| Error::Decode(format!("malformed state: {e}")))?;
+        let malformed = |e: bincode::Error| Error::Decode(format!("malformed state: {e}"));
+        let state: SequentialBandit = if version == 1 {
+            bincode::deserialize::<SequentialBanditV1>(payload)
+                .map_err(malformed)?
+                .into()
+        } else {
+            bincode::deserialize(payload).map_err(malformed)?
+        };
         state
             .config
             .validate()
@@ -191,6 +236,7 @@ mod tests {
             hidden: vec![8, 4],
             lr: 3e-3,
             batch_size: 4,
+            prior_scale: 0.0,
             train_steps: 3,
             min_samples: 2,
             n_starts: 2,
@@ -223,17 +269,46 @@ mod tests {
         b
     }
 
-    /// The byte format and the learning it records, pinned: these values were written by
-    /// the engine before its settings and bindings were reorganised (bandit.rs of commit
-    /// 09a6220, the same learner built field by field from `BanditConfig::new`). A change
-    /// here means saved learners no longer load as they were, or learning changed.
+    /// The byte format and the learning it records, pinned. A change here means saved
+    /// learners no longer load as they were, or learning changed.
     #[test]
     fn golden_bytes_do_not_drift() {
         let bytes = golden_learner().to_bytes().unwrap();
-        assert_eq!(bytes.len(), 8464);
-        assert_eq!(crc32fast::hash(&bytes), 0x19f6_463e);
-        assert_eq!(fnv1a64(&bytes), 0x1b31_c8a6_f90f_b80b);
+        assert_eq!(
+            (bytes.len(), crc32fast::hash(&bytes), fnv1a64(&bytes)),
+            GOLDEN
+        );
         let loaded = SequentialBandit::from_bytes(&bytes).unwrap();
         assert_eq!(loaded.to_bytes().unwrap(), bytes);
+    }
+
+    /// (length, CRC-32, FNV-1a-64) of `golden_learner().to_bytes()` in format version 2.
+    const GOLDEN: (usize, u32, u64) = (8524, 0xa57b_9a31, 0xb53c_622f_f21c_ab53);
+
+    /// `rust/testdata/bandit-v1.bin` is `golden_learner()` as the version-1 engine wrote it
+    /// (length 8464, CRC-32 0x19f6463e; bandit.rs of commit 09a6220 wrote the same bytes).
+    /// It loads as the learner this engine builds from the same settings, and both go on
+    /// to plan and learn identically.
+    #[test]
+    fn version_1_learners_load_and_continue_as_they_would_have() {
+        let v1: &[u8] = include_bytes!("../testdata/bandit-v1.bin");
+        assert_eq!((v1.len(), crc32fast::hash(v1)), (8464, 0x19f6_463e));
+        assert_eq!(u32::from_le_bytes([v1[8], v1[9], v1[10], v1[11]]), 1);
+        let mut loaded = SequentialBandit::from_bytes(v1).unwrap();
+        let mut fresh = golden_learner();
+        assert_eq!(loaded, fresh);
+        assert_eq!(loaded.config().ensemble.prior_scale, 0.0);
+        for e in 0..6 {
+            let ctx = [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+            let (a, b) = (
+                loaded.plan(&ctx, true).unwrap(),
+                fresh.plan(&ctx, true).unwrap(),
+            );
+            assert_eq!(a, b);
+            let ret = ctx[0] - a.trajectory.iter().map(|v| v.abs()).sum::<f64>();
+            loaded.observe(&ctx, &a.trajectory, ret).unwrap();
+            fresh.observe(&ctx, &b.trajectory, ret).unwrap();
+        }
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 }
