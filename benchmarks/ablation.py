@@ -76,29 +76,34 @@ def main(argv: list[str] | None = None) -> int:
         f"Command: `{command}`  ",
         f"Seeds {seeds}; evaluation success of the greedy plan on 50 seeded episodes per run. "
         "P(improvement): rliable's probability that a run of the row beats a run of the row "
-        "before on a random task (ties count half), 95 % stratified-bootstrap interval.",
+        "before (and of the first row) on a random task (ties count half), 95 % "
+        "stratified-bootstrap interval.",
         "",
         "| row | settings | "
         + " | ".join(tasks)
-        + " | mean | P(improvement) over the row before |",
-        "|---|---|" + "---:|" * len(tasks) + "---:|---:|",
+        + " | mean | P(improvement) over the row before | over the first row |",
+        "|---|---|" + "---:|" * len(tasks) + "---:|---:|---:|",
     ]
-    previous = None
+    previous = first = None
     for name, row in rows:
         x = scores(row, tasks, seeds)
         cells = []
         for j in range(len(tasks)):
             per_seed = ", ".join(f"{100 * v:.0f}" for v in x[:, j])
             cells.append(f"{100 * x[:, j].mean():.0f} % ({per_seed})")
-        poi = "—"
+        poi = base = "—"
         if previous is not None:
             pt, lo, hi = improvement(x, previous)
             poi = f"{pt:.2f} [{lo:.2f}, {hi:.2f}]"
+            pt, lo, hi = improvement(x, first)
+            base = f"{pt:.2f} [{lo:.2f}, {hi:.2f}]"
+        else:
+            first = x
         settings = json.dumps(row["meta"].get("settings") or {})
         lines.append(
             f"| {name} | `{settings}` | "
             + " | ".join(cells)
-            + f" | {100 * x.mean():.0f} % | {poi} |"
+            + f" | {100 * x.mean():.0f} % | {poi} | {base} |"
         )
         previous = x
     text = "\n".join(lines) + "\n"
