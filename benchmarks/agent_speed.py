@@ -272,6 +272,7 @@ def make_rust_agent(pretrain_episodes: int, seed: int) -> Any:
         CONTEXT_HIGH,
         WAYPOINT_LOW,
         WAYPOINT_HIGH,
+        method="paper",  # the authors' agent, as the torch + SLSQP one implements it
         num_waypoints=2,
         episodes_per_waypoint=[pretrain_episodes, 100000],
         random_episodes=0,

@@ -138,6 +138,7 @@ def run_one(
     probes: int,
     eval_episodes: int,
     settings: dict[str, Any] | None = None,
+    method: str = "paper",
 ) -> dict:
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
     warnings.filterwarnings("ignore")
@@ -147,7 +148,12 @@ def run_one(
 
     t0 = time.perf_counter()
     env = _env(task)
-    agent = ThompsonEnsemble(env, seed=seed, **{**scaled_schedule(episodes), **(settings or {})})
+    agent = ThompsonEnsemble(
+        env,
+        seed=seed,
+        method=method,
+        **{**scaled_schedule(episodes, method), **(settings or {})},
+    )
     box = _box(env)
     probe_env = _env(task)
     contexts = [probe_env.reset(seed=PROBE_SEED + j)[1]["context"] for j in range(probes)]
@@ -289,6 +295,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scripted-episodes", type=int, default=20)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument(
+        "--method",
+        default="paper",
+        help="the learner: paper (Algorithm 1, the authors' schedule: the runs diagnosed) or "
+        "default",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -314,7 +326,16 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         scripted = {t: pool.submit(scripted_success, t, args.scripted_episodes) for t in tasks}
         futures = [
-            pool.submit(run_one, t, s, args.episodes, args.probes, args.eval_episodes, settings)
+            pool.submit(
+                run_one,
+                t,
+                s,
+                args.episodes,
+                args.probes,
+                args.eval_episodes,
+                settings,
+                args.method,
+            )
             for t in tasks
             for s in seeds
         ]
@@ -326,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": command,
         "git": git,
         "episodes_per_waypoint": args.episodes,
+        "method": args.method,
         "settings": settings,
         "probes": args.probes,
         "probe_seed": PROBE_SEED,
@@ -345,9 +367,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Diagnosis: what the learner believed and did",
         "",
         f"Command: `{command}`  ",
-        f"Budget: {args.episodes} episodes per waypoint, the authors' schedule scaled"
-        + (f", with {json.dumps(settings)}" if settings else "")
-        + "; the "
+        f"Budget: {args.episodes} episodes per waypoint, method {args.method!r} with its "
+        "schedule scaled" + (f", with {json.dumps(settings)}" if settings else "") + "; the "
         "tasks' presets (object frames, success bonus 500). Probes: the greedy plan on "
         f"{args.probes} fixed contexts (reset seeds {PROBE_SEED}…) after every training "
         f"episode. 'Found': the greedy waypoint within {args.tolerance * 100:.0f} cm of the "

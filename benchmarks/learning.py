@@ -52,7 +52,7 @@ def schedule(episodes: int) -> dict[str, int]:
     """The authors' schedule (75 random / Thompson to 100 / noise to 175 of 200), scaled."""
     from waypoint_rl.agent import scaled_schedule
 
-    return scaled_schedule(episodes)
+    return scaled_schedule(episodes, "paper")
 
 
 def run_one(
@@ -69,7 +69,7 @@ def run_one(
     t0 = time.perf_counter()
     kw = env_kwargs(task, variant)
     env = gym.make(f"waypoint_rl/MetaWorld-{task}", **kw)
-    agent = ThompsonEnsemble(env, seed=seed, **schedule(episodes))
+    agent = ThompsonEnsemble(env, seed=seed, method="paper", **schedule(episodes))
     agent.learn()
     train_s = time.perf_counter() - t0
     result = evaluate(agent, eval_episodes, seed=1_000_000)

@@ -273,7 +273,8 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
     from waypoint_rl import SequentialBandit
     from waypoint_rl.agent import AGENT_FORMAT_VERSION, default_settings, scaled_schedule
 
-    # Exactly the keys, order and values saved in agent.json and the CLI's config.json.
+    # Exactly the keys, order and values saved in agent.json and the CLI's config.json
+    # (the paper's method; the default differs in its schedule and priors).
     expected = {
         "episodes_per_waypoint": 200,
         "random_episodes": 75,
@@ -283,6 +284,7 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "hidden": [128, 128],
         "lr": 1e-3,
         "batch_size": 30,
+        "prior_scale": 0.0,
         "train_steps": 100,
         "min_samples": 30,
         "n_starts": 5,
@@ -298,14 +300,32 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "return_scale": 1.0,
         "normalize_returns": True,
     }
-    assert json.dumps(default_settings()) == json.dumps(expected)
-    learner = SequentialBandit.default_settings()
+    assert json.dumps(default_settings("paper")) == json.dumps(expected)
+    learner = SequentialBandit.default_settings("paper")
     assert set(learner) - set(expected) == {"num_waypoints", "gripper_index", "seed"}
-    agent = ThompsonEnsemble(reach_env(), seed=0)
+    agent = ThompsonEnsemble(reach_env(), seed=0, method="paper")
     assert json.dumps(agent.settings) == json.dumps(expected)
     assert AGENT_FORMAT_VERSION == 1
-    assert scaled_schedule(200) == {k: expected[k] for k in scaled_schedule(200)}
-    assert scaled_schedule(37) == {
+    ours = {
+        **expected,
+        "random_episodes": 30,
+        "thompson_episodes": 180,
+        "noise_episodes": 180,
+        "prior_scale": 1.0,
+    }
+    assert json.dumps(default_settings()) == json.dumps(ours)
+    assert json.dumps(ThompsonEnsemble(reach_env(), seed=0).settings) == json.dumps(ours)
+    assert scaled_schedule(100) == {
+        "episodes_per_waypoint": 100,
+        "random_episodes": 15,
+        "thompson_episodes": 90,
+        "noise_episodes": 90,
+        "reset_until": 50,
+    }
+    with pytest.raises(ValueError, match="method"):
+        ThompsonEnsemble(reach_env(), seed=0, method="papr")
+    assert scaled_schedule(200, "paper") == {k: expected[k] for k in scaled_schedule(200)}
+    assert scaled_schedule(37, "paper") == {
         "episodes_per_waypoint": 37,
         "random_episodes": 14,
         "thompson_episodes": 18,
@@ -474,3 +494,19 @@ def test_train_refuses_to_clobber_a_run_and_rejects_bad_flags(tmp_path):
     assert bad.returncode == 2 and "--episodes" in bad.stderr
     unknown = cli("train", "--env", "reach-v9", "--runs-dir", str(tmp_path))
     assert unknown.returncode != 0 and "--env" in unknown.stderr
+
+
+@pytest.mark.parametrize(("task", "seed"), [("reach-v3", 0), ("push-v3", 0)])
+def test_the_default_learner_solves_reach_and_push_within_its_budget(task, seed):
+    """A fixed seed, the default method and schedule (200 episodes per waypoint), the task's
+    preset; 20 seeded evaluation episodes of the greedy plan must almost all succeed."""
+    from waypoint_rl.agent import scaled_schedule
+    from waypoint_rl.cli import evaluate
+    from waypoint_rl.robots.metaworld import preset
+
+    env = gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
+    agent = ThompsonEnsemble(env, seed=seed, **scaled_schedule(200))
+    agent.learn()
+    assert agent.bandit.done
+    result = evaluate(agent, 20)
+    assert result["success_rate"] >= 0.9, result

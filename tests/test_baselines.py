@@ -29,6 +29,7 @@ REACH = TaskSpec("metaworld", "reach-v3", num_waypoints=1)
 #: Small networks and short rollouts, so every agent updates within a few episodes.
 SMALL: dict[str, dict] = {
     "ours": {"n_members": 3, "hidden": [16, 16], "train_steps": 5, "min_samples": 2},
+    "ours-paper": {"n_members": 3, "hidden": [16, 16], "train_steps": 5, "min_samples": 2},
     "sac": {"net_arch": [16, 16], "learning_starts": 200, "batch_size": 32},
     "ppo": {"net_arch": [16, 16], "n_steps": 100, "batch_size": 50, "n_epochs": 2},
     "sac-wp": {"net_arch": [16, 16], "learning_starts": 2, "batch_size": 4},
@@ -145,7 +146,18 @@ def test_ours_sizes_its_schedule_by_the_budget_and_executes_learned_waypoints_on
     task = TaskSpec(
         "metaworld", "reach-v3", num_waypoints=2, steps_per_waypoint=20, anchors=("goal", None)
     )
-    with make_agent("ours", task, seed=0, overrides=SMALL["ours"], budget=8) as agent:
+    # The default method's schedule (30 random / Thompson to 180 of 200), scaled to 4.
+    with make_agent("ours", task, seed=0, overrides=SMALL["ours"], budget=8) as ours:
+        c = ours.config
+        assert (c["episodes_per_waypoint"], c["random_episodes"], c["thompson_episodes"]) == (
+            4,
+            1,
+            4,
+        )
+        assert (c["noise_episodes"], c["reset_until"], c["prior_scale"]) == (4, 2, 1.0)
+        assert c["method"] == "default"
+    # The paper's (75 random / Thompson to 100 / noise to 175 of 200), scaled to 4.
+    with make_agent("ours-paper", task, seed=0, overrides=SMALL["ours"], budget=8) as agent:
         c = agent.config
         assert (c["episodes_per_waypoint"], c["random_episodes"], c["thompson_episodes"]) == (
             4,
@@ -153,6 +165,7 @@ def test_ours_sizes_its_schedule_by_the_budget_and_executes_learned_waypoints_on
             2,
         )
         assert (c["noise_episodes"], c["reset_until"], c["n_members"]) == (4, 2, 3)
+        assert c["method"] == "paper" and c["prior_scale"] == 0.0 and agent.name == "ours-paper"
         agent.train(2)
         agent._eval_env = log = _Waypoints(make_waypoint_env(task, seed=0))
         mid = agent.evaluate(1, seed=0)  # waypoint 2 not learned: it holds waypoint 1
@@ -259,7 +272,7 @@ def test_rsl_vec_env_steps_autoresets_and_reports_time_outs():
 
 
 def test_bad_names_specs_and_overrides_raise_value_errors_naming_them():
-    with pytest.raises(ValueError, match=r"name: expected one of \['ours', 'sac'"):
+    with pytest.raises(ValueError, match=r"name: expected one of \['ours', 'ours-paper', 'sac'"):
         make_agent("dqn", REACH, seed=0)
     with pytest.raises(ValueError, match="task: expected a TaskSpec"):
         make_agent("sac", "reach-v3", seed=0)

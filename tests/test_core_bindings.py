@@ -224,14 +224,34 @@ def test_context_free_bandit_is_supported():
     assert trajectory.shape == (1, 1)
 
 
-def test_config_reports_the_authors_defaults():
-    cfg = SequentialBandit([0.0], [1.0], [-1.0] * 4, [1.0] * 4).config()
+def test_config_reports_the_authors_defaults_under_the_paper_method():
+    cfg = SequentialBandit([0.0], [1.0], [-1.0] * 4, [1.0] * 4, method="paper").config()
     assert cfg["n_members"] == 10 and cfg["hidden"] == [128, 128]
     assert cfg["episodes_per_waypoint"] == [200, 200] and cfg["num_waypoints"] == 2
     phases = (cfg["random_episodes"], cfg["thompson_episodes"], cfg["noise_episodes"])
     assert phases == (75, 100, 175)
     assert cfg["train_steps"] == 100 and cfg["batch_size"] == 30 and cfg["n_starts"] == 5
     assert cfg["reset_prob"] == 0.05 and abs(cfg["lr"] - 1e-3) < 1e-9
+    assert cfg["prior_scale"] == 0.0
+
+
+def test_the_default_method_differs_from_the_paper_in_its_schedule_and_priors_only():
+    paper = SequentialBandit.default_settings("paper")
+    ours = SequentialBandit.default_settings()
+    assert SequentialBandit.methods() == ["default", "paper"]
+    changed = {k: ours[k] for k in ours if ours[k] != paper[k]}
+    assert changed == {
+        "random_episodes": 30,
+        "thompson_episodes": 180,
+        "noise_episodes": 180,
+        "prior_scale": 1.0,
+    }
+    bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
+    assert SequentialBandit(*bounds).config()["prior_scale"] == 1.0
+    with pytest.raises(ValueError, match="method: expected one of"):
+        SequentialBandit(*bounds, method="papr")
+    with pytest.raises(ValueError, match="method"):
+        SequentialBandit.default_settings("papr")
 
 
 @pytest.mark.parametrize(
@@ -269,7 +289,7 @@ def test_unknown_setting_is_a_type_error_naming_it_and_listing_the_settings():
 
 
 def test_default_settings_are_the_authors_and_what_the_constructor_uses():
-    d = SequentialBandit.default_settings()
+    d = SequentialBandit.default_settings("paper")
     assert d == {
         "num_waypoints": 2,
         "episodes_per_waypoint": 200,
@@ -306,6 +326,9 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
     implicit = SequentialBandit(*bounds)
     explicit = SequentialBandit(*bounds, **SequentialBandit.default_settings())
     assert implicit.to_bytes() == explicit.to_bytes()
+    paper = SequentialBandit(*bounds, method="paper")
+    spelled = SequentialBandit(*bounds, **SequentialBandit.default_settings("paper"))
+    assert paper.to_bytes() == spelled.to_bytes() != implicit.to_bytes()
     cfg = implicit.config()
     assert list(cfg) == [
         "context_low",

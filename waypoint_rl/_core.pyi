@@ -24,7 +24,7 @@ class Ensemble:
 
     def __init__(self, input_dim: int, *, seed: int = 0, **settings: Any) -> None:
         """`settings`: n_members, hidden, lr, batch_size, leaky_slope, beta1, beta2, eps,
-        each defaulting to its value in `Ensemble.default_settings()`."""
+        prior_scale, each defaulting to its value in `Ensemble.default_settings()`."""
     @staticmethod
     def default_settings() -> dict[str, Any]:
         """The settings and their defaults (the authors')."""
@@ -106,17 +106,23 @@ class SequentialBandit:
         context_high: ArrayLike,
         waypoint_low: ArrayLike,
         waypoint_high: ArrayLike,
+        *,
+        method: str = "default",
         **settings: Any,
     ) -> None:
-        """A fresh learner for the context and waypoint bounds. `settings`: keyword
-        arguments named and defaulting as in `default_settings()` (each documented in
-        rust/bandit/config.rs, `Settings`); `episodes_per_waypoint` may also be a list of
-        one count per waypoint. A bad value raises ValueError or TypeError naming the
-        setting; an unknown one raises TypeError."""
+        """A fresh learner for the context and waypoint bounds. `method`: "default" (this
+        package's learner) or "paper" (Algorithm 1 with the authors' schedule). `settings`:
+        keyword arguments named and defaulting as in `default_settings(method)` (each
+        documented in rust/bandit/config.rs, `Settings`); `episodes_per_waypoint` may also
+        be a list of one count per waypoint. A bad value raises ValueError or TypeError
+        naming the setting; an unknown one raises TypeError."""
     @staticmethod
-    def default_settings() -> dict[str, Any]:
-        """Every setting the constructor takes besides the bounds, with its default (the
-        authors'), as plain Python values."""
+    def default_settings(method: str = "default") -> dict[str, Any]:
+        """Every setting the constructor takes besides the bounds and the method, with its
+        default under `method`, as plain Python values."""
+    @staticmethod
+    def methods() -> list[str]:
+        """The names `method` may take."""
     def plan(self, context: ArrayLike, explore: bool = True, seed: int | None = None) -> FloatArray:
         """(k, waypoint_dim) trajectory for `context`; frozen waypoints first. With `seed`,
         the plan's random choices come from it and the learner is left unchanged."""

@@ -55,23 +55,30 @@ AGENT_FORMAT_VERSION = 1
 _OWN_SETTINGS = ("num_waypoints", "gripper_index", "seed")
 
 
-def default_settings() -> dict[str, Any]:
-    """The agent's settings and their defaults (a fresh dict): the learner's
-    (:meth:`SequentialBandit.default_settings`: the authors' for Lift, plus ours)
-    less those the agent sets itself from its env and seed (``num_waypoints``,
-    ``gripper_index``, ``seed``)."""
-    return {k: v for k, v in SequentialBandit.default_settings().items() if k not in _OWN_SETTINGS}
+#: The learners ``method`` may name: ``"default"`` (this package's) and ``"paper"``
+#: (Algorithm 1 with the authors' schedule, as their code runs it).
+METHODS: tuple[str, ...] = tuple(SequentialBandit.methods())
+
+
+def default_settings(method: str = "default") -> dict[str, Any]:
+    """The agent's settings and their defaults under ``method`` (a fresh dict): the
+    learner's (:meth:`SequentialBandit.default_settings`) less those the agent sets itself
+    from its env and seed (``num_waypoints``, ``gripper_index``, ``seed``)."""
+    return {
+        k: v for k, v in SequentialBandit.default_settings(method).items() if k not in _OWN_SETTINGS
+    }
 
 
 #: The schedule settings that scale with the episodes per waypoint.
 _SCHEDULE_KEYS = ("random_episodes", "thompson_episodes", "noise_episodes", "reset_until")
 
 
-def scaled_schedule(episodes_per_waypoint: int) -> dict[str, int]:
-    """The authors' schedule (75 random / Thompson to 100 / noise to 175 of 200 episodes,
-    resets until 100) scaled to ``episodes_per_waypoint`` episodes per waypoint."""
+def scaled_schedule(episodes_per_waypoint: int, method: str = "default") -> dict[str, int]:
+    """The schedule of ``method`` (its phase boundaries and reset window, given for 200
+    episodes per waypoint; the paper's: 75 random / Thompson to 100 / noise to 175, resets
+    until 100) scaled to ``episodes_per_waypoint`` episodes per waypoint."""
     e = int(episodes_per_waypoint)
-    defaults = default_settings()
+    defaults = default_settings(method)
     base = defaults["episodes_per_waypoint"]
     return {
         "episodes_per_waypoint": e,
@@ -139,10 +146,11 @@ def _env_spec(env: gym.Env) -> dict[str, Any]:
 
 
 class ThompsonEnsemble:
-    """The paper's agent: one waypoint at a time, Thompson sampling over reward-model
-    ensembles, earlier waypoints frozen. Settings default to the authors' (see
-    :func:`default_settings`); the schedule counts episodes within each waypoint.
-    ``seed=None`` draws one.
+    """The waypoint learner: one waypoint at a time, Thompson sampling over reward-model
+    ensembles, earlier waypoints frozen. ``method="paper"`` is the paper's Algorithm 1 with
+    the authors' schedule; ``"default"`` is this package's learner. Settings default to the
+    method's (see :func:`default_settings`); the schedule counts episodes within each
+    waypoint. ``seed=None`` draws one.
 
     Actions it produces are the env's normalised waypoints ([-1, 1] per entry).
     """
@@ -155,9 +163,13 @@ class ThompsonEnsemble:
         verbose: int = 0,
         tensorboard_log: str | os.PathLike | None = None,
         env_kwargs: dict[str, Any] | None = None,
+        method: str = "default",
         **settings: Any,
     ) -> None:
-        defaults = default_settings()
+        if method not in METHODS:
+            raise ValueError(f"method: expected one of {list(METHODS)}, got {method!r}")
+        self.method = method
+        defaults = default_settings(method)
         unknown = sorted(set(settings) - set(defaults))
         if unknown:
             raise TypeError(
@@ -214,6 +226,7 @@ class ThompsonEnsemble:
                 num_waypoints=sp["num_waypoints"],
                 gripper_index=sp["gripper_index"],
                 seed=self.seed,
+                method=self.method,
                 **{k: (list(v) if k == "hidden" else v) for k, v in s.items()},
             )
         except (TypeError, ValueError) as e:
@@ -588,6 +601,7 @@ class ThompsonEnsemble:
             "format_version": AGENT_FORMAT_VERSION,
             "saved_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "versions": _versions(),
+            "method": self.method,
             "settings": self.settings,
             "spec": self.spec,
             "seed": self.seed,
@@ -675,7 +689,11 @@ class ThompsonEnsemble:
         agent = cls.__new__(cls)
         agent.env = None
         agent.spec = meta["spec"]
-        agent.settings = {**default_settings(), **meta["settings"]}
+        # Files written before there was a choice of method hold the paper's learner.
+        agent.method = meta.get("method", "paper")
+        if agent.method not in METHODS:
+            raise ValueError(f"{path}: unknown method {agent.method!r} (known: {list(METHODS)})")
+        agent.settings = {**default_settings(agent.method), **meta["settings"]}
         agent.seed = int(meta["seed"])
         agent.verbose = 0
         agent.tensorboard_log = None

@@ -103,11 +103,7 @@ def env_kwargs_of(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
         kw["anchors"] = (anchors + anchors[-1:] * t)[:t]
     kw.update(given)
     config = WaypointConfig(**kw)  # a bad value raises ValueError naming the setting
-    return {
-        k: (list(v) if isinstance(v, tuple) else v)
-        for k, v in config.to_kwargs().items()
-        if k in kw
-    }
+    return {k: v for k, v in config.to_kwargs().items() if k in kw}
 
 
 def parse_settings(pairs: list[str]) -> dict[str, Any]:
@@ -140,7 +136,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         if ckpt.exists():
             agent = ThompsonEnsemble.load(ckpt, env=env)
         else:  # killed before the first checkpoint: start over, same config
-            agent = ThompsonEnsemble(env, seed=config["seed"], **config["settings"])
+            agent = ThompsonEnsemble(
+                env,
+                seed=config["seed"],
+                method=config.get("method", "paper"),  # runs from before methods: the paper's
+                **config["settings"],
+            )
         rows = [
             r for r in read_metrics(run / "metrics.csv") if int(r["episode"]) < agent.num_episodes
         ]
@@ -148,10 +149,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"resuming {run} at episode {agent.num_episodes} of {agent.total_episodes_planned}")
     else:
         env_id, env_kwargs = args.env_id, args.env_kwargs
-        # The authors' schedule (75 / 100 / 175 of 200), scaled to --episodes; --set wins.
+        # The method's schedule, scaled to --episodes; --set wins.
         from waypoint_rl.agent import scaled_schedule
 
-        settings = {**scaled_schedule(args.episodes), **parse_settings(args.set)}
+        overrides = parse_settings(args.set)
+        method = overrides.pop("method", "default")
+        settings = {**scaled_schedule(args.episodes, method), **overrides}
         t = env_kwargs["num_waypoints"]
         name = args.run_name or f"{env_id.split('/')[-1]}-T{t}-seed{args.seed}"
         run = Path(args.runs_dir) / name
@@ -159,11 +162,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise SystemExit(f"{run} exists: use --resume {run} to continue it, or --overwrite")
         run.mkdir(parents=True, exist_ok=True)
         env = gym.make(env_id, **env_kwargs)
-        agent = ThompsonEnsemble(env, seed=args.seed, **settings)
+        agent = ThompsonEnsemble(env, seed=args.seed, method=method, **settings)
         config = {
             "env_id": env_id,
             "env_kwargs": env_kwargs,
             "seed": args.seed,
+            "method": agent.method,
             "settings": agent.settings,
             "command": shlex.join(["waypoint-rl", *sys.argv[1:]]),
             "versions": waypoint_rl.agent._versions(),
@@ -306,7 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a learner setting (waypoint_rl.agent.default_settings()), e.g. --set n_members=5",
+        help="a learner setting (waypoint_rl.agent.default_settings()), e.g. --set "
+        "n_members=5; --set method=paper: the paper's Algorithm 1 and schedule",
     )
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--run-name")
@@ -351,10 +356,13 @@ def _check_train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> N
     except ValueError as e:
         name, _, message = str(e).partition(": ")
         parser.error(f"--{name.replace('_', '-')}: {message}")
-    from waypoint_rl.agent import default_settings
+    from waypoint_rl.agent import METHODS, default_settings
 
-    known = default_settings()
-    unknown = sorted(set(parse_settings(args.set)) - set(known))
+    given = parse_settings(args.set)
+    if given.get("method", "default") not in METHODS:
+        parser.error(f"--set method: expected one of {list(METHODS)}, got {given['method']!r}")
+    known = {**default_settings(), "method": None}
+    unknown = sorted(set(given) - set(known))
     if unknown:
         parser.error(
             f"--set: unknown learner setting(s) {unknown}; the settings are {sorted(known)}"

@@ -179,11 +179,47 @@ pub struct Settings {
     pub seed: u64,
 }
 
+/// The learners a user can name, each a set of defaults for [`Settings`]: `"default"` (this
+/// package's) and `"paper"` (Algorithm 1 with the authors' schedule, unchanged).
+pub const METHODS: [&str; 2] = ["default", "paper"];
+
 impl Default for Settings {
-    /// The schedule and planner defaults are written here; the reward models' and the
-    /// maximiser's come from their own components ([`EnsembleConfig::default`],
-    /// [`MaximizeConfig::default`]).
+    /// The `"default"` method: the authors' set-up ([`Settings::paper`]) with two changes,
+    /// each measured one at a time on five Meta-World tasks (`benchmarks/ablation.py`;
+    /// README "Why the learner fails"): the posterior is sampled for most of each waypoint's
+    /// budget (30 random interactions of 200, then Thompson sampling until 180, no
+    /// mean-plus-noise phase, the mean for the last 20), and every member carries a
+    /// randomised prior function of scale 1 (in standardised-return units), so the
+    /// ensemble keeps disagreeing where it has no data instead of collapsing after a few
+    /// dozen interactions.
     fn default() -> Self {
+        Self {
+            random_episodes: 30,
+            thompson_episodes: 180,
+            noise_episodes: 180,
+            prior_scale: 1.0,
+            ..Self::paper()
+        }
+    }
+}
+
+impl Settings {
+    /// The defaults of a named method ([`METHODS`]).
+    pub fn for_method(method: &str) -> Result<Self> {
+        match method {
+            "default" => Ok(Self::default()),
+            "paper" => Ok(Self::paper()),
+            other => Err(invalid(
+                "method",
+                format!("expected one of {METHODS:?}, got {other:?}"),
+            )),
+        }
+    }
+
+    /// The authors' set-up, as their code runs it. The schedule and planner defaults are
+    /// written here; the reward models' and the maximiser's come from their own components
+    /// ([`EnsembleConfig::default`], [`MaximizeConfig::default`]).
+    pub fn paper() -> Self {
         let ensemble = EnsembleConfig::default();
         let maximize = MaximizeConfig::default();
         Self {
@@ -660,8 +696,26 @@ mod tests {
     #[test]
     fn defaults_are_the_components_defaults() {
         assert_eq!(Settings::default().lr, 1e-3);
+        // The paper's reward models are the component's defaults; the default method adds
+        // priors to them.
+        let paper = BanditConfig::from_settings(
+            bounds(1, 2),
+            Settings {
+                num_waypoints: 3,
+                ..Settings::paper()
+            },
+        );
+        assert_eq!(paper.ensemble, EnsembleConfig::default());
+        assert_eq!(Settings::for_method("paper").unwrap(), Settings::paper());
+        assert!(Settings::for_method("papr").is_err());
         let c = BanditConfig::new(vec![0.0], vec![1.0], vec![-1.0; 2], vec![1.0; 2], 3);
-        assert_eq!(c.ensemble, EnsembleConfig::default());
+        assert_eq!(
+            c.ensemble,
+            EnsembleConfig {
+                prior_scale: 1.0,
+                ..EnsembleConfig::default()
+            }
+        );
         assert_eq!(c.maximize, MaximizeConfig::default());
         assert_eq!(c.episodes_per_waypoint, vec![200; 3]);
         let s = c.settings();

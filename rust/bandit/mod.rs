@@ -43,7 +43,7 @@ use crate::ensemble::{Ensemble, Head, Scratch};
 use crate::error::{check_finite, check_vector, invalid, Result};
 use crate::maximize::maximize;
 
-pub use config::{BanditConfig, Bounds, Episodes, Settings};
+pub use config::{BanditConfig, Bounds, Episodes, Settings, METHODS};
 pub use state::STATE_FORMAT_VERSION;
 
 /// How a waypoint of a plan was chosen.

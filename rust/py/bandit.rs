@@ -5,9 +5,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use super::convert::{
-    array2, count, detached, flat, from_kwargs, seed_of, to_dict, to_py, ArrayIn,
+    array2, count, detached, flat, from_kwargs_over, seed_of, to_dict, to_py, ArrayIn,
 };
-use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings};
+use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings, METHODS};
 
 /// The sequential waypoint bandit of the paper (Algorithm 1): plan a trajectory of
 /// waypoints from a context, observe its return, learn one waypoint at a time. Built from
@@ -20,15 +20,18 @@ pub struct PyBandit {
 #[pymethods]
 impl PyBandit {
     /// A fresh learner for the given bounds; `settings` are keyword arguments named as in
-    /// `default_settings()`, each defaulting to its value there.
+    /// `default_settings(method)`, each defaulting to its value there. `method`: "default"
+    /// (this package's learner) or "paper" (Algorithm 1 with the authors' schedule).
     #[new]
-    #[pyo3(signature = (context_low, context_high, waypoint_low, waypoint_high, **settings))]
+    #[pyo3(signature = (context_low, context_high, waypoint_low, waypoint_high, *, method="default", **settings))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         context_low: ArrayIn<'_>,
         context_high: ArrayIn<'_>,
         waypoint_low: ArrayIn<'_>,
         waypoint_high: ArrayIn<'_>,
+        method: &str,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let (cl, _) = flat("context_low", &context_low, &[None])?;
@@ -41,17 +44,26 @@ impl PyBandit {
             waypoint_low: wl,
             waypoint_high: wh,
         };
-        let settings: Settings = from_kwargs(py, settings)?;
+        let base = Settings::for_method(method).map_err(to_py)?;
+        let settings: Settings = from_kwargs_over(py, settings, &base)?;
         let config = BanditConfig::from_settings(bounds, settings);
         let inner = SequentialBandit::new(config).map_err(to_py)?;
         Ok(Self { inner })
     }
 
-    /// The settings and their defaults (the authors'), as a dict of plain Python values:
-    /// every keyword argument the constructor takes besides the bounds.
+    /// The settings and their defaults under `method` ("default" or "paper"), as a dict of
+    /// plain Python values: every keyword argument the constructor takes besides the bounds
+    /// and the method.
     #[staticmethod]
-    fn default_settings(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-        to_dict(py, &Settings::default())
+    #[pyo3(signature = (method="default"))]
+    fn default_settings<'py>(py: Python<'py>, method: &str) -> PyResult<Bound<'py, PyDict>> {
+        to_dict(py, &Settings::for_method(method).map_err(to_py)?)
+    }
+
+    /// The methods `method` may name.
+    #[staticmethod]
+    fn methods() -> Vec<&'static str> {
+        METHODS.to_vec()
     }
 
     /// The trajectory to roll out from `context` (context_dim,): an (k, waypoint_dim)

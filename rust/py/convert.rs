@@ -123,9 +123,18 @@ pub fn from_kwargs<T: DeserializeOwned + Serialize + Default>(
     py: Python<'_>,
     kwargs: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<T> {
-    let dict = PyDict::new(py);
+    from_kwargs_over(py, kwargs, &T::default())
+}
+
+/// [`from_kwargs`] with the missing keys taken from `base` instead of `T::default()`.
+pub fn from_kwargs_over<T: DeserializeOwned + Serialize>(
+    py: Python<'_>,
+    kwargs: Option<&Bound<'_, PyDict>>,
+    base: &T,
+) -> PyResult<T> {
+    let dict = to_dict(py, base)?;
     if let Some(kwargs) = kwargs {
-        let known = to_dict(py, &T::default())?;
+        let known = to_dict(py, base)?;
         let generic = py.import("numpy")?.getattr("generic")?;
         for (k, v) in kwargs.iter() {
             if !known.contains(&k)? {

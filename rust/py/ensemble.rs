@@ -24,8 +24,8 @@ pub struct PyEnsemble {
 impl PyEnsemble {
     /// A fresh ensemble for inputs of `input_dim` entries; `settings` are keyword arguments
     /// named as the fields of the engine's `EnsembleConfig` (n_members, hidden, lr,
-    /// batch_size, leaky_slope, beta1, beta2, eps), each defaulting to its value there
-    /// (`Ensemble.default_settings()`).
+    /// batch_size, leaky_slope, beta1, beta2, eps, prior_scale), each defaulting to its
+    /// value there (`Ensemble.default_settings()`).
     #[new]
     #[pyo3(signature = (input_dim, *, seed=0, **settings))]
     fn new(

@@ -1,14 +1,16 @@
-"""``ours``: the paper's agent (:class:`waypoint_rl.ThompsonEnsemble`) behind the benchmark
-interface.
+"""``ours`` and ``ours-paper``: the waypoint learner (:class:`waypoint_rl.ThompsonEnsemble`)
+behind the benchmark interface — ``ours`` with this package's default method, ``ours-paper``
+with ``method="paper"`` (the paper's Algorithm 1 and the authors' schedule).
 
-Hyperparameters: the authors' (``waypoint_rl.agent.default_settings()``: ensembles of 10 × 2×128,
-Adam 1e-3, 100 steps of minibatch 30 per episode, 5 maximiser starts, …), with the schedule
-scaled to the budget. The authors give each waypoint 200 episodes — uniform random below 75,
-Thompson sampling below 100, the mean with exploration noise below 175, random member resets
-during the first 100 — so a budget of K episodes gives each of the T waypoints
-``E = K // T`` episodes with ``random_episodes = round(0.375 E)``, ``thompson_episodes =
-round(0.5 E)``, ``noise_episodes = round(0.875 E)`` and ``reset_until = round(0.5 E)``. The
-``K mod T`` episodes left over run the finished plan (the learner only counts them).
+Hyperparameters: the method's (``waypoint_rl.agent.default_settings(method)``: ensembles of
+10 × 2×128, Adam 1e-3, 100 steps of minibatch 30 per episode, 5 maximiser starts, …), with
+the schedule scaled to the budget (:func:`waypoint_rl.agent.scaled_schedule`). The authors
+give each waypoint 200 episodes — uniform random below 75, Thompson sampling below 100, the
+mean with exploration noise below 175, random member resets during the first 100 — so under
+``"paper"`` a budget of K episodes gives each of the T waypoints ``E = K // T`` episodes with
+``random_episodes = round(0.375 E)``, ``thompson_episodes = round(0.5 E)``,
+``noise_episodes = round(0.875 E)`` and ``reset_until = round(0.5 E)``. The ``K mod T``
+episodes left over run the finished plan (the learner only counts them).
 
 Training follows Algorithm 1: while waypoint i is learned an episode executes the first i
 waypoints (frozen, re-planned for its start state) and the one being learned, so its
@@ -50,10 +52,13 @@ class OursAgent(BenchAgent):
         seed: int,
         overrides: dict[str, Any] | None = None,
         budget: int | None = None,
+        method: str = "default",
     ) -> None:
         super().__init__(task, seed)
+        self.method = method
+        self.name = "ours" if method == "default" else f"ours-{method}"
         # Check the keys now; the values are resolved once the budget is known.
-        resolve_config(self.name, {**default_settings(), "budget": None}, overrides)
+        resolve_config(self.name, {**default_settings(method), "budget": None}, overrides)
         self._overrides = dict(overrides or {})
         if budget is not None and "budget" not in self._overrides:
             self._overrides["budget"] = budget
@@ -77,18 +82,22 @@ class OursAgent(BenchAgent):
             raise ValueError(
                 f"budget: {budget} episodes cannot give each of the {t} waypoints one episode"
             )
-        defaults = {**default_settings(), **scaled_schedule(e), "budget": budget}
+        defaults = {
+            **default_settings(self.method),
+            **scaled_schedule(e, self.method),
+            "budget": budget,
+        }
         cfg = resolve_config(self.name, defaults, self._overrides)
         cfg["hidden"] = [int(h) for h in cfg["hidden"]]
         settings = {k: v for k, v in cfg.items() if k != "budget"}
         self.env = make_waypoint_env(self.task, self.seed)
         try:
-            self.agent = ThompsonEnsemble(self.env, seed=self.seed, **settings)
+            self.agent = ThompsonEnsemble(self.env, seed=self.seed, method=self.method, **settings)
         except (TypeError, ValueError) as err:
             self.env.close()
             self.env = None
             raise ValueError(f"overrides: {err}") from None
-        self.config = cfg
+        self.config = {**cfg, "method": self.method}
 
     def train(
         self, episodes: int, on_episode: Callable[[EpisodeRecord], None] | None = None

@@ -22,7 +22,16 @@ from waypoint_rl.evaluation import check_count
 __all__ = ["AGENTS", "make_agent"]
 
 #: Every agent :func:`make_agent` builds.
-AGENTS: tuple[str, ...] = ("ours", "sac", "ppo", "sac-wp", "ppo-wp", "rsl-ppo", "rsl-ppo-wp")
+AGENTS: tuple[str, ...] = (
+    "ours",
+    "ours-paper",
+    "sac",
+    "ppo",
+    "sac-wp",
+    "ppo-wp",
+    "rsl-ppo",
+    "rsl-ppo-wp",
+)
 
 
 def make_agent(
@@ -47,10 +56,11 @@ def make_agent(
     seed = check_count("seed", seed)
     if budget is not None:
         budget = check_count("budget", budget)
-    if name == "ours":
+    if name in ("ours", "ours-paper"):
         from waypoint_rl.baselines.ours import OursAgent
 
-        return OursAgent(task, seed, overrides, budget=budget)
+        method = "paper" if name == "ours-paper" else "default"
+        return OursAgent(task, seed, overrides, budget=budget, method=method)
     if name.startswith("rsl-"):
         from waypoint_rl.baselines.rsl import RslPPOAgent
 
