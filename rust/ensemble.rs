@@ -827,10 +827,12 @@ impl Ensemble {
         if !want_grad {
             return v + beta * value_and_input_grad(&m.prior, slope, x, sc, false);
         }
-        let mut g = std::mem::take(&mut sc.dz);
+        // The network's gradient waits in `dz_net` while the prior's is computed in `dz`
+        // (both buffers are kept: no allocation per call).
+        std::mem::swap(&mut sc.dz, &mut sc.dz_net);
         let p = value_and_input_grad(&m.prior, slope, x, sc, true);
-        axpy(beta, &sc.dz, &mut g);
-        sc.dz = g;
+        axpy(beta, &sc.dz, &mut sc.dz_net);
+        std::mem::swap(&mut sc.dz, &mut sc.dz_net);
         v + beta * p
     }
 
@@ -853,6 +855,8 @@ pub struct Scratch {
     zs: Vec<Vec<f32>>,
     act: Vec<f32>,
     dz: Vec<f32>,
+    /// A member's network gradient while its prior's is computed in `dz`.
+    dz_net: Vec<f32>,
     da: Vec<f32>,
 }
 
@@ -874,6 +878,7 @@ impl Scratch {
             zs,
             act: Vec::new(),
             dz: Vec::new(),
+            dz_net: Vec::new(),
             da: Vec::new(),
         }
     }

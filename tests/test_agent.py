@@ -61,6 +61,19 @@ def test_reaches_90_percent_success_on_reach_within_100_episodes(reach_agent):
     assert np.mean([r["success"] for r in rows[-20:]]) > np.mean([r["success"] for r in rows[:20]])
 
 
+def test_evaluation_episodes_do_not_move_the_training_counters(reach_agent):
+    from waypoint_rl.cli import evaluate
+
+    # 100 training episodes of one 50-step waypoint: 100 env steps, 5,000 low-level steps.
+    counters = (reach_agent.num_timesteps, reach_agent.num_low_level_steps)
+    assert counters == (100, 5_000)
+    row = reach_agent.run_episode(explore=False, seed=3)
+    assert row["low_level_steps"] == 50 and row["total_low_level_steps"] == 5_000
+    evaluate(reach_agent, 3, seed=7)
+    assert (reach_agent.num_timesteps, reach_agent.num_low_level_steps) == counters
+    assert reach_agent.num_episodes == 100
+
+
 def test_evaluate_policy_runs_the_agent_unchanged(reach_agent):
     before = reach_agent.bandit.to_bytes()
     mean, std = evaluate_policy(reach_agent, reach_env(), n_eval_episodes=10, deterministic=True)
@@ -273,36 +286,13 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
     from waypoint_rl import SequentialBandit
     from waypoint_rl.agent import AGENT_FORMAT_VERSION, default_settings, scaled_schedule
 
-    # Exactly the keys, order and values saved in agent.json and the CLI's config.json
-    # (the paper's method; the default differs in its schedule and priors).
-    expected = {
-        "episodes_per_waypoint": 200,
-        "random_episodes": 75,
-        "thompson_episodes": 100,
-        "noise_episodes": 175,
-        "n_members": 10,
-        "hidden": [128, 128],
-        "lr": 1e-3,
-        "batch_size": 30,
-        "prior_scale": 0.0,
-        "train_steps": 100,
-        "min_samples": 30,
-        "n_starts": 5,
-        "random_starts": 0,
-        "start_sigma": 0.2,
-        "max_iter": 100,
-        "ftol": 1e-6,
-        "noise_prob": 0.5,
-        "noise_sigma": 0.1,
-        "gripper_flip_prob": 0.5,
-        "reset_prob": 0.05,
-        "reset_until": 100,
-        "return_scale": 1.0,
-        "normalize_returns": True,
-    }
-    assert json.dumps(default_settings("paper")) == json.dumps(expected)
+    # Exactly the keys, order and values saved in agent.json and the CLI's config.json: the
+    # learner's (whose values test_core_bindings pins) less the three the agent sets.
     learner = SequentialBandit.default_settings("paper")
-    assert set(learner) - set(expected) == {"num_waypoints", "gripper_index", "seed"}
+    agent_set = ("num_waypoints", "gripper_index", "seed")
+    expected = {k: v for k, v in learner.items() if k not in agent_set}
+    assert json.dumps(default_settings("paper")) == json.dumps(expected)
+    assert list(expected)[:3] == ["episodes_per_waypoint", "random_episodes", "thompson_episodes"]
     agent = ThompsonEnsemble(reach_env(), seed=0, method="paper")
     assert json.dumps(agent.settings) == json.dumps(expected)
     assert AGENT_FORMAT_VERSION == 1

@@ -271,6 +271,7 @@ def test_the_default_method_differs_from_the_paper_in_its_schedule_and_priors_on
         ({"start_sigma": None}, TypeError, "start_sigma: "),
         ({"normalize_returns": 1}, TypeError, "normalize_returns: "),
         ({"normalize_returns": "no"}, TypeError, "normalize_returns: "),
+        ({"joint_plan": 1}, TypeError, "joint_plan: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -316,6 +317,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "reset_until": 100,
         "return_scale": 1.0,
         "normalize_returns": True,
+        "joint_plan": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

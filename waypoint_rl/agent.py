@@ -321,7 +321,9 @@ class ThompsonEnsemble:
 
     def run_episode(self, explore: bool = True, seed: int | None = None) -> dict[str, Any]:
         """Plan from the reset context, execute, and (if ``explore``) observe the return.
-        Returns the episode's metrics."""
+        Returns the episode's metrics. Only exploring (training) episodes move the training
+        counters (``num_timesteps``, ``num_low_level_steps``): an evaluation episode
+        (``explore=False``) is not training, as with SB3's ``evaluate_policy``."""
         env = self.env
         if env is None:
             raise RuntimeError("env: the agent has no env; call set_env(env) first")
@@ -348,7 +350,7 @@ class ThompsonEnsemble:
                 info["success"],
                 info["num_executed"],
             )
-            self.num_timesteps += 1
+            self.num_timesteps += int(explore)
             yield_info = [(ret, True, info)]
         else:
             yield_info = []
@@ -356,14 +358,14 @@ class ThompsonEnsemble:
                 _, r, term, trunc, info = env.step(trajectory[j].astype(np.float32))
                 ret += r
                 executed += 1
-                self.num_timesteps += 1
+                self.num_timesteps += int(explore)
                 done = term or trunc or j == len(trajectory) - 1
                 yield_info.append((r, done, info))
                 if term or trunc:
                     break
             steps, success = info["total_low_level_steps"], bool(info["success"])
-        self.num_low_level_steps += int(steps)
         if explore:
+            self.num_low_level_steps += int(steps)
             self.bandit.observe(context, trajectory, float(ret))
         row = {
             "episode": episode,

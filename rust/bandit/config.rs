@@ -175,6 +175,17 @@ pub struct Settings {
     /// Adam at lr 1e-3 fit returns in the hundreds poorly without it).
     #[serde(deserialize_with = "strict_bool")]
     pub normalize_returns: bool,
+    /// Plan the whole trajectory on one model instead of one waypoint at a time: each
+    /// waypoint's ensemble sees every waypoint before it, so the one learned last predicts
+    /// the return of the whole prefix as a function of all its waypoints. With this, the
+    /// frozen waypoints are re-chosen together on the last frozen ensemble's mean, the
+    /// sampled member of Thompson sampling chooses the whole trajectory so far (not only
+    /// its last waypoint), and greedy plans maximise the last ensemble's mean over the
+    /// whole trajectory — each maximisation started from Algorithm 1's one-at-a-time plan
+    /// and the best trajectory seen. Earlier waypoints are then chosen for the return of
+    /// what follows them, not only of their own prefix (look-ahead).
+    #[serde(deserialize_with = "strict_bool")]
+    pub joint_plan: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -255,6 +266,7 @@ impl Settings {
             reset_until: 100,
             return_scale: 1.0,
             normalize_returns: true,
+            joint_plan: false,
             seed: 0,
         }
     }
@@ -276,11 +288,12 @@ pub struct Bounds {
 /// namesake in [`Settings`] documents. Built by [`BanditConfig::from_settings`]; the field
 /// order and types are the saved byte format (see the module doc).
 ///
-/// Generic over the reward models' configuration only so that an older saved format (whose
-/// `EnsembleConfig` had fewer fields) can be read as `BanditConfig<v1::EnsembleConfig>` and
-/// upgraded ([`BanditConfig::map_ensemble`]); everything else uses the default.
+/// Generic over the reward models' and the planner's configurations only so that an older
+/// saved format (whose `EnsembleConfig` had fewer fields, and which had no [`PlanConfig`]:
+/// `()` takes no bytes) can be read as `BanditConfig<v1::EnsembleConfig, ()>` and upgraded
+/// ([`BanditConfig::upgrade`]); everything else uses the defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BanditConfig<E = EnsembleConfig> {
+pub struct BanditConfig<E = EnsembleConfig, P = PlanConfig> {
     /// See [`Bounds`].
     pub context_low: Vec<f64>,
     pub context_high: Vec<f64>,
@@ -312,11 +325,20 @@ pub struct BanditConfig<E = EnsembleConfig> {
     pub return_scale: f64,
     pub normalize_returns: bool,
     pub seed: u64,
+    /// `joint_plan` (added in state format 3).
+    pub plan: P,
 }
 
-impl<E> BanditConfig<E> {
-    /// The same configuration with its reward models' configuration mapped by `f`.
-    pub fn map_ensemble<F>(self, f: impl FnOnce(E) -> F) -> BanditConfig<F> {
+/// How plans use the frozen waypoints' ensembles (see the namesakes in [`Settings`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanConfig {
+    pub joint_plan: bool,
+}
+
+impl<E, P> BanditConfig<E, P> {
+    /// The same configuration with its reward models' configuration mapped by `f` and the
+    /// planner's replaced by `plan` (how older formats are read).
+    pub fn upgrade<F, Q>(self, f: impl FnOnce(E) -> F, plan: Q) -> BanditConfig<F, Q> {
         let Self {
             context_low,
             context_high,
@@ -343,6 +365,7 @@ impl<E> BanditConfig<E> {
             return_scale,
             normalize_returns,
             seed,
+            plan: _,
         } = self;
         BanditConfig {
             context_low,
@@ -370,6 +393,7 @@ impl<E> BanditConfig<E> {
             return_scale,
             normalize_returns,
             seed,
+            plan,
         }
     }
 }
@@ -433,6 +457,7 @@ impl BanditConfig {
             reset_until,
             return_scale,
             normalize_returns,
+            joint_plan,
             seed,
         } = settings;
         Self {
@@ -472,6 +497,7 @@ impl BanditConfig {
             return_scale,
             normalize_returns,
             seed,
+            plan: PlanConfig { joint_plan },
         }
     }
 
@@ -514,6 +540,7 @@ impl BanditConfig {
             reset_until: self.reset_until,
             return_scale: self.return_scale,
             normalize_returns: self.normalize_returns,
+            joint_plan: self.plan.joint_plan,
             seed: self.seed,
         }
     }
@@ -759,6 +786,7 @@ mod tests {
             reset_until: 12,
             return_scale: 2.5,
             normalize_returns: false,
+            joint_plan: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -43,7 +43,7 @@ use crate::ensemble::{Ensemble, Head, Scratch};
 use crate::error::{check_finite, check_vector, invalid, Result};
 use crate::maximize::maximize;
 
-pub use config::{BanditConfig, Bounds, Episodes, Settings, METHODS};
+pub use config::{BanditConfig, Bounds, Episodes, PlanConfig, Settings, METHODS};
 pub use state::STATE_FORMAT_VERSION;
 
 /// How a waypoint of a plan was chosen.
@@ -136,9 +136,15 @@ impl Dataset {
 
     /// The last `wp_dim` inputs of the best row (the waypoint this dataset is about).
     fn best_waypoint(&self, wp_dim: usize) -> Option<Vec<f64>> {
+        self.best_tail(wp_dim)
+    }
+
+    /// The last `n` inputs of the best row (`n` = the trajectory's length: the whole
+    /// trajectory of the best interaction, without its context).
+    fn best_tail(&self, n: usize) -> Option<Vec<f64>> {
         self.best.map(|b| {
             let row = &self.x[b * self.input_dim..(b + 1) * self.input_dim];
-            row[self.input_dim - wp_dim..]
+            row[self.input_dim - n..]
                 .iter()
                 .map(|&v| v as f64)
                 .collect()
@@ -349,9 +355,23 @@ impl SequentialBandit {
         prefix: &[f32],
         rng: &mut Pcg64,
     ) -> Result<Vec<f64>> {
-        let d = self.config.waypoint_dim();
+        let starts = self.starts(j, rng);
+        self.maximize_tail(j, head, prefix, &starts)
+    }
+
+    /// argmax of `head` of ensemble `j` over the last inputs of its model (as many as a
+    /// start has: one waypoint, or the whole trajectory), the first ones fixed to `fixed`
+    /// (normalised), from `starts`, inside the normalised box.
+    fn maximize_tail(
+        &self,
+        j: usize,
+        head: Head,
+        fixed: &[f32],
+        starts: &[Vec<f64>],
+    ) -> Result<Vec<f64>> {
+        let n = starts.first().map_or(0, Vec::len);
         let ens = &self.ensembles[j];
-        let p = prefix.len();
+        let p = fixed.len();
         let objective = |w: &[f64], g: &mut [f64]| -> f64 {
             thread_local! {
                 static BUF: std::cell::RefCell<(Vec<f32>, Vec<f32>, Option<Scratch>)> =
@@ -360,7 +380,7 @@ impl SequentialBandit {
             BUF.with(|b| {
                 let (x, gx, sc) = &mut *b.borrow_mut();
                 x.clear();
-                x.extend_from_slice(prefix);
+                x.extend_from_slice(fixed);
                 x.extend(w.iter().map(|&v| v as f32));
                 gx.resize(x.len(), 0.0);
                 let sc = match sc {
@@ -374,10 +394,39 @@ impl SequentialBandit {
                 v as f64
             })
         };
-        let starts = self.starts(j, rng);
-        let lo = vec![-1.0; d];
-        let hi = vec![1.0; d];
-        Ok(maximize(&objective, &starts, &lo, &hi, &self.config.maximize)?.x)
+        let lo = vec![-1.0; n];
+        let hi = vec![1.0; n];
+        Ok(maximize(&objective, starts, &lo, &hi, &self.config.maximize)?.x)
+    }
+
+    /// The starts of a whole-trajectory maximisation of ensemble `j` (`joint_plan`): the
+    /// sequential plan `seq`, the best trajectory of `j`'s dataset, `n_starts - 1`
+    /// perturbations of `seq` and `random_starts` uniform ones (normalised units).
+    fn joint_starts(&self, j: usize, seq: &[f64], rng: &mut Pcg64) -> Vec<Vec<f64>> {
+        let c = &self.config;
+        let sigma = c.start_sigma;
+        let mut starts = vec![seq.to_vec()];
+        if let Some(best) = self.datasets[j].best_tail(seq.len()) {
+            starts.push(best.iter().map(|v| v.clamp(-1.0, 1.0)).collect());
+        }
+        for _ in 1..c.n_starts {
+            starts.push(
+                seq.iter()
+                    .map(|&b| {
+                        let z: f64 = StandardNormal.sample(rng);
+                        (b + sigma * z).clamp(-1.0, 1.0)
+                    })
+                    .collect(),
+            );
+        }
+        for _ in 0..c.random_starts {
+            starts.push(
+                (0..seq.len())
+                    .map(|_| rng.random_range(-1.0..=1.0))
+                    .collect(),
+            );
+        }
+        starts
     }
 
     /// Lines 5–9 of Algorithm 1: the trajectory to roll out from `context`.
@@ -443,19 +492,31 @@ impl SequentialBandit {
         // Lines 6–7: earlier waypoints, re-solved for this context on their frozen
         // ensembles' means.
         let frozen = self.waypoint.min(c.num_waypoints);
+        let mut phase = match (self.done(), explore) {
+            (true, _) => Phase::Done,
+            (false, true) => self.next_phase(),
+            (false, false) => Phase::Mean,
+        };
         for j in 0..frozen {
             let w = self.maximize_waypoint(j, Head::Mean, &prefix, rng)?;
             prefix.extend(w.iter().map(|&v| v as f32));
             traj_n.extend(w);
         }
-        let mut phase = Phase::Done;
+        // `joint_plan`: the frozen waypoints, re-chosen together on the last frozen
+        // ensemble's mean (the return of the longest prefix learned so far), started from
+        // the chain above. The plan once every waypoint is learned is re-chosen below.
+        if c.plan.joint_plan
+            && !self.done()
+            && frozen >= 2
+            && self.ensembles[frozen - 1].train_steps() > 0
+        {
+            let starts = self.joint_starts(frozen - 1, &traj_n, rng);
+            traj_n = self.maximize_tail(frozen - 1, Head::Mean, ctx, &starts)?;
+            prefix.truncate(ctx.len());
+            prefix.extend(traj_n.iter().map(|&v| v as f32));
+        }
         if !self.done() {
             let i = self.waypoint;
-            phase = if explore {
-                self.next_phase()
-            } else {
-                Phase::Mean
-            };
             let trained = self.ensembles[i].train_steps() > 0;
             // Lines 8–9 (Thompson sampling), or the schedule's other phases.
             let w = match phase {
@@ -463,7 +524,19 @@ impl SequentialBandit {
                 Phase::Thompson(_) => {
                     let k = rng.random_range(0..self.ensembles[i].n_members());
                     phase = Phase::Thompson(k);
-                    self.maximize_waypoint(i, Head::Member(k), &prefix, rng)?
+                    let w = self.maximize_waypoint(i, Head::Member(k), &prefix, rng)?;
+                    if c.plan.joint_plan && i >= 1 {
+                        // The sampled member chooses the whole trajectory so far: the
+                        // posterior sample covers how the earlier waypoints are chosen.
+                        let mut seq = traj_n.clone();
+                        seq.extend(w);
+                        let starts = self.joint_starts(i, &seq, rng);
+                        let joint = self.maximize_tail(i, Head::Member(k), ctx, &starts)?;
+                        traj_n.clear();
+                        joint
+                    } else {
+                        w
+                    }
                 }
                 Phase::MeanNoise => {
                     let mut w = self.maximize_waypoint(i, Head::Mean, &prefix, rng)?;
@@ -482,6 +555,18 @@ impl SequentialBandit {
             traj_n.extend(w);
         }
         let k = traj_n.len() / d;
+        // `joint_plan`: a greedy plan re-chooses every waypoint on the ensemble of the last
+        // one (whose targets are the return of the whole trajectory planned), started from
+        // the sequential plan above.
+        let last = k - 1;
+        if c.plan.joint_plan
+            && k >= 2
+            && matches!(phase, Phase::Mean | Phase::Done)
+            && self.ensembles[last].train_steps() > 0
+        {
+            let starts = self.joint_starts(last, &traj_n, rng);
+            traj_n = self.maximize_tail(last, Head::Mean, ctx, &starts)?;
+        }
         let trajectory = traj_n
             .chunks_exact(d)
             .flat_map(|w| {
@@ -814,6 +899,55 @@ pub(super) mod tests {
                 plan.trajectory
             );
         }
+    }
+
+    /// The first waypoint earns nothing itself (every choice returns 0), but the second pays
+    /// twice as much when the first was below -0.4 (a pre-grasp pose that earns nothing now
+    /// and makes the pull possible).
+    fn flat_prefix_return(c: f64, traj: &[f64]) -> f64 {
+        if traj.len() < 2 {
+            return 0.0;
+        }
+        let pay = if traj[0] < -0.4 { 2.0 } else { 1.0 };
+        pay * (1.0 - (traj[1] - 0.5 * c).powi(2))
+    }
+
+    /// Mean true return of the greedy plans of a learner trained on `flat_prefix_return`.
+    fn flat_prefix_score(c: BanditConfig) -> f64 {
+        let mut b = SequentialBandit::new(c).unwrap();
+        let mut ctx_rng = Pcg64::seed_from_u64(7);
+        while !b.done() {
+            let c = [ctx_rng.random_range(-1.0..1.0)];
+            let plan = b.plan(&c, true).unwrap();
+            let r = flat_prefix_return(c[0], &plan.trajectory);
+            b.observe(&c, &plan.trajectory, r).unwrap();
+        }
+        let probes: Vec<f64> = (0..9).map(|k| -0.8 + 0.2 * k as f64).collect();
+        probes
+            .iter()
+            .map(|&c| flat_prefix_return(c, &b.plan(&[c], false).unwrap().trajectory))
+            .sum::<f64>()
+            / probes.len() as f64
+    }
+
+    #[test]
+    fn a_first_waypoint_whose_own_return_is_flat_is_chosen_for_what_follows() {
+        let mut paper_failed = 0;
+        for seed in 0..4 {
+            let mut c = config(1, 1, 2, vec![60, 150], seed);
+            c.plan = PlanConfig::default();
+            let paper = flat_prefix_score(c.clone());
+            c.plan = PlanConfig { joint_plan: true };
+            let joint = flat_prefix_score(c);
+            // The best plan earns 2 on every probe.
+            assert!(joint > 1.8, "seed {seed}: joint plans earn {joint:.3}");
+            paper_failed += usize::from(paper < 1.5);
+        }
+        // The sequential learner keeps whichever first waypoint it met first.
+        assert!(
+            paper_failed >= 1,
+            "the flat prefix did not trouble Algorithm 1"
+        );
     }
 
     pub(super) fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {

@@ -8,29 +8,31 @@
 //! `golden_bytes_do_not_drift` holds a committed example.
 //!
 //! Versions: 1 (the first), 2 (randomised prior functions: `EnsembleConfig::prior_scale` and
-//! each member's prior network). Version 1 data still loads, as a learner without priors
-//! that continues exactly as it would have (`rust/testdata/bandit-v1.bin`, a learner written
-//! by the version-1 engine, is the committed test of it).
+//! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
+//! configuration). Older data still loads, as a learner without the later features that
+//! continues exactly as it would have (`rust/testdata/bandit-v1.bin`, a learner written by
+//! the version-1 engine, is the committed test of it; version 2 differs from 3 only by the
+//! missing `PlanConfig`, read as the paper's).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::{BanditConfig, Dataset, Phase, SequentialBandit};
-use crate::ensemble::{v1 as ensemble_v1, Ensemble};
+use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
+use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 2;
+pub const STATE_FORMAT_VERSION: u32 = 3;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
-/// A learner as version 1 wrote it: the fields of [`SequentialBandit`], in order, with the
-/// reward models of that version.
+/// A learner as an older version wrote it: the fields of [`SequentialBandit`], in order,
+/// with the reward models `E`, `M` of that version and no planner configuration.
 #[derive(Deserialize)]
-struct SequentialBanditV1 {
-    config: BanditConfig<ensemble_v1::EnsembleConfig>,
-    ensembles: Vec<ensemble_v1::Ensemble>,
+struct SequentialBanditOld<E, M> {
+    config: BanditConfig<E, ()>,
+    ensembles: Vec<M>,
     datasets: Vec<Dataset>,
     waypoint: usize,
     episode: usize,
@@ -38,11 +40,19 @@ struct SequentialBanditV1 {
     rng: Pcg64,
 }
 
-impl From<SequentialBanditV1> for SequentialBandit {
-    fn from(v: SequentialBanditV1) -> Self {
+/// Version 1: reward models without priors.
+type SequentialBanditV1 = SequentialBanditOld<ensemble_v1::EnsembleConfig, ensemble_v1::Ensemble>;
+/// Version 2: today's reward models, no `PlanConfig`.
+type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
+
+impl<E: Into<EnsembleConfig>, M: Into<Ensemble>> From<SequentialBanditOld<E, M>>
+    for SequentialBandit
+{
+    fn from(v: SequentialBanditOld<E, M>) -> Self {
         Self {
-            config: v.config.map_ensemble(Into::into),
-            ensembles: v.ensembles.into_iter().map(Ensemble::from).collect(),
+            // Older learners planned as the paper does.
+            config: v.config.upgrade(Into::into, PlanConfig::default()),
+            ensembles: v.ensembles.into_iter().map(Into::into).collect(),
             datasets: v.datasets,
             waypoint: v.waypoint,
             episode: v.episode,
@@ -98,12 +108,14 @@ impl SequentialBandit {
             ));
         }
         let malformed = |e: bincode::Error| Error::Decode(format!("malformed state: {e}"));
-        let state: SequentialBandit = if version == 1 {
-            bincode::deserialize::<SequentialBanditV1>(payload)
+        let state: SequentialBandit = match version {
+            1 => bincode::deserialize::<SequentialBanditV1>(payload)
                 .map_err(malformed)?
-                .into()
-        } else {
-            bincode::deserialize(payload).map_err(malformed)?
+                .into(),
+            2 => bincode::deserialize::<SequentialBanditV2>(payload)
+                .map_err(malformed)?
+                .into(),
+            _ => bincode::deserialize(payload).map_err(malformed)?,
         };
         state
             .config
@@ -142,7 +154,7 @@ mod tests {
     use rand_pcg::Pcg64;
 
     use super::super::tests::{config, run, two_step_return};
-    use super::super::{BanditConfig, Bounds, Episodes, Settings};
+    use super::super::{BanditConfig, Bounds, Episodes, Plan, Settings};
     use super::*;
 
     #[test]
@@ -217,9 +229,9 @@ mod tests {
         })
     }
 
-    /// A learner with every setting off its default, two waypoints, a freeze and member
-    /// resets behind it.
-    fn golden_learner() -> SequentialBandit {
+    /// The settings of the golden learner: every one off its default (the planner's set by
+    /// `plan`; version 1 and 2 learners plan as with `PlanConfig::default()`).
+    fn golden_config(plan: PlanConfig) -> BanditConfig {
         let bounds = Bounds {
             context_low: vec![-1.0, 0.0],
             context_high: vec![1.0, 0.5],
@@ -252,28 +264,69 @@ mod tests {
             reset_until: 7,
             return_scale: 0.5,
             normalize_returns: true,
+            joint_plan: plan.joint_plan,
             seed: 12345,
         };
-        let mut b = SequentialBandit::new(BanditConfig::from_settings(bounds, settings)).unwrap();
-        for e in 0..10 {
-            let ctx = [0.1 * e as f64 - 0.4, 0.05 * e as f64];
-            let plan = b.plan(&ctx, true).unwrap();
-            let ret = -plan
-                .trajectory
-                .iter()
-                .map(|v| (v - 0.1).powi(2))
-                .sum::<f64>()
-                + ctx[0];
-            b.observe(&ctx, &plan.trajectory, ret).unwrap();
-        }
+        BanditConfig::from_settings(bounds, settings)
+    }
+
+    /// Plans (exploring) and observes `episodes` interactions on contexts `ctx(e)`, the
+    /// return a fixed function of context and trajectory.
+    fn drive(
+        b: &mut SequentialBandit,
+        episodes: std::ops::Range<usize>,
+        ctx: impl Fn(usize) -> [f64; 2],
+        ret: impl Fn(&[f64; 2], &[f64]) -> f64,
+    ) -> Vec<Plan> {
+        episodes
+            .map(|e| {
+                let c = ctx(e);
+                let plan = b.plan(&c, true).unwrap();
+                b.observe(&c, &plan.trajectory, ret(&c, &plan.trajectory))
+                    .unwrap();
+                plan
+            })
+            .collect()
+    }
+
+    /// Two waypoints, a freeze and member resets behind it.
+    fn golden_learner(plan: PlanConfig) -> SequentialBandit {
+        let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
+        drive(
+            &mut b,
+            0..10,
+            |e| [0.1 * e as f64 - 0.4, 0.05 * e as f64],
+            |c, t| c[0] - t.iter().map(|v| (v - 0.1).powi(2)).sum::<f64>(),
+        );
         b
+    }
+
+    /// An older learner (`bytes`, format `version`, the golden learner as that engine wrote
+    /// it) loads as the learner this engine builds from the same settings, and both go on to
+    /// plan and learn identically.
+    fn loads_and_continues_as_it_would_have(bytes: &[u8], version: u32) {
+        assert_eq!(
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]),
+            version
+        );
+        let mut loaded = SequentialBandit::from_bytes(bytes).unwrap();
+        let mut fresh = golden_learner(PlanConfig::default());
+        assert_eq!(loaded, fresh);
+        assert_eq!(loaded.config().plan, PlanConfig::default());
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        let a = drive(&mut loaded, 0..6, ctx, ret);
+        let b = drive(&mut fresh, 0..6, ctx, ret);
+        assert_eq!(a, b);
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// The byte format and the learning it records, pinned. A change here means saved
     /// learners no longer load as they were, or learning changed.
     #[test]
     fn golden_bytes_do_not_drift() {
-        let bytes = golden_learner().to_bytes().unwrap();
+        let plan = PlanConfig { joint_plan: true };
+        let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
             (bytes.len(), crc32fast::hash(&bytes), fnv1a64(&bytes)),
             GOLDEN
@@ -282,33 +335,33 @@ mod tests {
         assert_eq!(loaded.to_bytes().unwrap(), bytes);
     }
 
-    /// (length, CRC-32, FNV-1a-64) of `golden_learner().to_bytes()` in format version 2.
-    const GOLDEN: (usize, u32, u64) = (8524, 0xa57b_9a31, 0xb53c_622f_f21c_ab53);
+    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan on).to_bytes()`
+    /// in format version 3.
+    const GOLDEN: (usize, u32, u64) = (8525, 0x6d6f_2cde, 0x9b6d_c4dd_baa7_bd44);
 
-    /// `rust/testdata/bandit-v1.bin` is `golden_learner()` as the version-1 engine wrote it
+    /// `rust/testdata/bandit-v1.bin` is the golden learner as the version-1 engine wrote it
     /// (length 8464, CRC-32 0x19f6463e; bandit.rs of commit 09a6220 wrote the same bytes).
-    /// It loads as the learner this engine builds from the same settings, and both go on
-    /// to plan and learn identically.
     #[test]
     fn version_1_learners_load_and_continue_as_they_would_have() {
         let v1: &[u8] = include_bytes!("../testdata/bandit-v1.bin");
         assert_eq!((v1.len(), crc32fast::hash(v1)), (8464, 0x19f6_463e));
-        assert_eq!(u32::from_le_bytes([v1[8], v1[9], v1[10], v1[11]]), 1);
-        let mut loaded = SequentialBandit::from_bytes(v1).unwrap();
-        let mut fresh = golden_learner();
-        assert_eq!(loaded, fresh);
-        assert_eq!(loaded.config().ensemble.prior_scale, 0.0);
-        for e in 0..6 {
-            let ctx = [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-            let (a, b) = (
-                loaded.plan(&ctx, true).unwrap(),
-                fresh.plan(&ctx, true).unwrap(),
-            );
-            assert_eq!(a, b);
-            let ret = ctx[0] - a.trajectory.iter().map(|v| v.abs()).sum::<f64>();
-            loaded.observe(&ctx, &a.trajectory, ret).unwrap();
-            fresh.observe(&ctx, &b.trajectory, ret).unwrap();
-        }
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+        loads_and_continues_as_it_would_have(v1, 1);
+        assert_eq!(
+            SequentialBandit::from_bytes(v1)
+                .unwrap()
+                .config()
+                .ensemble
+                .prior_scale,
+            0.0
+        );
+    }
+
+    /// `rust/testdata/bandit-v2.bin` is the golden learner as the version-2 engine wrote it
+    /// (commit 05b5904; its golden test pinned the same length and CRC-32).
+    #[test]
+    fn version_2_learners_load_and_continue_as_they_would_have() {
+        let v2: &[u8] = include_bytes!("../testdata/bandit-v2.bin");
+        assert_eq!((v2.len(), crc32fast::hash(v2)), (8524, 0xa57b_9a31));
+        loads_and_continues_as_it_would_have(v2, 2);
     }
 }

@@ -132,13 +132,13 @@ pub fn from_kwargs_over<T: DeserializeOwned + Serialize>(
     kwargs: Option<&Bound<'_, PyDict>>,
     base: &T,
 ) -> PyResult<T> {
+    // Only known keys are ever set, so `dict`'s keys stay those of `base`.
     let dict = to_dict(py, base)?;
     if let Some(kwargs) = kwargs {
-        let known = to_dict(py, base)?;
         let generic = py.import("numpy")?.getattr("generic")?;
         for (k, v) in kwargs.iter() {
-            if !known.contains(&k)? {
-                let names: Vec<String> = known.keys().iter().map(|n| n.to_string()).collect();
+            if !dict.contains(&k)? {
+                let names: Vec<String> = dict.keys().iter().map(|n| n.to_string()).collect();
                 return Err(PyTypeError::new_err(format!(
                     "{k}: not a setting (the settings are {})",
                     names.join(", ")
