@@ -302,6 +302,7 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "thompson_episodes": 180,
         "noise_episodes": 180,
         "prior_scale": 1.0,
+        "joint_plan": True,
     }
     assert json.dumps(default_settings()) == json.dumps(ours)
     assert json.dumps(ThompsonEnsemble(reach_env(), seed=0).settings) == json.dumps(ours)

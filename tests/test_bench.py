@@ -346,6 +346,34 @@ def test_a_dead_worker_becomes_an_error_record_and_the_sweep_goes_on(
     assert by_agent["bad"]["status"] == "ok"  # ran on the replacement pool
 
 
+def test_merge_copies_finished_runs_with_their_own_provenance_once(suite, markers, tmp_path):
+    from waypoint_rl.cli import main
+
+    a, b, out = tmp_path / "a.jsonl", tmp_path / "b.jsonl", tmp_path / "all.jsonl"
+    sweep(suite, a, seeds=[0])
+    sweep(suite, b, seeds=[1])
+    with b.open("a") as f:  # a failed run is not a result: never merged
+        f.write(json.dumps({**read_records(b)[0], "status": "error", "seed": 7}) + "\n")
+    good = ",".join(sorted(FAKE_AGENTS)[:1])
+    argv = ["bench", "merge", str(a), str(b), "--out", str(out), "--agents", good]
+    assert main(argv) == 0
+    merged = read_records(out)
+    assert len(merged) == 4 and {r["agent"] for r in merged} == {good}
+    originals = {run_key(r): r for r in read_records(a) + read_records(b)}
+    for r in merged:
+        mine = {k: v for k, v in r.items() if k != "merged"}
+        assert mine == originals[run_key(r)]  # the run's own command, git, versions, times
+        assert r["merged"]["from"] in (str(a), str(b)) and "bench merge" in r["merged"]["command"]
+    assert main(["bench", "merge", str(a), str(b), "--out", str(out)]) == 0  # the rest
+    assert len(read_records(out)) == 8 == len({run_key(r) for r in read_records(out)})
+    with pytest.raises(SystemExit):
+        main(["bench", "merge", "--out", str(out)])  # nothing to merge
+    with pytest.raises(SystemExit):
+        main(["bench", "merge", str(a), "--out", str(out), "--seeds", "3"])
+    with pytest.raises(SystemExit):
+        main(["bench", "merge", str(tmp_path / "missing.jsonl"), "--out", str(out)])
+
+
 def test_a_second_sweep_on_the_same_file_is_refused(tmp_path):
     out = tmp_path / "results.jsonl"
     with ResultsWriter(out), pytest.raises(RuntimeError, match="another sweep"):

@@ -235,7 +235,7 @@ def test_config_reports_the_authors_defaults_under_the_paper_method():
     assert cfg["prior_scale"] == 0.0
 
 
-def test_the_default_method_differs_from_the_paper_in_its_schedule_and_priors_only():
+def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_plans():
     paper = SequentialBandit.default_settings("paper")
     ours = SequentialBandit.default_settings()
     assert SequentialBandit.methods() == ["default", "paper"]
@@ -245,6 +245,7 @@ def test_the_default_method_differs_from_the_paper_in_its_schedule_and_priors_on
         "thompson_episodes": 180,
         "noise_episodes": 180,
         "prior_scale": 1.0,
+        "joint_plan": True,
     }
     bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
     assert SequentialBandit(*bounds).config()["prior_scale"] == 1.0

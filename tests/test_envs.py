@@ -534,3 +534,30 @@ def test_bandit_rejects_bad_options_and_trajectories():
         env.step(np.zeros((2, 4)))
     with pytest.raises(TypeError, match="WaypointEnv"):
         BanditEnv(ToyArmEnv())
+
+
+def test_flat_rewards_pay_nothing_for_the_approach_and_name_a_bad_choice():
+    def first_return(reward, waypoint, task="push-v3"):
+        env = gym.make(
+            f"waypoint_rl/MetaWorld-{task}", num_waypoints=2, env_kwargs={"reward": reward}
+        )
+        env.reset(seed=0)
+        _, r, _, _, info = env.step(np.asarray(waypoint, dtype=np.float32))
+        return r, info
+
+    away = [[0.9, -0.9, 0.9, -1.0], [-0.9, -0.9, 0.5, -1.0]]  # two poses far from the puck
+    (r1, info), (r2, _) = (first_return("object-goal", w) for w in away)
+    assert r1 == pytest.approx(r2, rel=1e-12) and r1 < 0  # the approach earns nothing
+    assert "dense_reward" in info
+    dense = [first_return("dense", w)[0] for w in away]
+    assert dense[0] != dense[1]
+    # success only: reach-v3 pays 1 per step at the goal, 0 elsewhere
+    env = gym.make(
+        "waypoint_rl/MetaWorld-reach-v3", num_waypoints=1, env_kwargs={"reward": "success"}
+    )
+    obs, _ = env.reset(seed=0)
+    _, r, *_ = env.step(to_action(env, oracle("reach-v3", obs)[0]))
+    assert 0 < r <= 50 and float(r).is_integer()
+    assert first_return("success", away[0], "reach-v3")[0] == 0.0
+    with pytest.raises(ValueError, match="reward: expected one of"):
+        gym.make("waypoint_rl/MetaWorld-push-v3", env_kwargs={"reward": "flat"})

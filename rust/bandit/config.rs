@@ -195,20 +195,23 @@ pub struct Settings {
 pub const METHODS: [&str; 2] = ["default", "paper"];
 
 impl Default for Settings {
-    /// The `"default"` method: the authors' set-up ([`Settings::paper`]) with two changes,
-    /// each measured one at a time on five Meta-World tasks (`benchmarks/ablation.py`;
-    /// README "Why the learner fails"): the posterior is sampled for most of each waypoint's
-    /// budget (30 random interactions of 200, then Thompson sampling until 180, no
-    /// mean-plus-noise phase, the mean for the last 20), and every member carries a
-    /// randomised prior function of scale 1 (in standardised-return units), so the
-    /// ensemble keeps disagreeing where it has no data instead of collapsing after a few
-    /// dozen interactions.
+    /// The `"default"` method: the authors' set-up ([`Settings::paper`]) with three
+    /// changes, each measured one at a time on five Meta-World tasks
+    /// (`benchmarks/ablation.py`; README "The default learner and the paper's"): the
+    /// posterior is sampled for most of each waypoint's budget (30 random interactions of
+    /// 200, then Thompson sampling until 180, no mean-plus-noise phase, the mean for the
+    /// last 20); every member carries a randomised prior function of scale 1 (in
+    /// standardised-return units), so the ensemble keeps disagreeing where it has no data
+    /// instead of collapsing after a few dozen interactions; and plans are made over the
+    /// whole trajectory on the latest ensemble (`joint_plan`), so an earlier waypoint is
+    /// chosen for what the later ones can earn after it.
     fn default() -> Self {
         Self {
             random_episodes: 30,
             thompson_episodes: 180,
             noise_episodes: 180,
             prior_scale: 1.0,
+            joint_plan: true,
             ..Self::paper()
         }
     }

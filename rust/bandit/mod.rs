@@ -977,15 +977,21 @@ pub(super) mod tests {
 
     #[test]
     fn frozen_waypoints_do_not_change_after_switch() {
-        let mut b = SequentialBandit::new(config(1, 2, 2, vec![50, 100], 9)).unwrap();
-        run(&mut b, 50, 3);
-        assert_eq!(b.current_waypoint(), 1);
-        let frozen = b.ensembles[0].clone();
-        let before = b.plan(&[0.4], false).unwrap().trajectory[..2].to_vec();
-        run(&mut b, 40, 4);
-        assert_eq!(b.ensembles[0], frozen);
-        let after = b.plan(&[0.4], false).unwrap().trajectory[..2].to_vec();
-        assert_eq!(before, after);
+        for joint_plan in [false, true] {
+            let mut c = config(1, 2, 2, vec![50, 100], 9);
+            c.plan = PlanConfig { joint_plan };
+            let mut b = SequentialBandit::new(c).unwrap();
+            run(&mut b, 50, 3);
+            assert_eq!(b.current_waypoint(), 1);
+            let frozen = b.ensembles[0].clone();
+            let before = b.plan(&[0.4], false).unwrap().trajectory[..2].to_vec();
+            run(&mut b, 40, 4);
+            assert_eq!(b.ensembles[0], frozen);
+            let after = b.plan(&[0.4], false).unwrap().trajectory[..2].to_vec();
+            // Algorithm 1 plans a frozen waypoint from its frozen ensemble alone; a joint
+            // plan re-chooses it on the ensemble being learned (which changed).
+            assert_eq!(before == after, !joint_plan, "joint_plan {joint_plan}");
+        }
     }
 
     #[test]

@@ -5,6 +5,7 @@
         [--eval-episodes E] [--tasks reach-v3,push-v3] [--set ours.n_members=5] \\
         [--backend process|ray] [--address ADDR]
     waypoint-rl bench --list
+    waypoint-rl bench merge a.jsonl b.jsonl --out all.jsonl [--agents ours-paper,sac-wp]
     waypoint-rl report results.jsonl [more.jsonl ...] --out report/
 
 ``waypoint_rl.cli.main`` registers both with :func:`add_parsers` and hands them to
@@ -33,6 +34,14 @@ def add_parsers(sub: Any) -> None:
         "appending one JSON line per finished run to --out; runs already there are skipped "
         "and failed ones retried, so rerunning the same command resumes a sweep.",
     )
+    p.add_argument(
+        "action",
+        nargs="?",
+        choices=("merge",),
+        help="merge: copy the finished runs of the SOURCES files into --out, each record "
+        "with its own provenance (plus where it was merged from)",
+    )
+    p.add_argument("sources", nargs="*", metavar="SOURCES", help="merge: results files")
     p.add_argument("--suite", help="a suite of the suites file (see --list)")
     p.add_argument("--list", action="store_true", help="list the suites and exit")
     p.add_argument("--suites-file", help="a suites TOML file instead of the packaged one")
@@ -171,6 +180,10 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
 
     if args.list:
         return cmd_list(args.suites_file)
+    if args.action == "merge":
+        return cmd_merge(args, parser, command)
+    if args.sources:
+        parser.error(f"unrecognized arguments: {' '.join(args.sources)}")
     if not args.suite:
         parser.error(f"--suite: required (one of {list_suites(args.suites_file)})")
     if not args.out:
@@ -241,6 +254,32 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         )
         return 1
     print(f"report: waypoint-rl report {shlex.quote(str(summary.out))} --out report")
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace, parser: argparse.ArgumentParser, command: str) -> int:
+    """``waypoint-rl bench merge SOURCES... --out FILE``."""
+    from waypoint_rl.bench.results import merge_results
+
+    if not args.sources:
+        parser.error("merge: expected one or more results files to merge")
+    if not args.out:
+        parser.error("--out: required (the results file to merge into)")
+    ignored = [
+        f"--{name.replace('_', '-')}"
+        for name in ("suite", "seeds", "episodes", "episodes_per_waypoint", "eval_episodes")
+        if getattr(args, name) is not None
+    ]
+    if ignored or args.set:
+        parser.error(f"merge: {', '.join(ignored or ['--set'])} do not apply to a merge")
+    copied, skipped = merge_results(
+        args.sources,
+        args.out,
+        agents=_split(args.agents),
+        tasks=_split(args.tasks),
+        command=command,
+    )
+    print(f"merged {copied} runs into {args.out} ({skipped} already there)")
     return 0
 
 

@@ -34,6 +34,9 @@ A record (``schema`` 1; keys sorted in the file)::
                       "python"}: no host name
     error             null, or {"stage": "make_agent" | "train" | "evaluate" | "worker",
                       "type", "message", "traceback"}
+    merged            only on a record copied by ``waypoint-rl bench merge``
+                      (:func:`merge_results`): {"from": the source file, "command"}; every
+                      other field is the run's own
 
 Example:
     >>> from waypoint_rl.bench.results import read_records, done_keys
@@ -228,3 +231,47 @@ class ResultsWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def merge_results(
+    sources: Iterable[str | Path],
+    out: str | Path,
+    *,
+    agents: Iterable[str] | None = None,
+    tasks: Iterable[str] | None = None,
+    command: str | None = None,
+) -> tuple[int, int]:
+    """Copy the finished (``"ok"``) runs of ``sources`` into ``out`` (created or appended
+    to), optionally only those of ``agents`` / ``tasks``. Each record keeps its own
+    provenance (command, git, versions, machine, timings) unchanged and gains ``merged``:
+    ``{"from": the source file, "command": this merge's command line}``. A run whose key is
+    already in ``out`` (or in an earlier source) is skipped, so merging twice copies nothing
+    twice. Returns ``(copied, skipped)``."""
+    out = Path(out)
+    keep_agents = None if agents is None else set(agents)
+    keep_tasks = None if tasks is None else set(tasks)
+    copied = skipped = 0
+    with ResultsWriter(out) as writer:
+        repair_torn_tail(out)
+        done = done_keys(read_records(out))
+        for src in sources:
+            src = Path(src)
+            if not src.exists():
+                raise FileNotFoundError(f"results: {src} does not exist")
+            if src.resolve() == out.resolve():
+                raise ValueError(f"results: {src} is the --out file itself")
+            for r in iter_records(src):
+                if r.get("status") != "ok":
+                    continue
+                if keep_agents is not None and r.get("agent") not in keep_agents:
+                    continue
+                if keep_tasks is not None and r.get("task") not in keep_tasks:
+                    continue
+                key = run_key(r)
+                if key in done:
+                    skipped += 1
+                    continue
+                writer.append({**r, "merged": {"from": os.fspath(src), "command": command}})
+                done.add(key)
+                copied += 1
+    return copied, skipped

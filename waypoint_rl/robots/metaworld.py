@@ -62,7 +62,37 @@ def preset(task: str) -> dict[str, Any]:
     return {**p, "success_bonus": SUCCESS_BONUS}
 
 
-def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
+#: Rewards a Meta-World env can be built with (``reward=`` of :func:`make_env`, and
+#: ``env_kwargs={"reward": …}`` of our ids): ``"dense"`` (Meta-World's own, the default);
+#: ``"object-goal"``, minus the distance (m) from the task's first object to its goal at
+#: every step, so the arm's approach earns nothing until the object moves; ``"success"``,
+#: 1 at every step the task counts as solved, else 0. The last two are the flat rewards
+#: common outside Meta-World, under which a first waypoint's own return says nothing.
+REWARDS = ("dense", "object-goal", "success")
+
+
+class _FlatReward(gym.Wrapper):
+    """Replaces the reward of a Meta-World env by ``"object-goal"`` or ``"success"``
+    (:data:`REWARDS`); Meta-World's own reward stays in ``info["dense_reward"]``."""
+
+    def __init__(self, env: gym.Env, reward: str) -> None:
+        super().__init__(env)
+        self.reward = reward
+
+    def step(self, action: Any) -> Any:
+        obs, dense, terminated, truncated, info = self.env.step(action)
+        info = {**info, "dense_reward": float(dense)}
+        if self.reward == "success":
+            r = float(info.get("success", 0.0))
+        else:  # object-goal: the first object (obs[4:7]) and the goal (obs[36:39])
+            o = np.asarray(obs, dtype=np.float64)
+            r = -float(np.linalg.norm(o[4:7] - o[36:39]))
+        return obs, r, terminated, truncated, info
+
+
+def make_env(
+    task: str, seed: int | None = None, reward: str | None = None, **kwargs: Any
+) -> gym.Env:
     """The env ``gym.make("Meta-World/MT1", env_name=task, seed=seed, **kwargs)`` builds — the
     same wrapper stack, through ``metaworld.make_mt_envs`` — without Gymnasium's make-time
     checker wrappers (the outer ``gym.make`` of our id adds its own) and without caching the
@@ -73,7 +103,10 @@ def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
     seed they would differ from env to env, and ``reset(seed=…)`` could not reproduce an
     episode across processes. So the variations are always drawn from ``seed`` (0 when it
     is None); an env made without a seed then gets a fresh random RNG, as Gymnasium envs do.
+    ``reward`` picks one of :data:`REWARDS` (None: Meta-World's dense reward).
     """
+    if reward is not None and reward not in REWARDS:
+        raise ValueError(f"reward: expected one of {list(REWARDS)} or None, got {reward!r}")
     if task not in TASKS:
         import difflib
 
@@ -85,6 +118,8 @@ def make_env(task: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
     env = metaworld.make_mt_envs(task, seed=0 if seed is None else int(seed), **kwargs)
     if seed is None:
         env.unwrapped.seed(int(np.random.SeedSequence().generate_state(1)[0]))
+    if reward not in (None, "dense"):
+        env = _FlatReward(env, reward)
     return env
 
 
