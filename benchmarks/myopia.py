@@ -93,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="benchmarks/results/diagnosis/myopia")
     a = p.parse_args(argv)
     seeds = [int(s) for s in a.seeds.split(",")]
+    git = git_commit(Path(__file__).resolve().parent)  # the tree the probe starts from
     t0 = time.time()
     results = [probe(t, a.grid, seeds, a.near) for t in a.tasks.split(",")]
     meta = {
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         "seeds": seeds,
         "near": a.near,
         "wall_seconds": time.time() - t0,
-        "git": git_commit(Path(__file__).resolve().parent),
+        "git": git,
         "versions": {
             "waypoint_rl": version("waypoint_rl"),
             "metaworld": version("metaworld"),
