@@ -77,6 +77,16 @@ ORACLES: dict[str, Callable[[np.ndarray], list[tuple[np.ndarray, float]]]] = {
 }
 
 
+def versions() -> dict[str, str]:
+    """The versions a probe's result depends on."""
+    return {
+        "waypoint_rl": version("waypoint_rl"),
+        "metaworld": version("metaworld"),
+        "mujoco": version("mujoco"),
+        "python": platform.python_version(),
+    }
+
+
 def _env(task: str) -> Any:
     import gymnasium as gym
 
@@ -355,12 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         "seeds": seeds,
         "scripted_success": scripted_rate,
         "wall_seconds": wall,
-        "versions": {
-            "waypoint_rl": version("waypoint_rl"),
-            "metaworld": version("metaworld"),
-            "mujoco": version("mujoco"),
-            "python": platform.python_version(),
-        },
+        "versions": versions(),
     }
     (out / "diagnosis.json").write_text(json.dumps({"meta": meta, "runs": runs}))
     lines = [

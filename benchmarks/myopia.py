@@ -24,17 +24,15 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import platform
 import sys
 import time
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from diagnose import _box, _env, oracle_actions
+from diagnose import _box, _env, oracle_actions, versions
 
 from waypoint_rl.bench.runner import git_commit
 
@@ -103,12 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         "near": a.near,
         "wall_seconds": time.time() - t0,
         "git": git,
-        "versions": {
-            "waypoint_rl": version("waypoint_rl"),
-            "metaworld": version("metaworld"),
-            "mujoco": version("mujoco"),
-            "python": platform.python_version(),
-        },
+        "versions": versions(),
     }
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

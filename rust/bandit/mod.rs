@@ -134,13 +134,8 @@ impl Dataset {
         }
     }
 
-    /// The last `wp_dim` inputs of the best row (the waypoint this dataset is about).
-    fn best_waypoint(&self, wp_dim: usize) -> Option<Vec<f64>> {
-        self.best_tail(wp_dim)
-    }
-
-    /// The last `n` inputs of the best row (`n` = the trajectory's length: the whole
-    /// trajectory of the best interaction, without its context).
+    /// The last `n` inputs of the best row: its last waypoint (`n` = the waypoint's
+    /// dimension: "the best waypoint seen so far") or its whole trajectory.
     fn best_tail(&self, n: usize) -> Option<Vec<f64>> {
         self.best.map(|b| {
             let row = &self.x[b * self.input_dim..(b + 1) * self.input_dim];
@@ -209,6 +204,22 @@ impl PartialEq for SequentialBandit {
 
 /// Salt of the seed of greedy plans' start perturbations (see [`SequentialBandit::plan`]).
 const GREEDY_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// A start `sigma`-Gaussian-perturbed around `center`, kept in the normalised box.
+fn perturbed(center: &[f64], sigma: f64, rng: &mut Pcg64) -> Vec<f64> {
+    center
+        .iter()
+        .map(|&b| {
+            let z: f64 = StandardNormal.sample(rng);
+            (b + sigma * z).clamp(-1.0, 1.0)
+        })
+        .collect()
+}
+
+/// A uniformly random point of the normalised box `[-1, 1]^n`.
+fn uniform(n: usize, rng: &mut Pcg64) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(-1.0..=1.0)).collect()
+}
 
 fn normalize(v: f64, lo: f64, hi: f64) -> f64 {
     if hi > lo {
@@ -313,35 +324,25 @@ impl SequentialBandit {
     }
 
     fn starts(&self, j: usize, rng: &mut Pcg64) -> Vec<Vec<f64>> {
-        let d = self.config.waypoint_dim();
-        let sigma = self.config.start_sigma;
-        let uniform = |rng: &mut Pcg64| -> Vec<f64> {
-            (0..d).map(|_| rng.random_range(-1.0..=1.0)).collect()
-        };
-        let mut starts = Vec::with_capacity(self.config.n_starts + self.config.random_starts);
-        match self.datasets[j].best_waypoint(d) {
+        let c = &self.config;
+        let d = c.waypoint_dim();
+        let mut starts = Vec::with_capacity(c.n_starts + c.random_starts);
+        match self.datasets[j].best_tail(d) {
             Some(best) => {
                 let best: Vec<f64> = best.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
                 starts.push(best.clone());
-                for _ in 1..self.config.n_starts {
-                    starts.push(
-                        best.iter()
-                            .map(|&b| {
-                                let z: f64 = StandardNormal.sample(rng);
-                                (b + sigma * z).clamp(-1.0, 1.0)
-                            })
-                            .collect(),
-                    );
+                for _ in 1..c.n_starts {
+                    starts.push(perturbed(&best, c.start_sigma, rng));
                 }
             }
             None => {
-                for _ in 0..self.config.n_starts {
-                    starts.push(uniform(rng));
+                for _ in 0..c.n_starts {
+                    starts.push(uniform(d, rng));
                 }
             }
         }
-        for _ in 0..self.config.random_starts {
-            starts.push(uniform(rng));
+        for _ in 0..c.random_starts {
+            starts.push(uniform(d, rng));
         }
         starts
     }
@@ -404,27 +405,15 @@ impl SequentialBandit {
     /// perturbations of `seq` and `random_starts` uniform ones (normalised units).
     fn joint_starts(&self, j: usize, seq: &[f64], rng: &mut Pcg64) -> Vec<Vec<f64>> {
         let c = &self.config;
-        let sigma = c.start_sigma;
         let mut starts = vec![seq.to_vec()];
         if let Some(best) = self.datasets[j].best_tail(seq.len()) {
             starts.push(best.iter().map(|v| v.clamp(-1.0, 1.0)).collect());
         }
         for _ in 1..c.n_starts {
-            starts.push(
-                seq.iter()
-                    .map(|&b| {
-                        let z: f64 = StandardNormal.sample(rng);
-                        (b + sigma * z).clamp(-1.0, 1.0)
-                    })
-                    .collect(),
-            );
+            starts.push(perturbed(seq, c.start_sigma, rng));
         }
         for _ in 0..c.random_starts {
-            starts.push(
-                (0..seq.len())
-                    .map(|_| rng.random_range(-1.0..=1.0))
-                    .collect(),
-            );
+            starts.push(uniform(seq.len(), rng));
         }
         starts
     }
@@ -520,7 +509,7 @@ impl SequentialBandit {
             let trained = self.ensembles[i].train_steps() > 0;
             // Lines 8–9 (Thompson sampling), or the schedule's other phases.
             let w = match phase {
-                Phase::Random => (0..d).map(|_| rng.random_range(-1.0..=1.0)).collect(),
+                Phase::Random => uniform(d, rng),
                 Phase::Thompson(_) => {
                     let k = rng.random_range(0..self.ensembles[i].n_members());
                     phase = Phase::Thompson(k);
@@ -549,7 +538,7 @@ impl SequentialBandit {
                 // Greedy plan before any training: the best waypoint seen so far, else the
                 // centre of the box.
                 _ => self.datasets[i]
-                    .best_waypoint(d)
+                    .best_tail(d)
                     .unwrap_or_else(|| vec![0.0; d]),
             };
             traj_n.extend(w);
