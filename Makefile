@@ -10,21 +10,28 @@ PIP    := $(PY) -m pip install --disable-pip-version-check -q -c constraints.txt
 # The engine trains members in parallel with rayon; cap it like the rest of the machine.
 export RAYON_NUM_THREADS ?= 2
 
-.PHONY: venv build run test test-rust test-python lint fmt bench-speed bench-wrapper bench-learning clean
+.PHONY: system venv build run test test-rust test-python lint fmt bench-speed bench-wrapper bench-learning clean
 
-$(VENV)/.base: constraints.txt pyproject.toml
+# The system packages the set-up and the tests need (Debian 12 names), installed only where
+# one is missing: python3.11-venv (`python3 -m venv` on a system Python), libgl1 and
+# libglib2.0-0 (robosuite imports OpenCV, which loads them), chromium and chromium-driver
+# (the report test opens report.html in a real headless browser).
+LDCONFIG := $(shell command -v ldconfig || echo /sbin/ldconfig)
+SYSTEM_CHECKS := $(PYTHON) -c "import ensurepip" 2>/dev/null \
+	&& $(LDCONFIG) -p | grep -q 'libGL.so.1 ' && $(LDCONFIG) -p | grep -q 'libglib-2.0.so.0 ' \
+	&& command -v chromium >/dev/null && command -v chromedriver >/dev/null
+system:
+	@$(SYSTEM_CHECKS) || { \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		$$SUDO apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+			python3.11-venv libgl1 libglib2.0-0 chromium chromium-driver; }
+
+$(VENV)/.base: constraints.txt pyproject.toml | system
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco scipy matplotlib tqdm rich \
 		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium robosuite h5py
 	touch $@
-
-# The report test opens report.html in a real headless Chromium (Debian's packages).
-$(VENV)/.browser:
-	command -v chromium >/dev/null && command -v chromedriver >/dev/null || { \
-		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
-		$$SUDO apt-get update -qq && \
-		DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium chromium-driver; }
-	mkdir -p $(VENV) && touch $@
 
 venv: $(VENV)/.base
 
@@ -37,12 +44,13 @@ run: build
 test-rust:
 	cargo test --all-targets
 
-test-python: build $(VENV)/.browser
+test-python: build system
 	$(PY) -m pytest -q
 
 test: test-rust test-python
 
 lint: venv
+	command -v rustup >/dev/null && rustup component add clippy rustfmt 2>/dev/null || true
 	cargo fmt --all -- --check
 	cargo clippy --all-targets -- -D warnings
 	$(VENV)/bin/ruff check .

@@ -406,20 +406,42 @@ def test_resume_after_a_kill_loses_no_episode(tmp_path):
 
     def load(path):
         with open(path / "metrics.csv", newline="") as f:
-            return [
-                (r["episode"], r["waypoint"], r["phase"], r["return"], r["seed"])
-                for r in csv.DictReader(f)
-            ]
+            # every column but the wall time
+            return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
 
-    a, b = load(tmp_path / "a" / "r"), load(run)
-    assert [int(r[0]) for r in b] == list(range(30))  # every episode exactly once
+    straight_run = tmp_path / "a" / "r"
+    a, b = load(straight_run), load(run)
+    assert [int(r["episode"]) for r in b] == list(range(30))  # every episode exactly once
     assert a == b  # and the same episodes as the uninterrupted run
-    ea = json.loads((tmp_path / "a" / "r" / "eval.json").read_text())
+    ea = json.loads((straight_run / "eval.json").read_text())
     eb = json.loads((run / "eval.json").read_text())
     assert ea == eb
     for name in ("config.json", "learning_curve.png", "agent.zip", "checkpoints/latest.zip"):
         assert (run / name).exists(), name
     assert list((run / "tb").glob("run_*/events.out.tfevents.*"))
+
+    def saved(path):
+        """An agent file's metadata (but when it was saved) and its learner's bytes."""
+        with zipfile.ZipFile(path) as zf:
+            meta = json.loads(zf.read("agent.json"))
+            del meta["saved_at"]
+            return meta, zf.read("bandit.bin")
+
+    # the resumed agent is the uninterrupted one: the same learner, byte for byte, the same
+    # counters and prediction generator; and so is every checkpoint
+    files = sorted(p.relative_to(straight_run) for p in straight_run.rglob("*.zip"))
+    assert [str(f) for f in files] == [
+        "agent.zip",
+        "checkpoints/latest.zip",
+        "checkpoints/waypoint1.zip",  # the agent as each waypoint was learned
+        "checkpoints/waypoint2.zip",
+    ]
+    assert sorted(p.relative_to(run) for p in run.rglob("*.zip")) == files
+    for name in files:
+        meta, learner = saved(run / name)
+        assert (meta, learner) == saved(straight_run / name), name
+    meta, learner = saved(run / "agent.zip")
+    assert meta["num_episodes"] == 30 and learner == saved(run / "checkpoints/latest.zip")[1]
 
 
 def test_eval_prints_success_and_return_with_confidence_intervals(tmp_path):

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from result_checks import check_evaluation, check_training
 
 from waypoint_rl.bench import get_suite, load_suites, read_records, run_sweep
 from waypoint_rl.bench.results import ResultsWriter, done_keys, run_key
@@ -241,7 +242,10 @@ def test_sweep_runs_every_task_agent_seed_once_on_two_workers(suite, markers, tm
     assert set(r["machine"]) >= {"cpu_count", "platform"}
     assert os.uname().nodename not in json.dumps(r["machine"])
     assert "commit" in r["git"] and r["backend"] == "process" and r["command"] == "test"
-    assert r["wall_s"] > 0 and r["train_s"] >= 0 and r["eval_s"] >= 0
+    # durations: no absolute value (a fast machine may take any time), but training and
+    # evaluation are disjoint parts of the run's wall time
+    assert r["train_s"] >= 0 and r["eval_s"] >= 0
+    assert r["train_s"] + r["eval_s"] <= r["wall_s"]
     assert out.read_bytes().endswith(b"\n") and out.read_bytes().count(b"\n") == 8
 
 
@@ -418,8 +422,10 @@ def test_cli_bench_smoke_suite_with_every_real_agent_then_report(tmp_path, capsy
         (t, a) for t in ("reach-v3", "button-press-topdown-v3") for a in AGENTS
     }
     for r in records:
-        assert len(r["train"]["successes"]) == 4
-        assert len(r["eval"]["successes"]) == 2 and 0.0 <= r["eval"]["success_rate"] <= 1.0
+        episode_steps = task_spec(r["config"]["task"]).episode_steps
+        check_training(r["train"], 4, episode_steps)
+        check_evaluation(r["eval"], 2)
+        assert r["eval"]["low_level_steps"] <= episode_steps
         assert r["config"]["agent"]  # the agent's resolved hyperparameters
         assert r["command"].startswith("waypoint-rl bench --suite metaworld-smoke")
     capsys.readouterr()

@@ -1,8 +1,10 @@
 """The Python face of the Rust engine: numpy in and out, errors that name the argument."""
 
+import os
 import pickle
+import subprocess
+import sys
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -416,11 +418,44 @@ class TestReadObsPart:
 
 
 def test_predict_return_has_one_value_per_member_in_return_units():
-    bandit = small_bandit(return_scale=0.01)
-    run(bandit, 15, seed=5)
-    preds = bandit.predict_return([0.5, 0.0], np.zeros((1, 4)))
-    assert preds.shape == (3,) and np.all(np.isfinite(preds))
-    assert bandit.dataset_size() == 15
+    """The models learn scaled (return_scale) and standardised targets; predict_return
+    undoes both: returns around 1000 are predicted around 1000, and 10x the returns give
+    10x the predictions, whatever return_scale."""
+    rng = np.random.default_rng(0)
+    n = 40
+    contexts = np.column_stack([rng.uniform(0, 1, n), rng.uniform(-1, 1, n)])
+    trajectories = rng.uniform([-0.5, -0.5, 0.0, -1.0], [0.5, 0.5, 0.3, 1.0], (n, 1, 4))
+    w = trajectories[:, 0]
+    returns = 1000.0 + 50.0 * (contexts[:, 0] - contexts[:, 1] + 2 * w[:, 0] - w[:, 3])
+
+    def fit(returns: np.ndarray, **settings) -> np.ndarray:
+        """The ensemble mean at the training points after one long training round."""
+        bandit = small_bandit(
+            num_waypoints=1,
+            episodes_per_waypoint=[n + 1],
+            hidden=[32, 32],
+            train_steps=3000,
+            reset_prob=0.0,  # no member re-initialised after training
+            **settings,
+        )
+        bandit.add_samples(contexts[:-1], trajectories[:-1], returns[:-1])
+        bandit.observe(contexts[-1], trajectories[-1], returns[-1])  # trains on all n
+        assert bandit.dataset_size() == n
+        preds = np.array(
+            [bandit.predict_return(c, t) for c, t in zip(contexts, trajectories, strict=True)]
+        )
+        assert preds.shape == (n, 3) and np.all(np.isfinite(preds))  # one per member
+        return preds.mean(axis=1)
+
+    spread = returns.std()  # ~50: predictions within a return unit, not standardised
+    fitted = fit(returns, return_scale=0.01)
+    np.testing.assert_allclose(fitted, returns, rtol=0, atol=0.01 * spread)
+    # standardised targets are the same for every scale of the returns or return_scale
+    np.testing.assert_allclose(fit(10 * returns, return_scale=0.01), 10 * fitted, rtol=1e-5)
+    np.testing.assert_allclose(fit(returns, return_scale=1.0), fitted, rtol=1e-5)
+    # without standardisation the models fit scaled targets around 1000 x 0.001 = 1
+    raw = fit(returns, return_scale=0.001, normalize_returns=False)
+    np.testing.assert_allclose(raw, returns, rtol=0, atol=0.1 * spread)
 
 
 class TestEnsemble:
@@ -484,26 +519,95 @@ class TestEnsemble:
 
 
 def test_gil_is_released_while_training():
-    """Another Python thread keeps running while the engine trains."""
+    """Another Python thread keeps running while the engine trains: it ticks again and again
+    between train() starting and returning. No clock is read: where training is too quick
+    for enough ticks (a fast machine), it trains for twice as many steps, and again."""
     ens = Ensemble(8, n_members=10, hidden=[128, 128], seed=0)
     x = np.random.default_rng(0).normal(size=(300, 8))
     y = x.sum(axis=1)
-    ticks = 0
-    stop = threading.Event()
 
-    def count():
-        nonlocal ticks
-        while not stop.is_set():
-            ticks += 1
-            time.sleep(0.001)
+    def ticks_while_training(steps: int) -> int:
+        started, finished = threading.Event(), threading.Event()
+        ticks = 0
 
-    t = threading.Thread(target=count)
-    t.start()
-    start = time.perf_counter()
-    ens.train(x, y, steps=300)
-    elapsed = time.perf_counter() - start
-    stop.set()
-    t.join()
-    # With the GIL held the counter thread could not tick at all during train().
-    assert elapsed > 0.02
-    assert ticks >= 5
+        def count():
+            nonlocal ticks
+            started.wait()
+            while not finished.wait(0.0005):  # waiting releases the GIL to train()
+                ticks += 1
+
+        t = threading.Thread(target=count)
+        t.start()
+        started.set()
+        ens.train(x, y, steps=steps)
+        finished.set()
+        t.join()
+        return ticks
+
+    # With the GIL held the counter could tick only around the call, once or twice (when
+    # it takes the GIL as train() is entered or returns), however long training takes.
+    counts = []
+    for steps in (50 * 2**k for k in range(9)):
+        counts.append(ticks_while_training(steps))
+        if counts[-1] >= 20:
+            break
+    assert counts[-1] >= 20, counts
+
+
+#: A small learner run through its whole schedule (plan / observe, Thompson sampling and
+#: the maximiser's parallel starts, joint plans), then a greedy plan: writes every plan and
+#: the learner's bytes beside argv[1], prints the process's thread count.
+THREADS_SCRIPT = """
+import sys
+from pathlib import Path
+
+import numpy as np
+from waypoint_rl import SequentialBandit
+
+bandit = SequentialBandit(
+    [0.0, -1.0], [1.0, 1.0], [-0.5, -0.5, 0.0, -1.0], [0.5, 0.5, 0.3, 1.0],
+    num_waypoints=2, episodes_per_waypoint=[20, 20], random_episodes=5, n_members=5,
+    hidden=[32, 32], min_samples=4, train_steps=20, random_starts=2, seed=3,
+)
+rng = np.random.default_rng(0)
+plans = []
+while not bandit.done:
+    context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
+    trajectory = bandit.plan(context)
+    target = np.array([context[0] - 0.5, 0.2 * context[1], 0.1, 1.0])
+    bandit.observe(context, trajectory, float(-np.sum((trajectory - target) ** 2)))
+    plans.append(trajectory)
+plans.append(bandit.plan([0.5, 0.5], explore=False))
+out = Path(sys.argv[1])
+out.with_suffix(".plans").write_bytes(np.concatenate([p.ravel() for p in plans]).tobytes())
+out.with_suffix(".bandit").write_bytes(bandit.to_bytes())
+status = Path("/proc/self/status")
+lines = status.read_text().splitlines() if status.exists() else []
+print(next((line.split()[1] for line in lines if line.startswith("Threads:")), "unknown"))
+"""
+
+
+def test_plans_and_learner_do_not_depend_on_the_thread_count(tmp_path):
+    """The ensemble trains its members and the maximiser runs its starts in parallel (rayon):
+    with one thread or two, a learner's plans and bytes are the same, bit for bit."""
+    got = {}
+    for threads in (1, 2):
+        env = {**os.environ, "RAYON_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": "1"}
+        out = tmp_path / f"threads{threads}"
+        proc = subprocess.run(
+            [sys.executable, "-c", THREADS_SCRIPT, str(out)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        plans = out.with_suffix(".plans").read_bytes()
+        got[threads] = (plans, out.with_suffix(".bandit").read_bytes(), proc.stdout.strip())
+    (plans1, bytes1, count1), (plans2, bytes2, count2) = got[1], got[2]
+    assert len(plans1) == (20 * 1 + 20 * 2 + 2) * 4 * 8  # 40 plans and a greedy one, float64
+    assert len(set(np.frombuffer(plans1).tolist())) > 100  # not one plan again and again
+    assert plans1 == plans2
+    assert bytes1 == bytes2
+    if count1 != "unknown":  # Linux: rayon started one worker thread, then two
+        assert int(count2) == int(count1) + 1

@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from result_checks import check_episodes, check_evaluation
 
 pytest.importorskip("robosuite")
 
@@ -18,6 +19,7 @@ import waypoint_rl
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots.robosuite import TASKS, RobosuiteGymEnv, make_env
 from waypoint_rl.robots.robosuite_rewards import (
+    AuthorsNutAssemblyReward,
     AuthorsPickPlaceReward,
     AuthorsStackReward,
 )
@@ -257,6 +259,72 @@ def test_authors_pickplace_reward_reaches_above_the_object():
     assert r != pytest.approx(info["robosuite_reward"])
 
 
+def test_authors_nut_assembly_reward_follows_its_documented_stages(monkeypatch):
+    env = AuthorsNutAssemblyReward(make_env("NutAssemblyRound", horizon=20, seed=0))
+    env.reset(seed=0)
+    rs = env.rs
+    nut, square = rs.nuts[rs.nut_to_id["round"]], rs.nuts[rs.nut_to_id["square"]]
+    body = rs.obj_body_id[nut.name]
+
+    def hand_to_nut() -> np.ndarray:
+        return (
+            rs.sim.data.body_xpos[body] - rs.sim.data.site_xpos[rs.robots[0].eef_site_id["right"]]
+        )
+
+    def reach() -> float:  # 0.2 * (1 - tanh(10 d)), d: the hand's distance to the nut
+        return 0.2 * (1 - np.tanh(10 * np.linalg.norm(hand_to_nut())))
+
+    assert 0 < env.compute() == pytest.approx(reach())
+    # the hand moves to the (flat) nut: each step's reward is the reach term, growing
+    rewards = []
+    for _ in range(7):
+        action = np.zeros(7)
+        action[:3] = np.clip(hand_to_nut() / 0.05, -1, 1)
+        _, r, *_, info = env.step(action)
+        assert r == pytest.approx(reach()) and r != pytest.approx(info["robosuite_reward"])
+        rewards.append(r)
+    assert np.all(np.diff(rewards) > 0) and rewards[-1] > 0.1, rewards
+
+    # states set by hand (the hand back where reset put it, far from the nut and the pegs)
+    env.reset(seed=0)
+    xy, table = rs.sim.data.body_xpos[body][:2].copy(), rs.table_offset[2]
+    peg1 = rs.sim.data.body_xpos[rs.peg1_body_id][:2].copy()  # the square nut's peg
+    peg2 = rs.sim.data.body_xpos[rs.peg2_body_id][:2].copy()  # the round nut's
+
+    def place(xy, z, angle=0.0, axis=(0.0, 0.0, 1.0), obj=nut) -> float:
+        quat = np.r_[np.cos(angle / 2), np.sin(angle / 2) * np.asarray(axis)]
+        rs.sim.data.set_joint_qpos(obj.joints[0], np.r_[xy, z, quat])
+        rs.sim.forward()
+        return env.compute()
+
+    low, lifted = table + 0.01, table + 0.15
+    assert 0 < place(xy, low) == pytest.approx(reach())
+    assert place(xy, low, 1.0) == pytest.approx(reach())  # a turn about z is no tilt
+    assert place(xy, low, 0.005, (1, 0, 0)) == pytest.approx(reach())  # within 0.01 rad
+    assert place(xy, low, 0.02, (1, 0, 0)) == -0.1  # rolled
+    assert place(xy, low, 0.02, (0, 1, 0)) == -0.1  # pitched
+    assert place(peg2, low) == 20.0  # on its peg
+    assert rs.objects_on_pegs[rs.nut_to_id["round"]]
+    assert place(peg1, low) == pytest.approx(reach())  # on the other nut's peg: nothing
+    place(peg1, low, obj=square)  # 20 per nut on its peg
+    assert place(xy, low) == pytest.approx(20.0 + reach())
+    place(xy + 1.0, low, obj=square)
+
+    # grasped (as robosuite would report a grasp of the round nut)
+    def grasp(gripper, object_geoms) -> bool:
+        return object_geoms == nut.contact_geoms
+
+    monkeypatch.setattr(rs, "_check_grasp", grasp)
+    assert place(xy, low) == 0.35  # the grasp term beats reaching
+    assert place(xy, low, 0.02, (1, 0, 0)) == -0.1  # tilted: no grasp reward
+    beside = peg2 + np.array([0.02, 0.0])  # 2 cm from its peg
+    assert place(beside, table + 0.09) == 0.35  # not lifted: z <= table + 0.1
+    assert place(xy, lifted) == 0.5  # lifted, far from its peg: lift beats hover
+    hover = (1 - np.tanh(5 * 0.02)) * 0.7 * 2.5  # lifted, 2 cm beside its peg
+    assert place(beside, lifted) == pytest.approx(hover)
+    assert place(peg2 + np.array([0.0, -0.02]), lifted) == pytest.approx(hover)
+
+
 def test_reward_names_are_checked_and_lift_keeps_its_reward():
     with pytest.raises(ValueError, match="reward"):
         gym.make("waypoint_rl/Robosuite-Stack", reward="nope")
@@ -275,9 +343,14 @@ def test_benchmark_agents_train_and_evaluate_on_a_robosuite_task(name):
         agent.train(4, records.append)
         assert [r["episode"] for r in records] == [0, 1, 2, 3]
         result = agent.evaluate(2, seed=1_000_000)
-    assert len(result["successes"]) == 2 and 0.0 <= result["success_rate"] <= 1.0
+    check_episodes([r["success"] for r in records], [r["ret"] for r in records], 4)
+    check_evaluation(result, 2)
+    # an episode runs at most T x steps_per_waypoint low-level steps (robosuite's horizon)
+    assert all(0 < r["low_level_steps"] <= 30 for r in records)
+    assert 0 < result["low_level_steps"] <= 30
     if name == "sac":  # low-level episodes: robosuite's horizon, T x steps_per_waypoint
         assert all(r["low_level_steps"] == 30 for r in records)
+        assert result["low_level_steps"] == 30
 
 
 def test_the_object_frame_suite_differs_from_the_paper_suite_only_in_its_anchors():
