@@ -245,6 +245,57 @@ def test_sweep_runs_every_task_agent_seed_once_on_two_workers(suite, markers, tm
     assert out.read_bytes().endswith(b"\n") and out.read_bytes().count(b"\n") == 8
 
 
+def test_a_committed_results_file_needs_a_clean_tree_or_allow_dirty(suite, markers, tmp_path):
+    from waypoint_rl.bench import runner
+
+    dirty = {"commit": "abc", "dirty": True, "diff_sha256": "d" * 64}
+    results = runner.repository_root() / "benchmarks" / "results"
+    out = results / f"refused-{os.getpid()}.jsonl"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "git_commit", lambda *a, **k: dict(dirty))
+        with pytest.raises(ValueError, match=r"--out: .*uncommitted changes.*--allow-dirty"):
+            sweep(suite, out, seeds=1)
+        assert not out.exists() and not executed(markers)
+        # Outside benchmarks/results nothing is refused, and the records keep the diff's hash.
+        elsewhere = tmp_path / "r.jsonl"
+        assert sweep(suite, elsewhere, seeds=1, tasks=["reach-v3"]).ran == 2
+        assert all(r["git"] == dirty for r in read_records(elsewhere))
+        # Told, the committed file is written, with the hash.
+        try:
+            assert sweep(suite, out, seeds=1, tasks=["reach-v3"], allow_dirty=True).ran == 2
+            assert all(r["git"]["diff_sha256"] == "d" * 64 for r in read_records(out))
+        finally:
+            out.unlink(missing_ok=True)
+    with pytest.MonkeyPatch.context() as mp:  # a clean tree writes there without being told
+        mp.setattr(runner, "git_commit", lambda *a, **k: {"commit": "abc", "dirty": False})
+        try:
+            assert sweep(suite, out, seeds=1, tasks=["reach-v3"]).ran == 2
+        finally:
+            out.unlink(missing_ok=True)
+
+
+def test_git_provenance_hashes_the_uncommitted_diff(tmp_path):
+    import subprocess
+
+    from waypoint_rl.bench.runner import git_commit
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "f.txt").write_text("one\n")
+    git("add", "f.txt")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    clean = git_commit(tmp_path)
+    assert clean["dirty"] is False and "diff_sha256" not in clean and len(clean["commit"]) == 40
+    (tmp_path / "f.txt").write_text("two\n")
+    a = git_commit(tmp_path)
+    (tmp_path / "f.txt").write_text("three\n")
+    b = git_commit(tmp_path)
+    assert a["dirty"] is True and len(a["diff_sha256"]) == 64
+    assert a["diff_sha256"] != b["diff_sha256"] and a["commit"] == b["commit"] == clean["commit"]
+
+
 def test_interrupted_sweep_resumes_without_rerunning_or_losing_runs(suite, markers, tmp_path):
     out = tmp_path / "results.jsonl"
     sweep(suite, out, seeds=[0])  # the part of the sweep that finished before the "crash"

@@ -83,6 +83,12 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument("--dry-run", action="store_true", help="show what would run, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--allow-dirty",
+        action="store_true",
+        help="write into this checkout's benchmarks/results/ although the tree has "
+        "uncommitted changes (refused otherwise; every record keeps the diff's hash)",
+    )
     p.set_defaults(bench_parser=p)
 
     p = sub.add_parser(
@@ -241,6 +247,7 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         address=args.address,
         progress=not args.no_progress,
         command=command,
+        allow_dirty=args.allow_dirty,
     )
     print(
         f"{summary.planned} runs: {summary.skipped} already done, {summary.ran} ran now, "

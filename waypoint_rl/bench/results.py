@@ -27,7 +27,8 @@ A record (``schema`` 1; keys sorted in the file)::
     train_s, eval_s, wall_s                 seconds: training, evaluation, the whole run
     started_at, finished_at                 UTC, ISO 8601
     command           the sweep's command line
-    git               {"commit": HEAD or null, "dirty": uncommitted changes or null}
+    git               {"commit": HEAD or null, "dirty": uncommitted changes or null,
+                      "diff_sha256": SHA-256 of `git diff HEAD`, where dirty}
     backend           "process" | "ray" | "inline"
     versions          {"python", "numpy", "waypoint_rl", "torch", ...}: installed versions
     machine           {"cpu_count", "cpus_usable", "platform", "machine", "processor",

@@ -24,6 +24,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import platform
 import shlex
@@ -151,25 +152,64 @@ def machine_info() -> dict[str, Any]:
 
 def git_commit(where: str | Path | None = None) -> dict[str, Any]:
     """``{"commit": HEAD or None, "dirty": bool or None}`` of the git checkout holding
-    ``where`` (default: this package's source), None where there is no git or no checkout."""
+    ``where`` (default: this package's source), None where there is no git or no checkout.
+    A dirty tree also gets ``"diff_sha256"``: the SHA-256 of ``git diff HEAD`` (tracked
+    files), so a record says which uncommitted changes it ran with."""
     cwd = Path(where) if where is not None else Path(__file__).resolve().parent
+
+    def git(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=30)
+
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10
-        )
+        head = git("rev-parse", "HEAD")
         if head.returncode != 0:
             return {"commit": None, "dirty": None}
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+        status = git("status", "--porcelain", "--untracked-files=no")
+        dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
+        out: dict[str, Any] = {"commit": head.stdout.strip() or None, "dirty": dirty}
+        if dirty:
+            diff = git("diff", "HEAD", "--binary")
+            if diff.returncode == 0:
+                out["diff_sha256"] = hashlib.sha256(diff.stdout.encode()).hexdigest()
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return out
+
+
+def repository_root(where: str | Path | None = None) -> Path | None:
+    """The top of the git checkout holding ``where`` (default: this package's source)."""
+    cwd = Path(where) if where is not None else Path(__file__).resolve().parent
+    try:
+        top = subprocess.run(
+            ["git", "rev-parse", "--show-toplevel"],
             cwd=cwd,
             capture_output=True,
             text=True,
-            timeout=30,
+            timeout=10,
         )
     except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
-    dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
-    return {"commit": head.stdout.strip() or None, "dirty": dirty}
+        return None
+    path = top.stdout.strip()
+    return Path(path).resolve() if top.returncode == 0 and path else None
+
+
+def check_committed_results(out: str | Path, git: Mapping[str, Any], allow_dirty: bool) -> None:
+    """Refuse to write a committed results file (under this checkout's
+    ``benchmarks/results/``) from a tree with uncommitted changes, unless ``allow_dirty``:
+    a committed result must come from a recorded commit. Files elsewhere are never refused."""
+    if allow_dirty or not git.get("dirty"):
+        return
+    root = repository_root()
+    if root is None:
+        return
+    results = root / "benchmarks" / "results"
+    target = Path(out).resolve()
+    if target.is_relative_to(results):
+        raise ValueError(
+            f"--out: {out} is a committed results file (under {results}), but the tree at "
+            f"{git.get('commit')} has uncommitted changes; commit them, or pass "
+            "--allow-dirty (allow_dirty=True) to record the diff's hash with every run"
+        )
 
 
 def _limit_threads() -> None:
@@ -610,6 +650,7 @@ def run_sweep(
     progress: bool = True,
     command: str | None = None,
     log: Callable[[str], None] | None = None,
+    allow_dirty: bool = False,
 ) -> SweepSummary:
     """Run every (task, agent, seed) of a suite not yet in ``out``, appending one record per
     finished run.
@@ -633,6 +674,8 @@ def run_sweep(
         progress: show a tqdm bar (runs done, running, failed).
         command: the command line recorded in every record (default: ``sys.argv``).
         log: where one line per finished run goes (default: above the progress bar).
+        allow_dirty: write into this checkout's ``benchmarks/results/`` although the tree
+            has uncommitted changes (refused otherwise; the records carry the diff's hash).
     """
     if isinstance(suite, str):
         suite = get_suite(suite)
@@ -672,6 +715,8 @@ def run_sweep(
         overrides=overrides,
     )
     out = Path(out)
+    git = git_commit()
+    check_committed_results(out, git, allow_dirty)
     emit = log or _tqdm_write
     with ResultsWriter(out) as writer:  # the lock first: nobody else appends while we read
         torn = repair_torn_tail(out)
@@ -691,7 +736,7 @@ def run_sweep(
         if todo:
             context = {
                 "command": command or shlex.join(["waypoint-rl", *sys.argv[1:]]),
-                "git": git_commit(),
+                "git": git,
                 "backend": "inline" if workers == 0 else backend,
             }
             _drive(
