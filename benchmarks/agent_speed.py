@@ -376,17 +376,24 @@ class Side:
                 self.result.nfev_current.append(nfev["current"])
 
 
-def versions() -> dict[str, str]:
+def versions() -> dict[str, Any]:
     import scipy
     import torch
+
+    from waypoint_rl.bench.runner import cpu_model
 
     out = {
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "torch": torch.__version__,
+        # The torch agent runs on the CPU whatever the wheel was built for: say both.
+        "torch_device": "cpu",
+        "torch_cuda_build": torch.version.cuda,
+        "torch_threads": torch.get_num_threads(),
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
+        "cpu_model": cpu_model(),
     }
     try:
         from importlib.metadata import version

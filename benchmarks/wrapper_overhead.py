@@ -11,8 +11,11 @@ interleaved round by round:
 
 The three must produce the same observations (checked: the benchmark fails otherwise), so
 they do the same simulated work. Each round runs every episode the three ways back to back
-(rotating the order); the printed ratios are medians of those paired per-episode ratios,
-with their 10th-90th percentiles, because the machine is shared and noisy.
+(rotating the order). Two summaries of the same timings are printed, because they can
+disagree on a shared, noisy machine: the ratio of the total times (what a user waits for),
+and the median of the paired per-episode ratios with their 10th-90th percentiles (robust to
+a burst of load hitting one episode). The target counts as met only when both meet it. The
+JSON keeps every episode's three times, so any other summary can be computed from it.
 
 Reproduce::
 
@@ -34,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from waypoint_rl.bench.runner import cpu_model
 from waypoint_rl.envs import WaypointEnv
 from waypoint_rl.robots.metaworld import make_env
 
@@ -125,6 +129,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     bare = make_env(task, seed=args.seed)
     plan = waypoints_for(args.seed, args.episodes, args.waypoints)
     times: dict[str, list[float]] = {"wrapper": [], "python": [], "replay": []}
+    per_episode: list[dict[str, Any]] = []
     # Warm-up, and the equivalence check.
     _, obs_w = run_wrapper(wenv, plan, args.seed)
     _, obs_p, actions = run_python(bare, wenv, plan, args.seed, settings)
@@ -157,6 +162,7 @@ def bench_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
             t = {name: runners[name]() for name in order[k:] + order[:k]}
             for name, v in t.items():
                 times[name].append(v)
+            per_episode.append({"round": r, "episode": e, "order": list(t), **t})
             ratios["wrapper/python"].append(t["wrapper"] / t["python"])
             ratios["wrapper/replay"].append(t["wrapper"] / t["replay"])
             ratios["python/replay"].append(t["python"] / t["replay"])
@@ -169,11 +175,17 @@ def bench_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         "task": task,
         "low_level_steps_per_round": low_level_steps,
         "us_per_step": {k: 1e6 * v / steps_timed for k, v in total.items()},
+        "total_ratio": {
+            "wrapper/python": total["wrapper"] / total["python"],
+            "wrapper/replay": total["wrapper"] / total["replay"],
+            "python/replay": total["python"] / total["replay"],
+        },
         "wrapper_over_python": statistics.median(ratios["wrapper/python"]),
         "wrapper_over_replay": statistics.median(ratios["wrapper/replay"]),
         "python_over_replay": statistics.median(ratios["python/replay"]),
         "ratio_p10_p90": spread,
         "identical_observations": identical,
+        "episodes_s": per_episode,
     }
 
 
@@ -197,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         "metaworld": version("metaworld"),
         "waypoint_rl": version("waypoint_rl"),
         "platform": platform.platform(),
+        "cpu_model": cpu_model(),
     }
     print("# waypoint_rl wrapper overhead: WaypointEnv vs a plain Python loop vs replay")
     print("command:", " ".join([sys.executable, *sys.argv]))
@@ -206,26 +219,30 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(
         "| task | low-level steps | wrapper µs/step | Python loop µs/step | replay µs/step "
-        "| wrapper / Python loop (p10-p90) | wrapper / replay | Python loop / replay |"
+        "| wrapper / Python loop: totals | median per episode (p10-p90) "
+        "| wrapper / replay: totals, median | Python loop / replay: totals, median |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        u, sp = r["us_per_step"], r["ratio_p10_p90"]["wrapper/python"]
+        u, sp, tr = r["us_per_step"], r["ratio_p10_p90"]["wrapper/python"], r["total_ratio"]
         print(
             f"| {r['task']} | {r['low_level_steps_per_round']} | {u['wrapper']:.1f} | "
-            f"{u['python']:.1f} | {u['replay']:.1f} | {r['wrapper_over_python']:.3f} "
-            f"({sp[0]:.3f}-{sp[1]:.3f}) | {r['wrapper_over_replay']:.3f} | "
-            f"{r['python_over_replay']:.3f} |"
+            f"{u['python']:.1f} | {u['replay']:.1f} | {tr['wrapper/python']:.3f} | "
+            f"{r['wrapper_over_python']:.3f} ({sp[0]:.3f}-{sp[1]:.3f}) | "
+            f"{tr['wrapper/replay']:.3f}, {r['wrapper_over_replay']:.3f} | "
+            f"{tr['python/replay']:.3f}, {r['python_over_replay']:.3f} |"
         )
     print()
     for r in rows:
-        overhead = r["wrapper_over_python"] - 1.0
-        verdict = "meets" if overhead <= TARGET_OVERHEAD else "MISSES"
+        totals = r["total_ratio"]["wrapper/python"] - 1.0
+        median = r["wrapper_over_python"] - 1.0
+        verdict = "meets" if max(totals, median) <= TARGET_OVERHEAD else "MISSES"
         print(
-            f"{r['task']}: wrapper overhead over the Python loop {100 * overhead:+.1f}% "
-            f"({verdict} the <= {100 * TARGET_OVERHEAD:.0f}% target); over pure replay "
-            f"{100 * (r['wrapper_over_replay'] - 1):+.1f}%; observations identical: "
-            f"{r['identical_observations']}"
+            f"{r['task']}: wrapper overhead over the Python loop {100 * totals:+.1f}% in total "
+            f"time, {100 * median:+.1f}% per episode (median) ({verdict} the "
+            f"<= {100 * TARGET_OVERHEAD:.0f}% target on both); over pure replay "
+            f"{100 * (r['total_ratio']['wrapper/replay'] - 1):+.1f}% in total time; "
+            f"observations identical: {r['identical_observations']}"
         )
     if args.json:
         with open(args.json, "w") as f:

@@ -137,10 +137,25 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def cpu_model() -> str | None:
+    """The CPU's model name (``/proc/cpuinfo``'s first ``model name``), None where unknown."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "model name" and value.strip():
+                    return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
 def machine_info() -> dict[str, Any]:
-    """What the run ran on, without the host's name: CPU count, platform, architecture."""
+    """What the run ran on, without the host's name: CPU model and count, platform,
+    architecture."""
     affinity = getattr(os, "sched_getaffinity", None)
     return {
+        "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "cpus_usable": len(affinity(0)) if affinity else os.cpu_count(),
         "platform": platform.platform(),
