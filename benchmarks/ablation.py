@@ -1,9 +1,11 @@
-"""An ablation table from ``benchmarks/diagnose.py`` runs: one row per set-up, one change at
-a time, each with its evaluation success per task (mean over seeds, and per seed) and
-rliable's probability of improvement over the row before (stratified bootstrap 95 % CI over
-the common tasks and seeds).
+"""An ablation table from ``benchmarks/diagnose.py`` runs or bench sweeps: one row per
+set-up, one change at a time, each with its evaluation success per task (mean over seeds,
+and per seed) and rliable's probability of improvement over the row before (stratified
+bootstrap 95 % CI over the common tasks and seeds).
 
-Reproduce (each ``ROW=DIR`` is a diagnose ``--out`` folder, in ablation order)::
+Reproduce (each row is ``NAME=DIR``, a diagnose ``--out`` folder, or
+``NAME=FILE.jsonl:AGENT``, that agent's finished runs in a bench results file; in ablation
+order; every row uses the first row's tasks and seeds)::
 
     .venv/bin/python benchmarks/ablation.py paper=benchmarks/results/diagnosis \\
         random-starts=benchmarks/results/ablation/random-starts --out benchmarks/results/ablation
@@ -20,8 +22,25 @@ from typing import Any
 import numpy as np
 
 
-def load(folder: Path) -> dict[str, Any]:
-    data = json.loads((folder / "diagnosis.json").read_text())
+def load(source: str) -> dict[str, Any]:
+    """A row: a diagnose folder, or ``FILE.jsonl:AGENT`` of a bench results file."""
+    path, sep, agent = source.rpartition(":")
+    if sep and path.endswith(".jsonl"):
+        from waypoint_rl.bench.results import read_records
+
+        records = [r for r in read_records(path) if r["agent"] == agent and r["status"] == "ok"]
+        if not records:
+            raise SystemExit(f"{source}: no finished runs of agent {agent!r} in {path}")
+        overrides = {json.dumps(r["config"].get("overrides") or {}) for r in records}
+        commits = sorted({(r.get("git") or {}).get("commit") or "?" for r in records})
+        runs = [
+            {"task": r["task"], "seed": r["seed"], "eval_success": r["eval"]["success_rate"]}
+            for r in records
+        ]
+        meta = {"settings": {"bench": f"{path}:{agent}", "overrides": sorted(overrides)}}
+        meta["settings"]["commits"] = [c[:7] for c in commits]
+        return {"meta": meta, "runs": runs}
+    data = json.loads((Path(source) / "diagnosis.json").read_text())
     return {"meta": data["meta"], "runs": data["runs"]}
 
 
@@ -58,12 +77,13 @@ def main(argv: list[str] | None = None) -> int:
     for spec in args.rows:
         name, sep, folder = spec.partition("=")
         if not sep:
-            raise SystemExit(f"rows: expected NAME=DIR, got {spec!r}")
-        rows.append((name, load(Path(folder))))
+            raise SystemExit(f"rows: expected NAME=DIR or NAME=FILE.jsonl:AGENT, got {spec!r}")
+        rows.append((name, load(folder)))
     tasks = list(dict.fromkeys(r["task"] for r in rows[0][1]["runs"]))
     seeds = sorted({r["seed"] for r in rows[0][1]["runs"]})
     for name, row in rows:
         have = {(r["task"], r["seed"]) for r in row["runs"]}
+        row["runs"] = [r for r in row["runs"] if r["seed"] in seeds and r["task"] in tasks]
         missing = [(t, s) for t in tasks for s in seeds if (t, s) not in have]
         if missing:
             raise SystemExit(f"{name}: no runs for {missing} (every row needs the same runs)")
