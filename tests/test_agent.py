@@ -301,7 +301,7 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "random_episodes": 30,
         "thompson_episodes": 180,
         "noise_episodes": 180,
-        "prior_scale": 1.0,
+        "prior_scale": 3.0,
         "joint_plan": True,
     }
     assert json.dumps(default_settings()) == json.dumps(ours)

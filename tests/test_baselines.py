@@ -154,7 +154,7 @@ def test_ours_sizes_its_schedule_by_the_budget_and_executes_learned_waypoints_on
             1,
             4,
         )
-        assert (c["noise_episodes"], c["reset_until"], c["prior_scale"]) == (4, 2, 1.0)
+        assert (c["noise_episodes"], c["reset_until"], c["prior_scale"]) == (4, 2, 3.0)
         assert c["method"] == "default"
     # The paper's (75 random / Thompson to 100 / noise to 175 of 200), scaled to 4.
     with make_agent("ours-paper", task, seed=0, overrides=SMALL["ours"], budget=8) as agent:

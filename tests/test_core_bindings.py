@@ -246,11 +246,11 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_
         "random_episodes": 30,
         "thompson_episodes": 180,
         "noise_episodes": 180,
-        "prior_scale": 1.0,
+        "prior_scale": 3.0,
         "joint_plan": True,
     }
     bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
-    assert SequentialBandit(*bounds).config()["prior_scale"] == 1.0
+    assert SequentialBandit(*bounds).config()["prior_scale"] == 3.0
     with pytest.raises(ValueError, match="method: expected one of"):
         SequentialBandit(*bounds, method="papr")
     with pytest.raises(ValueError, match="method"):

@@ -200,9 +200,12 @@ impl Default for Settings {
     /// (`benchmarks/ablation.py`; README "The default learner and the paper's"): the
     /// posterior is sampled for most of each waypoint's budget (30 random interactions of
     /// 200, then Thompson sampling until 180, no mean-plus-noise phase, the mean for the
-    /// last 20); every member carries a randomised prior function of scale 1 (in
-    /// standardised-return units), so the ensemble keeps disagreeing where it has no data
-    /// instead of collapsing after a few dozen interactions; and plans are made over the
+    /// last 20); every member carries a randomised prior function of scale 3 (in
+    /// standardised-return units: away from the data the members disagree by about three
+    /// standard deviations of the returns seen), so the ensemble keeps disagreeing where it
+    /// has no data instead of collapsing after a few dozen interactions (scale 1 was the
+    /// first value measured; 3 escapes the local optima it left on drawer-open and push,
+    /// README "The default learner and the paper's"); and plans are made over the
     /// whole trajectory on the latest ensemble (`joint_plan`), so an earlier waypoint is
     /// chosen for what the later ones can earn after it.
     fn default() -> Self {
@@ -210,7 +213,7 @@ impl Default for Settings {
             random_episodes: 30,
             thompson_episodes: 180,
             noise_episodes: 180,
-            prior_scale: 1.0,
+            prior_scale: 3.0,
             joint_plan: true,
             ..Self::paper()
         }
@@ -742,7 +745,7 @@ mod tests {
         assert_eq!(
             c.ensemble,
             EnsembleConfig {
-                prior_scale: 1.0,
+                prior_scale: 3.0,
                 ..EnsembleConfig::default()
             }
         );

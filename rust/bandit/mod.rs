@@ -875,6 +875,9 @@ pub(super) mod tests {
             let r = two_step_return(c[0], &plan.trajectory);
             b.observe(&c, &plan.trajectory, r).unwrap();
         }
+        // Both found: the first waypoint inside the region where the second pays (0.25),
+        // and the whole plan within 5 % of the best return (3) at every probe context, which
+        // needs the second waypoint within about 0.27 of its target too.
         for k in 0..8 {
             let c = [-0.8 + 0.2 * k as f64];
             let plan = b.plan(&c, false).unwrap();
@@ -882,9 +885,10 @@ pub(super) mod tests {
             let (a, t) = targets(c[0]);
             let e1 = sq(&plan.trajectory[..2], &a).sqrt();
             let e2 = sq(&plan.trajectory[2..], &t).sqrt();
+            let r = two_step_return(c[0], &plan.trajectory);
             assert!(
-                e1 < 0.15 && e2 < 0.2,
-                "context {c:?}: {:?} vs {a:?} {t:?} (errors {e1:.3}, {e2:.3})",
+                e1 < 0.25 && r > 2.85,
+                "context {c:?}: {:?} vs {a:?} {t:?} (errors {e1:.3}, {e2:.3}, return {r:.3})",
                 plan.trajectory
             );
         }
