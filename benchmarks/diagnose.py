@@ -74,6 +74,16 @@ ORACLES: dict[str, Callable[[np.ndarray], list[tuple[np.ndarray, float]]]] = {
     ],
     # grasp at the puck (closing), carry it to the goal (closed)
     "pick-place-v3": lambda c: [(np.zeros(3), 1.0), (np.zeros(3), 1.0)],
+    # 9 cm above the handle's lever (closing), then down behind it and round to the goal
+    "door-open-v3": lambda c: [(np.r_[0, 0.02, 0.09], 1.0), (np.r_[0, 0.02, 0], 1.0)],
+    # at the goal (the closed drawer's handle): the hand pushes the drawer shut on its way
+    "drawer-close-v3": lambda c: [(np.zeros(3), -1.0)],
+    # grasp the peg (closing), carry it to 5 cm +x and 3 cm above the goal (head in the hole)
+    "peg-insert-side-v3": lambda c: [(np.zeros(3), 1.0), (np.r_[0.05, 0, 0.03], 1.0)],
+    # 3 cm -x of the handle, then push it +x to the goal's x (the handle is 9.5 cm in front)
+    "window-open-v3": lambda c: [(np.r_[-0.03, 0, 0], 1.0), (np.r_[0, -0.095, 0], 1.0)],
+    # +x of the handle (at reset it reads 0.2 m -x of where it is), then push it back there
+    "window-close-v3": lambda c: [(np.r_[0.19, 0, -0.04], 1.0), (np.r_[0, 0, -0.04], 1.0)],
 }
 
 
@@ -324,8 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = parse_settings(args.set)
     tasks = [t for t in args.tasks.split(",") if t]
     for t in tasks:
-        if t not in TASKS:
-            raise SystemExit(f"--tasks: {t!r} is not one of {list(TASKS)}")
+        if t not in ORACLES:
+            raise SystemExit(f"--tasks: {t!r} has no scripted waypoints (one of {list(ORACLES)})")
     seeds = [int(s) for s in args.seeds.split(",") if s]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

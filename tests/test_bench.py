@@ -157,24 +157,35 @@ def test_packaged_suites_build_valid_task_specs():
             spec = task_spec(fields)  # the real TaskSpec validates task, T and anchors
             assert spec.task == fields["task"]
             assert s.episodes_for(fields) >= 1
-    learning = suites["metaworld-learning"]
-    # The learning suite is the learning benchmark's set-up: the Meta-World presets.
-    from waypoint_rl.robots.metaworld import PRESETS, preset
-
-    assert [t["task"] for t in learning.tasks] == list(PRESETS)
-    for t in learning.tasks:
-        p = preset(t["task"])
-        assert (t["num_waypoints"], t["anchors"], t["success_bonus"]) == (
-            p["num_waypoints"],
-            list(p["anchors"]),
-            p["success_bonus"],
-        )
-        assert t["anchor_box"] == p.get("anchor_box", 0.2)
-    assert all(t["success_bonus"] == 500 and t["steps_per_waypoint"] == 50 for t in learning.tasks)
     mt10 = [t["task"] for t in suites["metaworld-mt10"].tasks]
     names = "reach push pick-place door-open drawer-open drawer-close button-press-topdown"
     names += " peg-insert-side window-open window-close"
     assert sorted(mt10) == sorted(f"{n}-v3" for n in names.split(" "))
+
+
+def assert_set_up_as_the_presets(tasks: list[dict]) -> None:
+    """Each task of a suite has its Meta-World preset's waypoints, frames, box and bonus
+    (and the presets' 50 steps per waypoint)."""
+    from waypoint_rl.robots.metaworld import PRESETS, preset
+
+    for t in tasks:
+        assert t["task"] in PRESETS, t["task"]
+        p = preset(t["task"])
+        got = (t["num_waypoints"], t["anchors"], t["anchor_box"], t["success_bonus"])
+        want = (p["num_waypoints"], list(p["anchors"]), p.get("anchor_box", 0.2))
+        assert got == (*want, p["success_bonus"]), t["task"]
+        assert t["steps_per_waypoint"] == 50, t["task"]
+
+
+def test_learning_suite_is_set_up_as_the_presets():
+    learning = load_suites()["metaworld-learning"]
+    names = ["reach", "button-press-topdown", "push", "drawer-open", "pick-place"]
+    assert [t["task"] for t in learning.tasks] == [f"{n}-v3" for n in names]
+    assert_set_up_as_the_presets(learning.tasks)
+
+
+def test_mt10_suite_is_set_up_as_the_presets_so_they_cannot_drift():
+    assert_set_up_as_the_presets(load_suites()["metaworld-mt10"].tasks)
 
 
 def test_malformed_suite_names_the_key(tmp_path: Path):

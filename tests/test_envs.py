@@ -206,18 +206,50 @@ def oracle(task: str, obs: np.ndarray) -> list[np.ndarray]:
         ]
     if task == "pick-place-v3":  # above the puck, down and close, carry to the goal
         return [np.r_[obj + np.array([0, 0, 0.1]), -1.0], np.r_[obj, 1.0], np.r_[goal, 1.0]]
+    if task == "door-open-v3":  # obj is the handle: above its lever, closing; down and round
+        return [
+            np.r_[obj + np.array([0, 0.02, 0.09]), 1.0],
+            np.r_[goal + np.array([0, 0.02, 0]), 1.0],
+        ]
+    if task == "drawer-close-v3":  # goal is the closed drawer's handle: push the drawer there
+        return [np.r_[goal, -1.0]]
+    if task == "peg-insert-side-v3":  # grasp the peg, carry its head into the hole at the goal
+        return [np.r_[obj, 1.0], np.r_[goal + np.array([0.05, 0, 0.03]), 1.0]]
+    if task == "window-open-v3":  # -x of the handle, push it +x to the goal (9.5 cm behind it)
+        return [
+            np.r_[obj + np.array([-0.03, 0, 0]), 1.0],
+            np.r_[goal + np.array([0, -0.095, 0]), 1.0],
+        ]
+    if task == "window-close-v3":  # obj reads the closed handle (it is 0.2 m further +x): +x, push
+        return [
+            np.r_[obj + np.array([0.19, 0, -0.04]), 1.0],
+            np.r_[obj + np.array([0, 0, -0.04]), 1.0],
+        ]
     raise KeyError(task)
 
 
-@pytest.mark.parametrize("task", ["reach-v3", "drawer-open-v3", "pick-place-v3"])
+SCRIPTED = ["reach-v3", "drawer-open-v3", "pick-place-v3", "door-open-v3", "drawer-close-v3"]
+SCRIPTED += ["peg-insert-side-v3", "window-open-v3", "window-close-v3"]
+
+
+@pytest.mark.parametrize("task", SCRIPTED)
 def test_scripted_waypoints_solve_metaworld_tasks_in_most_seeded_episodes(task):
+    """With the task's preset where the script has its number of waypoints (each scripted
+    waypoint then lies in its anchor's box), else in the workspace frame."""
+    from waypoint_rl.robots.metaworld import preset
+
     n = len(oracle(task, np.zeros(39)))
-    env = gym.make(f"waypoint_rl/MetaWorld-{task}", num_waypoints=n)
+    anchored = preset(task)["num_waypoints"] == n
+    env = gym.make(
+        f"waypoint_rl/MetaWorld-{task}", **(preset(task) if anchored else {"num_waypoints": n})
+    )
     successes = 0
     for seed in range(10):
         obs, _ = env.reset(seed=seed)
         for w in oracle(task, obs):
-            obs, _, term, trunc, info = env.step(to_action(env, w))
+            a = to_action(env, w)
+            assert not anchored or np.all(np.abs(a) <= 1.0 + 1e-9), f"{task}: {w} outside the box"
+            obs, _, term, trunc, info = env.step(a)
         assert term and not trunc
         successes += info["success"]
     assert successes >= 8, f"{task}: {successes}/10"
@@ -303,7 +335,7 @@ def test_presets_make_every_listed_task_and_name_known_anchors():
         env = gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
         assert env.get_wrapper_attr("success_bonus") == SUCCESS_BONUS
         assert len(env.get_wrapper_attr("anchors")) == env.get_wrapper_attr("num_waypoints")
-    assert preset("door-open-v3") == {"num_waypoints": 2, "anchors": None, "success_bonus": 500.0}
+    assert preset("hammer-v3") == {"num_waypoints": 2, "anchors": None, "success_bonus": 500.0}
     with pytest.raises(ValueError, match="task"):
         preset("door-open-v9")
 

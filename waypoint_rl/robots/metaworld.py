@@ -39,10 +39,12 @@ TASKS: tuple[str, ...] = (
 #: successful trajectory above every failed one (Meta-World's dense rewards alone do not).
 SUCCESS_BONUS = 500.0
 
-#: Waypoint set-ups for tasks that were worked out here: the fewest straight-line segments
-#: that solve the task (checked with scripted waypoints) and the frame of each waypoint
-#: ("object": the task's first object, e.g. the drawer handle or the puck; "goal"). Any kwarg
-#: of ``gym.make`` overrides them; tasks not listed default to 2 workspace-frame waypoints.
+#: Waypoint set-ups for tasks that were worked out here (the ten MT10 tasks): the fewest
+#: straight-line segments that solve the task (checked with scripted waypoints, in the tests
+#: and ``benchmarks/diagnose.py``) and the frame of each waypoint at reset ("object": the
+#: task's first object, e.g. the puck, the peg, or the drawer's, door's or window's handle;
+#: "goal"). Any kwarg of ``gym.make`` overrides them; tasks not listed default to 2
+#: workspace-frame waypoints.
 PRESETS: dict[str, dict[str, Any]] = {
     "reach-v3": {"num_waypoints": 1, "anchors": ("goal",)},
     "button-press-topdown-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
@@ -50,6 +52,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     "drawer-open-v3": {"num_waypoints": 3, "anchors": ("object", "object", "object")},
     # A grasp needs the hand within a centimetre or so: a tighter frame (±0.1 m).
     "pick-place-v3": {"num_waypoints": 2, "anchors": ("object", "goal"), "anchor_box": 0.1},
+    # Above the handle's lever (fingers closing), then down behind it and round to the goal.
+    "door-open-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    # Straight to the goal (the closed drawer's handle): the hand pushes the drawer shut.
+    "drawer-close-v3": {"num_waypoints": 1, "anchors": ("goal",)},
+    # Grasp the peg (a grasp: ±0.1 m, as pick-place), then carry its head into the goal's hole.
+    "peg-insert-side-v3": {"num_waypoints": 2, "anchors": ("object", "goal"), "anchor_box": 0.1},
+    # Just -x of the handle, then push it +x to the goal (where the open window has it).
+    "window-open-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    # Just +x of the handle, then push it -x. Meta-World's reset observation reads the handle
+    # where the closed window has it (the first step's reads it 0.2 m further +x), so the
+    # first offset is x ≈ +0.19, near the box's edge, and the second about 0.
+    "window-close-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
 }
 
 
