@@ -129,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     versions = {n: version(n) for n in ("waypoint_rl", "numpy", "gymnasium", "metaworld", "mujoco")}
     versions["python"] = platform.python_version()
+    from waypoint_rl.bench.runner import git_commit, machine_info
+
+    git, machine = git_commit(), machine_info()
     command = " ".join([os.path.relpath(sys.executable), "benchmarks/learning.py", *sys.argv[1:]])
     lines = [
         "# Learning benchmark: ThompsonEnsemble on Meta-World",
@@ -144,8 +147,9 @@ def main(argv: list[str] | None = None) -> int:
         "waypoint in the workspace box, the env's own summed reward).  ",
         f"Evaluation: greedy plan, {args.eval_episodes} seeded episodes per run (seeds "
         f"1000000…), MT1 task variations of make-seed 0.  ",
-        f"Seeds: {seeds}. Versions: {json.dumps(versions)}. Wall time {wall / 60:.1f} min "
-        f"with {args.workers} workers on {platform.processor() or platform.machine()}.",
+        f"Seeds: {seeds}. Versions: {json.dumps(versions)}. Git: {json.dumps(git)}. "
+        f"Wall time {wall / 60:.1f} min with {args.workers} workers on "
+        f"{machine['cpu_model'] or platform.machine()} ({machine['cpu_count']} CPUs).",
         "",
         "| task | set-up | waypoints (frames) | train episodes | eval success, mean (95% CI "
         "over seeds) | per seed | eval return, mean | train low-level steps (mean) |",
@@ -184,7 +188,14 @@ def main(argv: list[str] | None = None) -> int:
         f.write(text)
     with open(args.out + ".json", "w") as f:
         json.dump(
-            {"config": vars(args), "versions": versions, "summary": summary, "runs": results},
+            {
+                "config": vars(args),
+                "versions": versions,
+                "git": git,
+                "machine": machine,
+                "summary": summary,
+                "runs": results,
+            },
             f,
             indent=2,
         )

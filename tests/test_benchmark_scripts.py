@@ -1,0 +1,107 @@
+"""The benchmark scripts themselves, each run as a user runs it (a subprocess, tiny budgets):
+they finish, write what they say they write, and the numbers in it are the ones the run
+made (e.g. the learning table's training steps count training episodes only)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "RAYON_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+
+
+def run(script: str, *args: str, timeout: float = 300) -> str:
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), *args],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    return out.stdout
+
+
+def test_learning_table_counts_training_steps_only(tmp_path):
+    """reach-v3 (1 waypoint) and push-v3 (2) at 4 episodes per waypoint: training executes
+    4 x 50 and 4 x 50 + 4 x 100 low-level steps; the 3 evaluation episodes add nothing."""
+    out = tmp_path / "learning"
+    run(
+        "learning.py",
+        *("--tasks", "reach-v3,push-v3", "--variants", "preset", "--seeds", "0"),
+        *("--episodes", "4", "--eval-episodes", "3", "--workers", "1", "--out", str(out)),
+    )
+    data = json.loads(out.with_suffix(".json").read_text())
+    runs = {r["task"]: r for r in data["runs"]}
+    assert runs["reach-v3"]["train_episodes"] == 4 and runs["push-v3"]["train_episodes"] == 8
+    assert runs["reach-v3"]["train_low_level_steps"] == 200
+    assert runs["push-v3"]["train_low_level_steps"] == 600
+    assert all(r["eval"]["episodes"] == 3 for r in runs.values())
+    assert set(data["git"]) >= {"commit", "dirty"} and data["machine"]["cpu_model"]
+    md = out.with_suffix(".md").read_text()
+    assert "| reach-v3 | preset | 1 (goal) | 4 |" in md
+    assert "| 200 |" in md and "| 600 |" in md
+
+
+def test_diagnose_and_ablation_write_their_tables(tmp_path):
+    diag = tmp_path / "diag"
+    run(
+        "diagnose.py",
+        *("--tasks", "reach-v3", "--seeds", "0", "--episodes", "6", "--probes", "2"),
+        *("--eval-episodes", "2", "--scripted-episodes", "2", "--workers", "1"),
+        *("--out", str(diag)),
+    )
+    data = json.loads((diag / "diagnosis.json").read_text())
+    (r,) = data["runs"]
+    assert (r["task"], r["seed"], r["episodes_per_waypoint"]) == ("reach-v3", 0, 6)
+    assert len(r["series"]) == 6 and {e["waypoint"] for e in r["series"]} == {1}
+    assert "| reach-v3 | 0 |" in (diag / "diagnosis.md").read_text()
+    assert (diag / "reach-v3.png").stat().st_size > 1000
+    # The same folder twice as two ablation rows: P(improvement) of a row over itself is 0.5.
+    abl = tmp_path / "abl"
+    text = run("ablation.py", f"a={diag}", f"b={diag}", "--out", str(abl))
+    assert "| b |" in text and "0.50 [" in text
+    assert (abl / "ablation.md").read_text() == text.rstrip("\n") + "\n"
+
+
+def test_myopia_probe_writes_its_table(tmp_path):
+    out = tmp_path / "myopia"
+    run("myopia.py", "--tasks", "drawer-open-v3", "--grid", "2", "--seeds", "0", "--out", str(out))
+    data = json.loads(out.with_suffix(".json").read_text())
+    (task,) = data["tasks"]
+    assert task["task"] == "drawer-open-v3" and [s["seed"] for s in task["per_seed"]] == [0]
+    assert task["per_seed"][0]["grid_points"] == 8
+    assert "| drawer-open-v3 | 0 |" in out.with_suffix(".md").read_text()
+
+
+def test_wrapper_overhead_keeps_every_episode(tmp_path):
+    out = tmp_path / "wo.json"
+    text = run(
+        "wrapper_overhead.py",
+        *("--tasks", "reach-v3", "--episodes", "2", "--rounds", "1", "--waypoints", "2"),
+        *("--json", str(out)),
+    )
+    (row,) = json.loads(out.read_text())["results"]
+    assert len(row["episodes_s"]) == 2 and all(
+        e["wrapper"] > 0 and e["python"] > 0 and e["replay"] > 0 for e in row["episodes_s"]
+    )
+    total = sum(e["wrapper"] for e in row["episodes_s"]) / sum(
+        e["python"] for e in row["episodes_s"]
+    )
+    assert row["total_ratio"]["wrapper/python"] == pytest.approx(total, rel=1e-12)
+    assert "in total time" in text and "observations identical: True" in text
+
+
+def test_agent_speed_quick_records_what_ran(tmp_path):
+    out = tmp_path / "speed.json"
+    run("agent_speed.py", "--quick", "--threads", "1", "--json", str(out))
+    data = json.loads(out.read_text())
+    v = data["versions"]
+    assert v["torch_device"] == "cpu" and v["torch_threads"] == 1 and "cpu_model" in v
