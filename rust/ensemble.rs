@@ -20,7 +20,9 @@ use rand_pcg::Pcg64;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, invalid, Result};
+use crate::error::{check_finite, invalid, Error, Result};
+use crate::interrupt::Interrupt;
+use crate::limits::{self, at_most, check_memory, ensemble_bytes};
 
 /// Settings of an ensemble. Defaults are the authors' (the paper's code). Missing fields take
 /// their default when read from Python (the byte format of a saved learner, which holds
@@ -75,6 +77,31 @@ impl EnsembleConfig {
         if self.n_members == 0 {
             return Err(invalid("n_members", "expected at least 1 member"));
         }
+        at_most("n_members", self.n_members, limits::MAX_MEMBERS)?;
+        at_most("hidden", self.hidden.len(), limits::MAX_DEPTH).map_err(|_| {
+            invalid(
+                "hidden",
+                format!(
+                    "expected at most {} hidden layers (the engine's limit), got {}",
+                    limits::MAX_DEPTH,
+                    self.hidden.len()
+                ),
+            )
+        })?;
+        if let Some((i, &w)) = self
+            .hidden
+            .iter()
+            .enumerate()
+            .find(|(_, &w)| w > limits::MAX_WIDTH)
+        {
+            return Err(invalid(
+                format!("hidden[{i}]"),
+                format!(
+                    "expected a layer width of at most {} (the engine's limit), got {w}",
+                    limits::MAX_WIDTH
+                ),
+            ));
+        }
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return Err(invalid(
                 "hidden",
@@ -93,6 +120,7 @@ impl EnsembleConfig {
         if self.batch_size == 0 {
             return Err(invalid("batch_size", "expected a positive minibatch size"));
         }
+        at_most("batch_size", self.batch_size, limits::MAX_BATCH)?;
         if !(self.leaky_slope.is_finite() && self.leaky_slope >= 0.0 && self.leaky_slope < 1.0) {
             return Err(invalid(
                 "leaky_slope",
@@ -122,6 +150,24 @@ impl EnsembleConfig {
             ));
         }
         Ok(())
+    }
+
+    /// [`EnsembleConfig::validate`], and the limits on an ensemble of this configuration
+    /// over `input_dim` features: at most [`limits::MAX_INPUT_DIM`] of them, a parameter
+    /// count that fits a `usize`, and memory within [`limits::MAX_MEMORY_BYTES`].
+    pub fn validate_for(&self, input_dim: usize) -> Result<()> {
+        self.validate()?;
+        if input_dim == 0 {
+            return Err(invalid("input_dim", "expected at least 1 input feature"));
+        }
+        at_most("input_dim", input_dim, limits::MAX_INPUT_DIM)?;
+        if limits::n_params(input_dim, &self.hidden).is_none() {
+            return Err(invalid("hidden", "the parameter count overflows"));
+        }
+        check_memory(
+            "n_members",
+            ensemble_bytes(self.n_members, input_dim, &self.hidden, self.batch_size),
+        )
     }
 }
 
@@ -544,10 +590,7 @@ pub enum Head {
 impl Ensemble {
     /// A fresh ensemble over inputs of `input_dim` features.
     pub fn new(config: EnsembleConfig, input_dim: usize, rng: &mut Pcg64) -> Result<Self> {
-        config.validate()?;
-        if input_dim == 0 {
-            return Err(invalid("input_dim", "expected at least 1 input feature"));
-        }
+        config.validate_for(input_dim)?;
         let layout = Layout::new(input_dim, &config.hidden);
         let prior = config.prior_scale > 0.0;
         let members = (0..config.n_members)
@@ -585,16 +628,30 @@ impl Ensemble {
     /// Whether every member's vectors have the sizes the configuration implies (a check
     /// for states read from bytes).
     pub fn is_consistent(&self) -> bool {
+        if self.config.validate_for(self.input_dim).is_err() {
+            return false;
+        }
         let n = self.n_params();
-        self.config.validate().is_ok()
-            && self.members.len() == self.config.n_members
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        self.members.len() == self.config.n_members
             && self.members.iter().all(|m| {
                 let prior = if self.config.prior_scale > 0.0 { n } else { 0 };
                 m.params.len() == n
                     && m.adam_m.len() == n
                     && m.adam_v.len() == n
                     && m.prior.len() == prior
+                    && finite(&m.params)
+                    && finite(&m.adam_m)
+                    && finite(&m.adam_v)
+                    && m.adam_v.iter().all(|&v| v >= 0.0)
+                    && finite(&m.prior)
             })
+    }
+
+    /// Makes one weight non-finite (for the tests of loading hostile states).
+    #[cfg(test)]
+    pub(crate) fn poison(&mut self) {
+        self.members[0].params[0] = f32::NAN;
     }
 
     /// Parameters per member.
@@ -642,8 +699,24 @@ impl Ensemble {
     /// Trains every member for `steps` Adam steps, each step on a minibatch of
     /// `batch_size` rows drawn without replacement from `x` (all rows when there are fewer).
     /// `x` is `n × input_dim` row-major, `y` has `n` targets. Returns the mean minibatch
-    /// loss of the last step over members.
+    /// loss of the last step over members. At most [`limits::MAX_TRAIN_STEPS`] steps.
     pub fn train(&mut self, x: &[f32], y: &[f32], steps: usize, rng: &mut Pcg64) -> Result<f32> {
+        self.train_interruptible(x, y, steps, rng, Interrupt::NEVER)
+    }
+
+    /// [`Ensemble::train`], checking `interrupt` before every Adam step of every member.
+    /// An interrupted call returns [`Error::Interrupted`] with the members part-trained:
+    /// a caller that must leave the ensemble unchanged trains a copy (as the bindings and
+    /// [`crate::bandit::SequentialBandit::observe`] do).
+    pub fn train_interruptible(
+        &mut self,
+        x: &[f32],
+        y: &[f32],
+        steps: usize,
+        rng: &mut Pcg64,
+        interrupt: Interrupt<'_>,
+    ) -> Result<f32> {
+        at_most("steps", steps, limits::MAX_TRAIN_STEPS)?;
         let n = y.len();
         if n == 0 {
             return Err(invalid("y", "expected at least one training sample"));
@@ -672,6 +745,9 @@ impl Ensemble {
                 let mut ws = Workspace::new(&layout, b);
                 let mut last = 0.0;
                 for _ in 0..steps {
+                    if interrupt.raised() {
+                        return None;
+                    }
                     if b == n {
                         ws.x[..n * d].copy_from_slice(x);
                         ws.y[..n].copy_from_slice(y);
@@ -693,9 +769,10 @@ impl Ensemble {
                     }
                     last = train_step(&layout, cfg, m, b, &mut ws);
                 }
-                last
+                Some(last)
             })
-            .collect();
+            .collect::<Option<Vec<f32>>>()
+            .ok_or(Error::Interrupted)?;
         self.train_steps += steps as u64;
         Ok(losses.iter().sum::<f32>() / losses.len() as f32)
     }
@@ -703,6 +780,9 @@ impl Ensemble {
     /// Predictions of every member for `n` rows: `n_members × n`, member-major.
     pub fn predict_members(&self, x: &[f32], n: usize) -> Result<Vec<f32>> {
         self.check_inputs("x", x, n)?;
+        // The output (f32 here, f64 in Python) within the engine's memory limit.
+        let out = (self.members.len() as u64).saturating_mul((n as u64).saturating_mul(12));
+        check_memory("x", out)?;
         let layout = self.layout();
         let out: Vec<Vec<f32>> = self
             .members

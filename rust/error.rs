@@ -11,6 +11,10 @@ pub enum Error {
     /// Bytes that are not a saved learner of a format this build reads.
     #[error("cannot load state: {0}")]
     Decode(String),
+    /// The call was interrupted (a signal arrived, see [`crate::interrupt`]); the learner is
+    /// as it was before the call.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Shorthand for the engine's results.

@@ -9,6 +9,8 @@ pub mod bandit;
 pub mod controller;
 pub mod ensemble;
 pub mod error;
+pub mod interrupt;
+pub mod limits;
 pub mod maximize;
 pub mod py;
 pub mod rollout;

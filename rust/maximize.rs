@@ -15,6 +15,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
+use crate::interrupt::Interrupt;
+use crate::limits::{self, at_most};
 
 /// Settings of the maximiser.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +49,8 @@ impl MaximizeConfig {
         if self.max_iter == 0 {
             return Err(invalid("max_iter", "expected at least 1 iteration"));
         }
+        at_most("max_iter", self.max_iter, limits::MAX_ITER)?;
+        at_most("memory", self.memory, limits::MAX_LBFGS_MEMORY)?;
         if !(self.gtol.is_finite() && self.gtol >= 0.0) {
             return Err(invalid(
                 "gtol",
@@ -97,6 +101,7 @@ fn minimize_one<G>(
     lo: &[f64],
     hi: &[f64],
     cfg: &MaximizeConfig,
+    interrupt: Interrupt<'_>,
 ) -> (Vec<f64>, f64, usize)
 where
     G: Fn(&[f64], &mut [f64]) -> f64,
@@ -117,6 +122,9 @@ where
         return (x, f, evals);
     }
     for _ in 0..cfg.max_iter {
+        if interrupt.raised() {
+            break;
+        }
         // Projected gradient and the free set (variables not held at a bound by the gradient).
         let mut pg_max: f64 = 0.0;
         for i in 0..n {
@@ -269,6 +277,22 @@ pub fn maximize<F>(
 where
     F: Fn(&[f64], &mut [f64]) -> f64 + Sync,
 {
+    maximize_interruptible(f, starts, lo, hi, cfg, Interrupt::NEVER)
+}
+
+/// [`maximize`], checking `interrupt` before every iteration of every start: once it is
+/// raised, the call returns [`crate::error::Error::Interrupted`].
+pub fn maximize_interruptible<F>(
+    f: &F,
+    starts: &[Vec<f64>],
+    lo: &[f64],
+    hi: &[f64],
+    cfg: &MaximizeConfig,
+    interrupt: Interrupt<'_>,
+) -> Result<Maximum>
+where
+    F: Fn(&[f64], &mut [f64]) -> f64 + Sync,
+{
     check_box(lo, hi)?;
     cfg.validate()?;
     if starts.is_empty() {
@@ -295,8 +319,9 @@ where
     };
     let results: Vec<(Vec<f64>, f64, usize)> = starts
         .par_iter()
-        .map(|s| minimize_one(&neg, s, lo, hi, cfg))
+        .map(|s| minimize_one(&neg, s, lo, hi, cfg, interrupt))
         .collect();
+    interrupt.check()?;
     let evaluations = results.iter().map(|r| r.2).sum();
     let mut best = 0;
     for (k, r) in results.iter().enumerate() {

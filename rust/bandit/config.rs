@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ensemble::EnsembleConfig;
 use crate::error::{check_finite, invalid, Result};
+use crate::limits::{self, at_most, check_memory, ensemble_bytes};
 use crate::maximize::MaximizeConfig;
 
 /// Interactions spent on each waypoint: one count for every waypoint, or one per waypoint.
@@ -472,7 +473,11 @@ impl BanditConfig {
             waypoint_low,
             waypoint_high,
             num_waypoints,
-            episodes_per_waypoint: episodes_per_waypoint.per_waypoint(num_waypoints),
+            // Never more counts than the limit allows waypoints: `validate` refuses a larger
+            // `num_waypoints` before anything uses the list (10^9 waypoints must not
+            // allocate 8 GB here first).
+            episodes_per_waypoint: episodes_per_waypoint
+                .per_waypoint(num_waypoints.min(limits::MAX_WAYPOINTS + 1)),
             random_episodes,
             thompson_episodes,
             noise_episodes,
@@ -559,8 +564,89 @@ impl BanditConfig {
         self.waypoint_low.len()
     }
 
-    /// Checks every setting, naming the one at fault.
+    /// Input features of waypoint `j`'s reward models: the context and waypoints `0..=j`.
+    pub fn input_dim(&self, j: usize) -> usize {
+        self.context_dim() + (j + 1) * self.waypoint_dim()
+    }
+
+    /// Bytes the learner needs at most, by estimate (once every waypoint has its ensemble
+    /// and a full dataset): every ensemble ([`limits::ensemble_bytes`], which counts the
+    /// copy and the workspace of a training round), every dataset
+    /// (`episodes_per_waypoint` rows of inputs and a target, f32), and the maximiser's
+    /// starts and L-BFGS history over the longest trajectory (f64). Call after the size
+    /// limits are checked (it saturates rather than overflows regardless).
+    pub fn memory_estimate(&self) -> u64 {
+        let e = &self.ensemble;
+        let mut total: u64 = 0;
+        for j in 0..self.num_waypoints {
+            let dim = self.input_dim(j);
+            let rows = self.episodes_per_waypoint.get(j).copied().unwrap_or(0) as u64;
+            total = total
+                .saturating_add(ensemble_bytes(e.n_members, dim, &e.hidden, e.batch_size))
+                .saturating_add(rows.saturating_mul(dim as u64 + 1).saturating_mul(4));
+        }
+        let starts = (self.n_starts + self.random_starts + 2) as u64;
+        let traj = (self.num_waypoints * self.waypoint_dim()) as u64;
+        let per_start = traj.saturating_mul(2 * self.maximize.memory as u64 + 8);
+        total.saturating_add(starts.saturating_mul(per_start).saturating_mul(8))
+    }
+
+    /// The engine's size limits ([`crate::limits`]) on this configuration: each size at
+    /// most its ceiling, then the memory estimate within [`limits::MAX_MEMORY_BYTES`].
+    fn validate_limits(&self) -> Result<()> {
+        at_most(
+            "context_low",
+            self.context_low.len(),
+            limits::MAX_CONTEXT_DIM,
+        )?;
+        at_most(
+            "context_high",
+            self.context_high.len(),
+            limits::MAX_CONTEXT_DIM,
+        )?;
+        at_most(
+            "waypoint_low",
+            self.waypoint_low.len(),
+            limits::MAX_WAYPOINT_DIM,
+        )?;
+        at_most(
+            "waypoint_high",
+            self.waypoint_high.len(),
+            limits::MAX_WAYPOINT_DIM,
+        )?;
+        at_most("num_waypoints", self.num_waypoints, limits::MAX_WAYPOINTS)?;
+        at_most(
+            "episodes_per_waypoint",
+            self.episodes_per_waypoint.len(),
+            limits::MAX_WAYPOINTS,
+        )?;
+        if let Some(&n) = self
+            .episodes_per_waypoint
+            .iter()
+            .find(|&&n| n > limits::MAX_EPISODES)
+        {
+            at_most("episodes_per_waypoint", n, limits::MAX_EPISODES)?;
+        }
+        at_most("train_steps", self.train_steps, limits::MAX_TRAIN_STEPS)?;
+        at_most("n_starts", self.n_starts, limits::MAX_STARTS)?;
+        at_most("random_starts", self.random_starts, limits::MAX_STARTS)?;
+        self.ensemble.validate()?;
+        self.maximize.validate()
+    }
+
+    /// The limits on what the sizes imply together (after [`Self::validate_limits`] and
+    /// the ranges): the largest reward model (the last waypoint's, over the whole
+    /// trajectory), and the memory estimate.
+    fn validate_memory(&self) -> Result<()> {
+        self.ensemble
+            .validate_for(self.input_dim(self.num_waypoints - 1))?;
+        check_memory("settings", self.memory_estimate())
+    }
+
+    /// Checks every setting, naming the one at fault: first the engine's size limits
+    /// ([`crate::limits`]), then each setting's own range.
     pub fn validate(&self) -> Result<()> {
+        self.validate_limits()?;
         if self.context_low.len() != self.context_high.len() {
             return Err(invalid(
                 "context_high",
@@ -686,7 +772,7 @@ impl BanditConfig {
                 ),
             ));
         }
-        Ok(())
+        self.validate_memory()
     }
 }
 

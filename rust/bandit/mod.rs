@@ -32,6 +32,8 @@
 //! The settings live in [`config`], the saved byte format in [`state`].
 
 pub mod config;
+#[cfg(test)]
+mod fuzz;
 pub mod state;
 
 use rand::{Rng, SeedableRng};
@@ -41,7 +43,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::ensemble::{Ensemble, Head, Scratch};
 use crate::error::{check_finite, check_vector, invalid, Result};
-use crate::maximize::maximize;
+use crate::interrupt::Interrupt;
+use crate::limits;
+use crate::maximize::maximize_interruptible;
 
 pub use config::{BanditConfig, Bounds, Episodes, PlanConfig, Settings, METHODS};
 pub use state::STATE_FORMAT_VERSION;
@@ -355,9 +359,10 @@ impl SequentialBandit {
         head: Head,
         prefix: &[f32],
         rng: &mut Pcg64,
+        it: Interrupt<'_>,
     ) -> Result<Vec<f64>> {
         let starts = self.starts(j, rng);
-        self.maximize_tail(j, head, prefix, &starts)
+        self.maximize_tail(j, head, prefix, &starts, it)
     }
 
     /// argmax of `head` of ensemble `j` over the last inputs of its model (as many as a
@@ -369,6 +374,7 @@ impl SequentialBandit {
         head: Head,
         fixed: &[f32],
         starts: &[Vec<f64>],
+        it: Interrupt<'_>,
     ) -> Result<Vec<f64>> {
         let n = starts.first().map_or(0, Vec::len);
         let ens = &self.ensembles[j];
@@ -397,7 +403,7 @@ impl SequentialBandit {
         };
         let lo = vec![-1.0; n];
         let hi = vec![1.0; n];
-        Ok(maximize(&objective, starts, &lo, &hi, &self.config.maximize)?.x)
+        Ok(maximize_interruptible(&objective, starts, &lo, &hi, &self.config.maximize, it)?.x)
     }
 
     /// The starts of a whole-trajectory maximisation of ensemble `j` (`joint_plan`): the
@@ -428,14 +434,33 @@ impl SequentialBandit {
     /// `current_waypoint + 1` waypoints while learning and all `num_waypoints` once done.
     /// Either way the plan's phase becomes [`SequentialBandit::last_phase`].
     pub fn plan(&mut self, context: &[f64], explore: bool) -> Result<Plan> {
-        let plan = if explore {
-            let ctx = self.normalized_context(context)?;
-            let mut rng = self.rng.clone();
-            let plan = self.plan_with(&ctx, true, &mut rng)?;
-            self.rng = rng;
-            plan
-        } else {
-            self.plan_greedy(context)?
+        self.plan_interruptible(context, explore, None, Interrupt::NEVER)
+    }
+
+    /// [`SequentialBandit::plan`] (`seed` None) or [`SequentialBandit::plan_seeded`],
+    /// checking `it` between maximiser iterations. A failed or interrupted plan changes
+    /// nothing (its random stream is a copy, committed on success).
+    pub fn plan_interruptible(
+        &mut self,
+        context: &[f64],
+        explore: bool,
+        seed: Option<u64>,
+        it: Interrupt<'_>,
+    ) -> Result<Plan> {
+        let plan = match seed {
+            Some(seed) => {
+                let ctx = self.normalized_context(context)?;
+                let mut rng = Pcg64::seed_from_u64(seed);
+                self.plan_with(&ctx, explore, &mut rng, it)?
+            }
+            None if explore => {
+                let ctx = self.normalized_context(context)?;
+                let mut rng = self.rng.clone();
+                let plan = self.plan_with(&ctx, true, &mut rng, it)?;
+                self.rng = rng;
+                plan
+            }
+            None => self.plan_greedy_interruptible(context, it)?,
         };
         self.last_phase = plan.phase;
         Ok(plan)
@@ -445,11 +470,7 @@ impl SequentialBandit {
     /// come from `seed` instead of the learner's stream: it changes nothing in the learner
     /// but [`SequentialBandit::last_phase`].
     pub fn plan_seeded(&mut self, context: &[f64], explore: bool, seed: u64) -> Result<Plan> {
-        let ctx = self.normalized_context(context)?;
-        let mut rng = Pcg64::seed_from_u64(seed);
-        let plan = self.plan_with(&ctx, explore, &mut rng)?;
-        self.last_phase = plan.phase;
-        Ok(plan)
+        self.plan_interruptible(context, explore, Some(seed), Interrupt::NEVER)
     }
 
     /// How the last successful plan ([`SequentialBandit::plan`] or
@@ -468,12 +489,22 @@ impl SequentialBandit {
     /// The greedy plan of [`SequentialBandit::plan`] (`explore = false`), from `&self`
     /// (it leaves [`SequentialBandit::last_phase`] alone).
     pub fn plan_greedy(&self, context: &[f64]) -> Result<Plan> {
-        let ctx = self.normalized_context(context)?;
-        let mut rng = Pcg64::seed_from_u64(self.config.seed ^ GREEDY_SALT);
-        self.plan_with(&ctx, false, &mut rng)
+        self.plan_greedy_interruptible(context, Interrupt::NEVER)
     }
 
-    fn plan_with(&self, ctx: &[f32], explore: bool, rng: &mut Pcg64) -> Result<Plan> {
+    fn plan_greedy_interruptible(&self, context: &[f64], it: Interrupt<'_>) -> Result<Plan> {
+        let ctx = self.normalized_context(context)?;
+        let mut rng = Pcg64::seed_from_u64(self.config.seed ^ GREEDY_SALT);
+        self.plan_with(&ctx, false, &mut rng, it)
+    }
+
+    fn plan_with(
+        &self,
+        ctx: &[f32],
+        explore: bool,
+        rng: &mut Pcg64,
+        it: Interrupt<'_>,
+    ) -> Result<Plan> {
         let c = &self.config;
         let d = c.waypoint_dim();
         let mut prefix = ctx.to_vec();
@@ -487,7 +518,7 @@ impl SequentialBandit {
             (false, false) => Phase::Mean,
         };
         for j in 0..frozen {
-            let w = self.maximize_waypoint(j, Head::Mean, &prefix, rng)?;
+            let w = self.maximize_waypoint(j, Head::Mean, &prefix, rng, it)?;
             prefix.extend(w.iter().map(|&v| v as f32));
             traj_n.extend(w);
         }
@@ -500,7 +531,7 @@ impl SequentialBandit {
             && self.ensembles[frozen - 1].train_steps() > 0
         {
             let starts = self.joint_starts(frozen - 1, &traj_n, rng);
-            traj_n = self.maximize_tail(frozen - 1, Head::Mean, ctx, &starts)?;
+            traj_n = self.maximize_tail(frozen - 1, Head::Mean, ctx, &starts, it)?;
             prefix.truncate(ctx.len());
             prefix.extend(traj_n.iter().map(|&v| v as f32));
         }
@@ -513,14 +544,14 @@ impl SequentialBandit {
                 Phase::Thompson(_) => {
                     let k = rng.random_range(0..self.ensembles[i].n_members());
                     phase = Phase::Thompson(k);
-                    let w = self.maximize_waypoint(i, Head::Member(k), &prefix, rng)?;
+                    let w = self.maximize_waypoint(i, Head::Member(k), &prefix, rng, it)?;
                     if c.plan.joint_plan && i >= 1 {
                         // The sampled member chooses the whole trajectory so far: the
                         // posterior sample covers how the earlier waypoints are chosen.
                         let mut seq = traj_n.clone();
                         seq.extend(w);
                         let starts = self.joint_starts(i, &seq, rng);
-                        let joint = self.maximize_tail(i, Head::Member(k), ctx, &starts)?;
+                        let joint = self.maximize_tail(i, Head::Member(k), ctx, &starts, it)?;
                         traj_n.clear();
                         joint
                     } else {
@@ -528,12 +559,12 @@ impl SequentialBandit {
                     }
                 }
                 Phase::MeanNoise => {
-                    let mut w = self.maximize_waypoint(i, Head::Mean, &prefix, rng)?;
+                    let mut w = self.maximize_waypoint(i, Head::Mean, &prefix, rng, it)?;
                     self.add_noise(&mut w, rng);
                     w
                 }
                 Phase::Mean | Phase::Done if trained => {
-                    self.maximize_waypoint(i, Head::Mean, &prefix, rng)?
+                    self.maximize_waypoint(i, Head::Mean, &prefix, rng, it)?
                 }
                 // Greedy plan before any training: the best waypoint seen so far, else the
                 // centre of the box.
@@ -554,7 +585,7 @@ impl SequentialBandit {
             && self.ensembles[last].train_steps() > 0
         {
             let starts = self.joint_starts(last, &traj_n, rng);
-            traj_n = self.maximize_tail(last, Head::Mean, ctx, &starts)?;
+            traj_n = self.maximize_tail(last, Head::Mean, ctx, &starts, it)?;
         }
         let trajectory = traj_n
             .chunks_exact(d)
@@ -626,6 +657,19 @@ impl SequentialBandit {
     /// `current_waypoint + 1` waypoints (`k × waypoint_dim`, row-major, as executed);
     /// later ones are ignored. Once every waypoint is learned, it only counts the episode.
     pub fn observe(&mut self, context: &[f64], trajectory: &[f64], ret: f64) -> Result<()> {
+        self.observe_interruptible(context, trajectory, ret, Interrupt::NEVER)
+    }
+
+    /// [`SequentialBandit::observe`], checking `it` between Adam steps. Every argument is
+    /// checked before anything changes, and a call that fails or is interrupted after that
+    /// restores what it changed: a failed observation leaves the learner as it was.
+    pub fn observe_interruptible(
+        &mut self,
+        context: &[f64],
+        trajectory: &[f64],
+        ret: f64,
+        it: Interrupt<'_>,
+    ) -> Result<()> {
         let ctx = self.normalized_context(context)?;
         if !ret.is_finite() {
             return Err(invalid(
@@ -648,16 +692,26 @@ impl SequentialBandit {
                 format!("return {ret} × return_scale overflows float32"),
             ));
         }
-        self.datasets[i].push(&x, target);
-        // Diversity: early on, now and then re-initialise one random member.
-        if self.episode < self.config.reset_until
-            && self.config.reset_prob > 0.0
-            && self.rng.random_bool(self.config.reset_prob)
-        {
-            let k = self.rng.random_range(0..self.ensembles[i].n_members());
-            self.ensembles[i].reset_member(k, &mut self.rng)?;
+        if self.datasets[i].len() >= limits::MAX_DATASET_ROWS {
+            return Err(invalid(
+                "trajectory",
+                format!(
+                    "waypoint {i}'s dataset holds {} samples, the engine's limit",
+                    limits::MAX_DATASET_ROWS
+                ),
+            ));
         }
-        self.train_current()?;
+        // What the rest may change, restored if it fails (it can only be interrupted).
+        let backup = (
+            self.datasets[i].clone(),
+            self.ensembles[i].clone(),
+            self.rng.clone(),
+        );
+        let trained = self.record_and_train(i, &x, target, it);
+        if let Err(e) = trained {
+            (self.datasets[i], self.ensembles[i], self.rng) = backup;
+            return Err(e);
+        }
         self.episode += 1;
         self.total_episodes += 1;
         if self.episode >= self.config.episodes_per_waypoint[i] {
@@ -666,7 +720,27 @@ impl SequentialBandit {
         Ok(())
     }
 
-    fn train_current(&mut self) -> Result<()> {
+    /// Lines 11–12 of [`SequentialBandit::observe`] once its arguments are checked.
+    fn record_and_train(
+        &mut self,
+        i: usize,
+        x: &[f32],
+        target: f32,
+        it: Interrupt<'_>,
+    ) -> Result<()> {
+        self.datasets[i].push(x, target);
+        // Diversity: early on, now and then re-initialise one random member.
+        if self.episode < self.config.reset_until
+            && self.config.reset_prob > 0.0
+            && self.rng.random_bool(self.config.reset_prob)
+        {
+            let k = self.rng.random_range(0..self.ensembles[i].n_members());
+            self.ensembles[i].reset_member(k, &mut self.rng)?;
+        }
+        self.train_current(it)
+    }
+
+    fn train_current(&mut self, it: Interrupt<'_>) -> Result<()> {
         let i = self.waypoint;
         if self.datasets[i].len() <= self.config.min_samples {
             return Ok(());
@@ -677,7 +751,13 @@ impl SequentialBandit {
             self.datasets[i].y.clone()
         };
         let ds = &self.datasets[i];
-        self.ensembles[i].train(&ds.x, &y, self.config.train_steps, &mut self.rng)?;
+        self.ensembles[i].train_interruptible(
+            &ds.x,
+            &y,
+            self.config.train_steps,
+            &mut self.rng,
+            it,
+        )?;
         Ok(())
     }
 
@@ -735,10 +815,35 @@ impl SequentialBandit {
         check_finite("contexts", contexts)?;
         check_finite("trajectories", trajectories)?;
         check_finite("returns", returns)?;
+        if self.datasets[i].len().saturating_add(n) > limits::MAX_DATASET_ROWS {
+            return Err(invalid(
+                "returns",
+                format!(
+                    "waypoint {i}'s dataset holds {} samples; {n} more would pass the engine's limit of {}",
+                    self.datasets[i].len(),
+                    limits::MAX_DATASET_ROWS
+                ),
+            ));
+        }
+        // Every sample is checked (as `observe` checks one) before any is added.
+        let mut rows = Vec::with_capacity(n);
         for r in 0..n {
+            let target = (returns[r] * self.config.return_scale) as f32;
+            if !target.is_finite() {
+                return Err(invalid(
+                    "returns",
+                    format!(
+                        "return {} × return_scale overflows float32 (at index {r})",
+                        returns[r]
+                    ),
+                ));
+            }
             let ctx = self.normalized_context(&contexts[r * c..(r + 1) * c])?;
             let x = self.model_input(&ctx, &trajectories[r * k * d..(r + 1) * k * d], i + 1);
-            self.datasets[i].push(&x, (returns[r] * self.config.return_scale) as f32);
+            rows.push((x, target));
+        }
+        for (x, target) in rows {
+            self.datasets[i].push(&x, target);
         }
         Ok(())
     }

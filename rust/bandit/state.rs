@@ -20,6 +20,7 @@ use serde::Deserialize;
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
+use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
@@ -125,26 +126,58 @@ impl SequentialBandit {
         Ok(state)
     }
 
+    /// Every decoded value against the (validated) configuration: the schedule's counters
+    /// in range, one ensemble and one dataset per started waypoint, each ensemble of the
+    /// configuration's shape with finite parameters, each dataset of the right width, at
+    /// most [`limits::MAX_DATASET_ROWS`] rows of finite values and a best row among them.
+    /// A state that passes is one the constructor and `observe` could have produced the
+    /// shape of, so no later call can index out of range or allocate by a stored size.
     fn check_consistency(&self) -> Result<()> {
         let c = &self.config;
-        let started = self.waypoint.min(c.num_waypoints - 1) + 1;
-        let ok = self.ensembles.len() == started
-            && self.datasets.len() == started
-            && self.ensembles.iter().enumerate().all(|(j, e)| {
-                let dim = c.context_dim() + (j + 1) * c.waypoint_dim();
-                e.input_dim() == dim && e.is_consistent() && self.datasets[j].input_dim == dim
-            })
-            && self
-                .datasets
-                .iter()
-                .all(|ds| ds.x.len() == ds.y.len() * ds.input_dim);
-        if ok {
-            Ok(())
-        } else {
-            Err(Error::Decode(
-                "inconsistent state: ensembles and datasets do not match the configuration".into(),
-            ))
+        let bad = |what: String| Err(Error::Decode(format!("inconsistent state: {what}")));
+        if self.waypoint > c.num_waypoints {
+            return bad(format!(
+                "current waypoint {} beyond num_waypoints {}",
+                self.waypoint, c.num_waypoints
+            ));
         }
+        if !self.done() && self.episode >= c.episodes_per_waypoint[self.waypoint] {
+            return bad(format!(
+                "episode {} of waypoint {} beyond its {} interactions",
+                self.episode, self.waypoint, c.episodes_per_waypoint[self.waypoint]
+            ));
+        }
+        let started = self.waypoint.min(c.num_waypoints - 1) + 1;
+        if self.ensembles.len() != started || self.datasets.len() != started {
+            return bad(format!(
+                "{} ensembles and {} datasets for {started} started waypoints",
+                self.ensembles.len(),
+                self.datasets.len()
+            ));
+        }
+        for (j, (e, ds)) in self.ensembles.iter().zip(&self.datasets).enumerate() {
+            let dim = c.input_dim(j);
+            if e.input_dim() != dim || e.config() != &c.ensemble || !e.is_consistent() {
+                return bad(format!(
+                    "waypoint {j}'s ensemble does not match the configuration"
+                ));
+            }
+            let rows = ds.y.len();
+            let ok = ds.input_dim == dim
+                && rows <= limits::MAX_DATASET_ROWS
+                && rows.checked_mul(dim) == Some(ds.x.len())
+                && ds.best.map_or(rows == 0, |b| b < rows)
+                && ds.x.iter().chain(&ds.y).all(|v| v.is_finite())
+                && ds.norm.0.is_finite()
+                && ds.norm.1.is_finite()
+                && ds.norm.1 > 0.0;
+            if !ok {
+                return bad(format!(
+                    "waypoint {j}'s dataset does not match the configuration"
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

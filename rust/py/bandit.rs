@@ -5,9 +5,11 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use super::convert::{
-    array2, count, detached, flat, from_kwargs_over, seed_of, to_dict, to_py, ArrayIn,
+    array2, at_most_entries, count, detached, flat, from_kwargs_over, guarded, interruptible,
+    seed_of, to_dict, to_py, ArrayIn,
 };
 use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings, METHODS};
+use crate::limits;
 
 /// The sequential waypoint bandit of the paper (Algorithm 1): plan a trajectory of
 /// waypoints from a context, observe its return, learn one waypoint at a time. Built from
@@ -34,21 +36,31 @@ impl PyBandit {
         method: &str,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let (cl, _) = flat("context_low", &context_low, &[None])?;
-        let (ch, _) = flat("context_high", &context_high, &[Some(cl.len())])?;
-        let (wl, _) = flat("waypoint_low", &waypoint_low, &[None])?;
-        let (wh, _) = flat("waypoint_high", &waypoint_high, &[Some(wl.len())])?;
-        let bounds = Bounds {
-            context_low: cl,
-            context_high: ch,
-            waypoint_low: wl,
-            waypoint_high: wh,
-        };
-        let base = Settings::for_method(method).map_err(to_py)?;
-        let settings: Settings = from_kwargs_over(py, settings, &base)?;
-        let config = BanditConfig::from_settings(bounds, settings);
-        let inner = SequentialBandit::new(config).map_err(to_py)?;
-        Ok(Self { inner })
+        guarded(|| {
+            for (name, a, max) in [
+                ("context_low", &context_low, limits::MAX_CONTEXT_DIM),
+                ("context_high", &context_high, limits::MAX_CONTEXT_DIM),
+                ("waypoint_low", &waypoint_low, limits::MAX_WAYPOINT_DIM),
+                ("waypoint_high", &waypoint_high, limits::MAX_WAYPOINT_DIM),
+            ] {
+                at_most_entries(name, a, max)?;
+            }
+            let (cl, _) = flat("context_low", &context_low, &[None])?;
+            let (ch, _) = flat("context_high", &context_high, &[Some(cl.len())])?;
+            let (wl, _) = flat("waypoint_low", &waypoint_low, &[None])?;
+            let (wh, _) = flat("waypoint_high", &waypoint_high, &[Some(wl.len())])?;
+            let bounds = Bounds {
+                context_low: cl,
+                context_high: ch,
+                waypoint_low: wl,
+                waypoint_high: wh,
+            };
+            let base = Settings::for_method(method).map_err(to_py)?;
+            let settings: Settings = from_kwargs_over(py, settings, &base)?;
+            let config = BanditConfig::from_settings(bounds, settings);
+            let inner = SequentialBandit::new(config).map_err(to_py)?;
+            Ok(Self { inner })
+        })
     }
 
     /// The settings and their defaults under `method` ("default" or "paper"), as a dict of
@@ -86,9 +98,8 @@ impl PyBandit {
         )?;
         let seed = seed.map(seed_of).transpose()?;
         let inner = &mut self.inner;
-        let plan = detached(py, move || match seed {
-            Some(s) => inner.plan_seeded(&cv, explore, s),
-            None => inner.plan(&cv, explore),
+        let plan = interruptible(py, move |it| {
+            inner.plan_interruptible(&cv, explore, seed, it)
         })?;
         let d = self.inner.config().waypoint_dim();
         array2(py, plan.trajectory, plan.num_waypoints, d)
@@ -114,7 +125,7 @@ impl PyBandit {
             &[None, Some(self.inner.config().waypoint_dim())],
         )?;
         let inner = &mut self.inner;
-        detached(py, move || inner.observe(&cv, &tv, ret))
+        interruptible(py, move |it| inner.observe_interruptible(&cv, &tv, ret, it))
     }
 
     /// Appends `contexts` (n, context_dim), `trajectories` (n, k, waypoint_dim) and
@@ -125,13 +136,15 @@ impl PyBandit {
         trajectories: ArrayIn<'_>,
         returns: ArrayIn<'_>,
     ) -> PyResult<()> {
-        let c = self.inner.config().context_dim();
-        let d = self.inner.config().waypoint_dim();
-        let (rv, _) = flat("returns", &returns, &[None])?;
-        let n = rv.len();
-        let (cv, _) = flat("contexts", &contexts, &[Some(n), Some(c)])?;
-        let (tv, ts) = flat("trajectories", &trajectories, &[Some(n), None, Some(d)])?;
-        self.inner.add_samples(&cv, &tv, ts[1], &rv).map_err(to_py)
+        guarded(|| {
+            let c = self.inner.config().context_dim();
+            let d = self.inner.config().waypoint_dim();
+            let (rv, _) = flat("returns", &returns, &[None])?;
+            let n = rv.len();
+            let (cv, _) = flat("contexts", &contexts, &[Some(n), Some(c)])?;
+            let (tv, ts) = flat("trajectories", &trajectories, &[Some(n), None, Some(d)])?;
+            self.inner.add_samples(&cv, &tv, ts[1], &rv).map_err(to_py)
+        })
     }
 
     /// Each member's predicted return for `(context, trajectory)` under the ensemble of
@@ -144,26 +157,28 @@ impl PyBandit {
         trajectory: ArrayIn<'py>,
         waypoint: Option<i64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (cv, _) = flat(
-            "context",
-            &context,
-            &[Some(self.inner.config().context_dim())],
-        )?;
-        let (tv, _) = flat(
-            "trajectory",
-            &trajectory,
-            &[None, Some(self.inner.config().waypoint_dim())],
-        )?;
-        let last = self
-            .inner
-            .current_waypoint()
-            .min(self.inner.config().num_waypoints - 1);
-        let j = match waypoint {
-            None => last,
-            Some(w) => count("waypoint", w, 0)?,
-        };
-        let p = self.inner.predict_return(j, &cv, &tv).map_err(to_py)?;
-        Ok(PyArray1::from_vec(py, p))
+        guarded(|| {
+            let (cv, _) = flat(
+                "context",
+                &context,
+                &[Some(self.inner.config().context_dim())],
+            )?;
+            let (tv, _) = flat(
+                "trajectory",
+                &trajectory,
+                &[None, Some(self.inner.config().waypoint_dim())],
+            )?;
+            let last = self
+                .inner
+                .current_waypoint()
+                .min(self.inner.config().num_waypoints - 1);
+            let j = match waypoint {
+                None => last,
+                Some(w) => count("waypoint", w, 0)?,
+            };
+            let p = self.inner.predict_return(j, &cv, &tv).map_err(to_py)?;
+            Ok(PyArray1::from_vec(py, p))
+        })
     }
 
     /// Restarts the learner's random stream from `seed`; data and models are kept.
@@ -248,15 +263,18 @@ impl PyBandit {
     /// `default_settings()`, with `episodes_per_waypoint` one count per waypoint and `lr`
     /// the float32 rate the networks use).
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let c = self.inner.config();
-        let d = to_dict(py, &c.bounds())?;
-        d.update(to_dict(py, &c.settings())?.as_mapping())?;
-        Ok(d)
+        guarded(|| {
+            let c = self.inner.config();
+            let d = to_dict(py, &c.bounds())?;
+            d.update(to_dict(py, &c.settings())?.as_mapping())?;
+            Ok(d)
+        })
     }
 
     /// The whole learner as bytes (versioned, checksummed; loading executes nothing).
     fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let b = self.inner.to_bytes().map_err(to_py)?;
+        let inner = &self.inner;
+        let b = detached(py, || inner.to_bytes())?;
         Ok(PyBytes::new(py, &b))
     }
 

@@ -5,7 +5,7 @@ use numpy::PyArray1;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use super::convert::{count, flat, to_py, ArrayIn};
+use super::convert::{count, flat, guarded, to_py, ArrayIn};
 use super::obs::ObsPart;
 use crate::controller::{ActionLayout, EeState, Gains};
 use crate::rollout::{Rollout, RolloutConfig, StepOutcome, Stepper};
@@ -157,56 +157,58 @@ impl PyController {
         success_key: Option<String>,
         float32_actions: bool,
     ) -> PyResult<Self> {
-        let (lo, _) = flat("action_low", &action_low, &[None])?;
-        let (hi, _) = flat("action_high", &action_high, &[Some(lo.len())])?;
-        let layout = ActionLayout {
-            action_dim: lo.len(),
-            pos_index: count("pos_index", pos_index, 0)?,
-            rot_index: rot_index.map(|r| count("rot_index", r, 0)).transpose()?,
-            gripper_index: gripper_index
-                .map(|g| count("gripper_index", g, 0))
-                .transpose()?,
-            absolute,
-            pos_scale,
-            rot_scale,
-            action_low: lo,
-            action_high: hi,
-            gripper_open,
-            gripper_close,
-        };
-        let cfg = RolloutConfig {
-            steps_per_waypoint: count("steps_per_waypoint", steps_per_waypoint, 1)?,
-            grip_steps: count("grip_steps", grip_steps, 0)?,
-            open_steps: count("open_steps", open_steps, 0)?,
-            tolerance,
-            rot_tolerance,
-            gains: Gains { kp, kp_rot },
-            relative_to_start,
-            orientation,
-            gripper,
-            track_while_gripping,
-        };
-        let quat_xyzw = match quat_order {
-            "wxyz" => false,
-            "xyzw" => true,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "quat_order: expected 'wxyz' or 'xyzw', got {other:?}"
-                )))
+        guarded(|| {
+            let (lo, _) = flat("action_low", &action_low, &[None])?;
+            let (hi, _) = flat("action_high", &action_high, &[Some(lo.len())])?;
+            let layout = ActionLayout {
+                action_dim: lo.len(),
+                pos_index: count("pos_index", pos_index, 0)?,
+                rot_index: rot_index.map(|r| count("rot_index", r, 0)).transpose()?,
+                gripper_index: gripper_index
+                    .map(|g| count("gripper_index", g, 0))
+                    .transpose()?,
+                absolute,
+                pos_scale,
+                rot_scale,
+                action_low: lo,
+                action_high: hi,
+                gripper_open,
+                gripper_close,
+            };
+            let cfg = RolloutConfig {
+                steps_per_waypoint: count("steps_per_waypoint", steps_per_waypoint, 1)?,
+                grip_steps: count("grip_steps", grip_steps, 0)?,
+                open_steps: count("open_steps", open_steps, 0)?,
+                tolerance,
+                rot_tolerance,
+                gains: Gains { kp, kp_rot },
+                relative_to_start,
+                orientation,
+                gripper,
+                track_while_gripping,
+            };
+            let quat_xyzw = match quat_order {
+                "wxyz" => false,
+                "xyzw" => true,
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "quat_order: expected 'wxyz' or 'xyzw', got {other:?}"
+                    )))
+                }
+            };
+            if orientation && ee_quat.is_none() {
+                return Err(PyValueError::new_err("ee_quat: orientation waypoints need the end-effector quaternion's place in the observation"));
             }
-        };
-        if orientation && ee_quat.is_none() {
-            return Err(PyValueError::new_err("ee_quat: orientation waypoints need the end-effector quaternion's place in the observation"));
-        }
-        Ok(Self {
-            rollout: Rollout::new(cfg, layout).map_err(to_py)?,
-            ee_pos: ObsPart::new("ee_pos", ee_key, ee_pos, 3)?,
-            ee_quat: ee_quat
-                .map(|q| ObsPart::new("ee_quat", ee_quat_key, q, 4))
-                .transpose()?,
-            quat_xyzw,
-            success_key,
-            f32_actions: float32_actions,
+            Ok(Self {
+                rollout: Rollout::new(cfg, layout).map_err(to_py)?,
+                ee_pos: ObsPart::new("ee_pos", ee_key, ee_pos, 3)?,
+                ee_quat: ee_quat
+                    .map(|q| ObsPart::new("ee_quat", ee_quat_key, q, 4))
+                    .transpose()?,
+                quat_xyzw,
+                success_key,
+                f32_actions: float32_actions,
+            })
         })
     }
 
@@ -230,9 +232,11 @@ impl PyController {
 
     /// Starts an episode from its first observation.
     fn reset(&mut self, obs: &Bound<'_, PyAny>) -> PyResult<()> {
-        let ee = self.ee_state(obs)?;
-        self.rollout.reset(ee);
-        Ok(())
+        guarded(|| {
+            let ee = self.ee_state(obs)?;
+            self.rollout.reset(ee);
+            Ok(())
+        })
     }
 
     /// Executes one waypoint (waypoint_dim,) in workspace coordinates on `env` from `obs`.
@@ -255,29 +259,31 @@ impl PyController {
         f64,
         f64,
     )> {
-        let d = self.rollout.config().waypoint_dim();
-        let (w, _) = flat("waypoint", &waypoint, &[Some(d)])?;
-        let target = self.rollout.target(&w).map_err(to_py)?;
-        let mut rollout = self.rollout.clone();
-        let mut stepper = PyStepper {
-            env,
-            obs,
-            info: None,
-            ctl: self,
-        };
-        let res = rollout.run(&mut stepper, &target)?;
-        let (obs, info) = (stepper.obs, stepper.info);
-        self.rollout = rollout;
-        Ok((
-            obs,
-            res.reward,
-            res.terminated,
-            res.truncated,
-            info,
-            res.steps,
-            res.success,
-            res.pos_error,
-            res.rot_error,
-        ))
+        guarded(|| {
+            let d = self.rollout.config().waypoint_dim();
+            let (w, _) = flat("waypoint", &waypoint, &[Some(d)])?;
+            let target = self.rollout.target(&w).map_err(to_py)?;
+            let mut rollout = self.rollout.clone();
+            let mut stepper = PyStepper {
+                env,
+                obs,
+                info: None,
+                ctl: self,
+            };
+            let res = rollout.run(&mut stepper, &target)?;
+            let (obs, info) = (stepper.obs, stepper.info);
+            self.rollout = rollout;
+            Ok((
+                obs,
+                res.reward,
+                res.terminated,
+                res.truncated,
+                info,
+                res.steps,
+                res.success,
+                res.pos_error,
+                res.rot_error,
+            ))
+        })
     }
 }

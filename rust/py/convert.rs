@@ -3,7 +3,13 @@
 //! run without the GIL, and settings deserialised from keyword arguments.
 
 use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn, PyArrayMethods};
-use pyo3::exceptions::{PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::Duration;
+
+use pyo3::exceptions::{
+    PyKeyboardInterrupt, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyInt};
 use pythonize::{Depythonizer, PythonizeError};
@@ -12,6 +18,7 @@ use serde::Serialize;
 use serde_path_to_error::{Path, Segment};
 
 use crate::error::Error;
+use crate::interrupt::Interrupt;
 
 /// An array-like argument: any numpy array or nested sequence of numbers, as float64.
 pub type ArrayIn<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
@@ -21,6 +28,20 @@ pub fn to_py(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
+/// The exception a panic (a bug) becomes.
+fn internal_error() -> PyErr {
+    PyRuntimeError::new_err("internal error in waypoint_rl._core (a bug: please report it)")
+}
+
+/// Runs a binding's body `f` under a panic guard: a panic (a bug) becomes a RuntimeError,
+/// never a crash or a `PanicException` (which `except Exception` does not catch). Every
+/// method of the bindings that does more than read a field runs its body through this or
+/// through [`detached`] / [`interruptible`].
+pub fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|_| Err(internal_error()))
+}
+
 /// Runs engine work without the GIL; a panic (a bug) becomes a RuntimeError, never a
 /// crash or a PanicException.
 pub fn detached<T: Send, F: FnOnce() -> Result<T, Error> + Send>(
@@ -28,10 +49,75 @@ pub fn detached<T: Send, F: FnOnce() -> Result<T, Error> + Send>(
     f: F,
 ) -> PyResult<T> {
     py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)))
-        .map_err(|_| {
-            PyRuntimeError::new_err("internal error in waypoint_rl._core (a bug: please report it)")
-        })?
+        .map_err(|_| internal_error())?
         .map_err(to_py)
+}
+
+/// How often [`interruptible`] looks for a pending signal.
+const SIGNAL_POLL: Duration = Duration::from_millis(50);
+
+/// [`detached`] for work that may run long: `f` runs on a scoped thread while the calling
+/// thread waits for it, re-acquiring the GIL every 50 ms to run Python's signal handlers
+/// (`Python::check_signals`). When a handler raises (Ctrl-C: `KeyboardInterrupt`), the
+/// [`Interrupt`] given to `f` is raised, `f` stops at its next check with
+/// [`Error::Interrupted`] (having undone what it changed), and its exception is raised.
+/// If `f` finished before it saw the interrupt, its result stands and a
+/// `KeyboardInterrupt` is re-armed for the next Python instruction.
+pub fn interruptible<T: Send, F: FnOnce(Interrupt<'_>) -> Result<T, Error> + Send>(
+    py: Python<'_>,
+    f: F,
+) -> PyResult<T> {
+    let flag = AtomicBool::new(false);
+    let (result, signal) = py.detach(|| {
+        std::thread::scope(|s| {
+            let (tx, rx) = mpsc::channel::<()>();
+            let flag = &flag;
+            let worker = s.spawn(move || {
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    f(Interrupt::new(flag))
+                }));
+                let _ = tx.send(());
+                r
+            });
+            let mut signal: Option<PyErr> = None;
+            while let Err(RecvTimeoutError::Timeout) = rx.recv_timeout(SIGNAL_POLL) {
+                if signal.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        flag.store(true, Ordering::Relaxed);
+                        signal = Some(e);
+                    }
+                }
+            }
+            let result = worker.join().unwrap_or_else(Err);
+            (result, signal)
+        })
+    });
+    match (result, signal) {
+        (Err(_), _) => Err(internal_error()),
+        (Ok(Ok(v)), Some(e)) => {
+            if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                // SAFETY: a plain C call with the GIL held; it only sets Python's flag.
+                unsafe { pyo3::ffi::PyErr_SetInterrupt() };
+                Ok(v)
+            } else {
+                Err(e)
+            }
+        }
+        (Ok(_), Some(e)) => Err(e),
+        (Ok(Err(Error::Interrupted)), None) => Err(internal_error()),
+        (Ok(r), None) => r.map_err(to_py),
+    }
+}
+
+/// Refuses an array-like of more than `max` entries, before it is copied.
+pub fn at_most_entries(name: &str, a: &ArrayIn<'_>, max: usize) -> PyResult<()> {
+    let n = a.len()?;
+    if n > max {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected at most {max} entries (the engine's limit), got {n}"
+        )));
+    }
+    Ok(())
 }
 
 pub fn shape_str(shape: &[usize]) -> String {

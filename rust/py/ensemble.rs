@@ -8,7 +8,8 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
 use super::convert::{
-    array2, count, detached, flat, from_kwargs, seed_of, to_dict, to_py, ArrayIn,
+    array2, count, detached, flat, from_kwargs, guarded, interruptible, seed_of, to_dict, to_py,
+    ArrayIn,
 };
 use crate::ensemble::{Ensemble, EnsembleConfig, Head};
 
@@ -34,11 +35,13 @@ impl PyEnsemble {
         seed: i64,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let cfg: EnsembleConfig = from_kwargs(py, settings)?;
-        let mut rng = Pcg64::seed_from_u64(seed_of(seed)?);
-        let inner =
-            Ensemble::new(cfg, count("input_dim", input_dim, 1)?, &mut rng).map_err(to_py)?;
-        Ok(Self { inner, rng })
+        guarded(|| {
+            let cfg: EnsembleConfig = from_kwargs(py, settings)?;
+            let mut rng = Pcg64::seed_from_u64(seed_of(seed)?);
+            let input_dim = count("input_dim", input_dim, 1)?;
+            let inner = Ensemble::new(cfg, input_dim, &mut rng).map_err(to_py)?;
+            Ok(Self { inner, rng })
+        })
     }
 
     /// The settings and their defaults, as a dict of plain Python values.
@@ -64,7 +67,8 @@ impl PyEnsemble {
     }
 
     /// Trains every member `steps` Adam steps on its own minibatches of `x` (n, d) and
-    /// `y` (n,); returns the mean last-step minibatch loss.
+    /// `y` (n,); returns the mean last-step minibatch loss. Interruptible (Ctrl-C): an
+    /// interrupted or failed call leaves the ensemble as it was.
     #[pyo3(signature = (x, y, steps=100))]
     fn train(
         &mut self,
@@ -79,8 +83,15 @@ impl PyEnsemble {
         let steps = count("steps", steps, 0)?;
         let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
         let yf: Vec<f32> = yv.iter().map(|&v| v as f32).collect();
+        let backup = (self.inner.clone(), self.rng.clone());
         let (inner, rng) = (&mut self.inner, &mut self.rng);
-        detached(py, move || inner.train(&xf, &yf, steps, rng))
+        let r = interruptible(py, move |it| {
+            inner.train_interruptible(&xf, &yf, steps, rng, it)
+        });
+        if r.is_err() {
+            (self.inner, self.rng) = backup;
+        }
+        r
     }
 
     /// Predictions for `x` (n, d) — of member `member`, or of the ensemble mean when
@@ -134,7 +145,8 @@ impl PyEnsemble {
         let head = self.head(member)?;
         let (xv, _) = flat("x", &x, &[Some(self.inner.input_dim())])?;
         let xf: Vec<f32> = xv.iter().map(|&v| v as f32).collect();
-        let (v, g) = self.inner.value_and_gradient(head, &xf).map_err(to_py)?;
+        let inner = &self.inner;
+        let (v, g) = detached(py, || inner.value_and_gradient(head, &xf))?;
         Ok((
             v as f64,
             PyArray1::from_vec(py, g.into_iter().map(f64::from).collect()),
@@ -144,7 +156,7 @@ impl PyEnsemble {
     /// Re-initialises one member (fresh weights and Adam state).
     fn reset_member(&mut self, member: i64) -> PyResult<()> {
         let k = count("member", member, 0)?;
-        self.inner.reset_member(k, &mut self.rng).map_err(to_py)
+        guarded(|| self.inner.reset_member(k, &mut self.rng).map_err(to_py))
     }
 
     fn __repr__(&self) -> String {

@@ -132,8 +132,14 @@ pub fn read_obs_part<'py>(
     key: Option<String>,
     name: &str,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let part = ObsPart { key, start, stop };
-    let mut out = vec![0.0; part.size()];
-    part.read_into(name, obs, &mut out)?;
-    Ok(PyArray1::from_vec(obs.py(), out))
+    super::convert::guarded(|| {
+        let part = ObsPart { key, start, stop };
+        // A slice past the observation's end is refused by `read_into`; this refuses an
+        // absurd one before its buffer is allocated.
+        crate::limits::at_most("stop - start", part.size(), crate::limits::MAX_INPUT_DIM)
+            .map_err(super::convert::to_py)?;
+        let mut out = vec![0.0; part.size()];
+        part.read_into(name, obs, &mut out)?;
+        Ok(PyArray1::from_vec(obs.py(), out))
+    })
 }
