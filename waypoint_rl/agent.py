@@ -33,6 +33,7 @@ import os
 import tempfile
 import time
 import zipfile
+import zlib
 from collections import deque
 from collections.abc import Sequence
 from importlib.metadata import PackageNotFoundError, version
@@ -660,56 +661,225 @@ class ThompsonEnsemble:
         if not path.exists():
             raise FileNotFoundError(f"path: no agent file at {path}")
         try:
+            return cls._load_checked(path, env)
+        except _LoadError as e:
+            raise ValueError(f"{path}: {e}") from e.__cause__
+        except (
+            zipfile.BadZipFile,
+            zlib.error,
+            OSError,
+            EOFError,
+            KeyError,
+            TypeError,
+            AttributeError,
+            IndexError,
+            RecursionError,
+            MemoryError,
+            OverflowError,
+            NotImplementedError,
+            UnicodeDecodeError,
+            ValueError,
+        ) as e:
+            raise ValueError(
+                f"{path}: not a readable waypoint_rl agent file ({type(e).__name__}: {e})"
+            ) from e
+
+    @classmethod
+    def _load_checked(cls, path: Path, env: gym.Env | str | None) -> ThompsonEnsemble:
+        """:meth:`load` once the file exists; raises :class:`_LoadError` (or any of the
+        exceptions ``load`` turns into ``ValueError``)."""
+        try:
             with zipfile.ZipFile(path) as zf:
-                bad = zf.testzip()
-                if bad is not None:
-                    raise ValueError(f"{path}: member {bad} is corrupted (CRC mismatch)")
                 names = set(zf.namelist())
                 if not {"agent.json", "bandit.bin"} <= names:
-                    raise ValueError(
-                        f"{path}: not a waypoint_rl agent file (it holds {sorted(names)})"
-                    )
-                meta = json.loads(zf.read("agent.json"))
-                blob = zf.read("bandit.bin")
+                    raise _LoadError(f"not a waypoint_rl agent file (it holds {sorted(names)})")
+                raw_meta = _read_member(zf, "agent.json", MAX_AGENT_JSON_BYTES)
+                blob = _read_member(zf, "bandit.bin", MAX_BANDIT_BIN_BYTES)
         except zipfile.BadZipFile as e:
-            raise ValueError(f"{path}: not a waypoint_rl agent file, or truncated ({e})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"{path}: agent.json is not valid JSON ({e})") from None
+            raise _LoadError(f"not a waypoint_rl agent file, or truncated ({e})") from e
+        except (zlib.error, EOFError) as e:
+            raise _LoadError(f"a member is corrupted ({type(e).__name__}: {e})") from e
+        try:
+            meta = json.loads(raw_meta)
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+            raise _LoadError(f"agent.json is not valid JSON ({type(e).__name__}: {e})") from e
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise ValueError(
-                f"{path}: not a waypoint_rl agent file (format {meta.get('format')!r})"
-            )
-        if meta.get("format_version") != AGENT_FORMAT_VERSION:
-            raise ValueError(
-                f"{path}: agent format version {meta.get('format_version')!r} is not supported "
+            got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+            raise _LoadError(f"not a waypoint_rl agent file (format {got!r})")
+        version = meta.get("format_version")
+        if _strict_int(version) is None or version != AGENT_FORMAT_VERSION:
+            raise _LoadError(
+                f"agent format version {version!r} is not supported "
                 f"(this version reads {AGENT_FORMAT_VERSION})"
             )
         try:
             bandit = SequentialBandit.from_bytes(blob)
         except ValueError as e:
-            raise ValueError(f"{path}: {e}") from None
+            raise _LoadError(str(e)) from e
+        meta = _check_metadata(meta, bandit)
         agent = cls.__new__(cls)
         agent.env = None
         agent.spec = meta["spec"]
-        # Files written before there was a choice of method hold the paper's learner.
-        agent.method = meta.get("method", "paper")
-        if agent.method not in METHODS:
-            raise ValueError(f"{path}: unknown method {agent.method!r} (known: {list(METHODS)})")
+        agent.method = meta["method"]
         agent.settings = {**default_settings(agent.method), **meta["settings"]}
-        agent.seed = int(meta["seed"])
+        agent.seed = meta["seed"]
         agent.verbose = 0
         agent.tensorboard_log = None
         agent.bandit = bandit
-        agent.num_timesteps = int(meta["num_timesteps"])
-        agent.num_low_level_steps = int(meta["num_low_level_steps"])
+        agent.num_timesteps = meta["num_timesteps"]
+        agent.num_low_level_steps = meta["num_low_level_steps"]
         agent.episode_log = []
         agent._logger = None
         agent._vec_env = None
         agent._predict_rng = np.random.default_rng()
-        agent._predict_rng.bit_generator.state = meta["predict_rng"]
+        try:
+            agent._predict_rng.bit_generator.state = meta["predict_rng"]
+        except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as e:
+            raise _LoadError(f"agent.json: predict_rng is not a PCG64 state ({e})") from e
         if env is not None:
             agent.set_env(env)
         return agent
+
+
+#: The largest ``agent.json`` :meth:`ThompsonEnsemble.load` inflates (16 MiB; a real one is
+#: a few KiB): read with a bounded read, so a zip bomb costs at most this.
+MAX_AGENT_JSON_BYTES = 16 << 20
+#: The largest ``bandit.bin`` it inflates (1 GiB; the paper's learner is ~1 MiB, and the
+#: engine refuses configurations above 4 GiB of memory). A larger state loads through
+#: ``SequentialBandit.from_bytes`` directly.
+MAX_BANDIT_BIN_BYTES = 1 << 30
+
+
+class _LoadError(Exception):
+    """Why an agent file cannot be loaded; :meth:`ThompsonEnsemble.load` raises it as a
+    ``ValueError`` naming the file."""
+
+
+def _read_member(zf: zipfile.ZipFile, name: str, cap: int) -> bytes:
+    """The inflated bytes of member ``name``, at most ``cap`` of them (the declared size is
+    not trusted: the read itself is bounded). The member's CRC is checked by the read."""
+    info = zf.getinfo(name)
+    if info.file_size > cap:
+        raise _LoadError(f"{name} declares {info.file_size} bytes, above the limit of {cap}")
+    with zf.open(info) as f:
+        data = f.read(cap + 1)
+    if len(data) > cap:
+        raise _LoadError(f"{name} inflates to more than the limit of {cap} bytes")
+    return data
+
+
+def _strict_int(v: Any) -> int | None:
+    """``v`` if it is an int (not a bool), else None."""
+    return v if isinstance(v, int) and not isinstance(v, bool) else None
+
+
+def _count(meta: dict[str, Any], key: str) -> int:
+    v = meta.get(key)
+    if _strict_int(v) is None or v < 0:
+        raise _LoadError(f"agent.json: {key} must be an integer >= 0, got {v!r}")
+    return v
+
+
+def _number_list(where: str, v: Any, n: int) -> None:
+    if not (isinstance(v, list) and len(v) == n):
+        raise _LoadError(f"agent.json: {where} must be a list of {n} numbers, got {v!r:.80}")
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
+            raise _LoadError(f"agent.json: {where} must hold finite numbers, got {x!r}")
+
+
+def _check_setting(key: str, v: Any, default: Any) -> None:
+    bad = _LoadError(f"agent.json: settings.{key} has the wrong type ({v!r:.80})")
+    if isinstance(default, bool):
+        if not isinstance(v, bool):
+            raise bad
+    elif key == "episodes_per_waypoint":
+        ints = isinstance(v, list) and all(_strict_int(x) is not None for x in v)
+        if v is not None and _strict_int(v) is None and not ints:
+            raise bad
+    elif isinstance(default, int):
+        if _strict_int(v) is None:
+            raise bad
+    elif isinstance(default, float):
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise bad
+    elif isinstance(default, list):
+        if not (isinstance(v, list) and all(_strict_int(x) is not None for x in v)):
+            raise bad
+    elif default is None and v is not None and _strict_int(v) is None:
+        raise bad
+
+
+def _check_metadata(meta: dict[str, Any], bandit: SequentialBandit) -> dict[str, Any]:
+    """The fields of ``agent.json`` :meth:`ThompsonEnsemble.load` uses, checked: their
+    types and ranges, and the spec's shape against the learner in ``bandit.bin``. Returns
+    them (``method`` defaulted as older files need)."""
+    out: dict[str, Any] = {}
+    # Files written before there was a choice of method hold the paper's learner.
+    method = meta.get("method", "paper")
+    if not isinstance(method, str) or method not in METHODS:
+        raise _LoadError(f"unknown method {method!r} (known: {list(METHODS)})")
+    out["method"] = method
+    for key in ("seed", "num_timesteps", "num_low_level_steps"):
+        out[key] = _count(meta, key)
+    settings = meta.get("settings")
+    if not isinstance(settings, dict):
+        raise _LoadError(f"agent.json: settings must be a dict, got {type(settings).__name__}")
+    defaults = default_settings(method)
+    unknown = sorted(str(k) for k in set(settings) - set(defaults))
+    if unknown:
+        raise _LoadError(f"agent.json: unknown settings {unknown}")
+    for k, v in settings.items():
+        _check_setting(k, v, defaults[k])
+    out["settings"] = settings
+    spec = meta.get("spec")
+    if not isinstance(spec, dict):
+        raise _LoadError(f"agent.json: spec must be a dict, got {type(spec).__name__}")
+    for key, want in (
+        ("num_waypoints", bandit.num_waypoints),
+        ("waypoint_dim", bandit.waypoint_dim),
+    ):
+        if _strict_int(spec.get(key)) is None or spec[key] != want:
+            raise _LoadError(
+                f"agent.json: spec.{key} is {spec.get(key)!r}, but bandit.bin's learner has {want}"
+            )
+    if spec.get("mode") not in ("bandit", "waypoint"):
+        raise _LoadError(
+            f"agent.json: spec.mode must be 'bandit' or 'waypoint', got {spec.get('mode')!r}"
+        )
+    c = bandit.context_dim
+    _number_list("spec.context_low", spec.get("context_low"), c)
+    _number_list("spec.context_high", spec.get("context_high"), c)
+    g = spec.get("gripper_index")
+    if g is not None and (_strict_int(g) is None or not 0 <= g < bandit.waypoint_dim):
+        raise _LoadError(f"agent.json: spec.gripper_index must be None or a coordinate, got {g!r}")
+    context = spec.get("context")
+    if spec["mode"] == "waypoint":
+        ok = isinstance(context, list) and all(
+            isinstance(p, list)
+            and len(p) == 3
+            and _strict_int(p[0]) is not None
+            and _strict_int(p[1]) is not None
+            and 0 <= p[0] <= p[1]
+            and (p[2] is None or isinstance(p[2], str))
+            for p in context
+        )
+        if not ok or sum(p[1] - p[0] for p in context) != c:
+            raise _LoadError(
+                f"agent.json: spec.context must list [start, stop, key] parts of {c} entries"
+            )
+    for key in ("anchors", "anchor_box", "wrapper_kwargs", "env_id"):
+        if key not in spec:
+            raise _LoadError(f"agent.json: spec.{key} is missing")
+    if not (spec["env_id"] is None or isinstance(spec["env_id"], str)):
+        raise _LoadError("agent.json: spec.env_id must be a string or None")
+    if not (spec["wrapper_kwargs"] is None or isinstance(spec["wrapper_kwargs"], dict)):
+        raise _LoadError("agent.json: spec.wrapper_kwargs must be a dict or None")
+    out["spec"] = spec
+    if not isinstance(meta.get("predict_rng"), dict):
+        raise _LoadError("agent.json: predict_rng must be a dict (a PCG64 state)")
+    out["predict_rng"] = meta["predict_rng"]
+    return out
 
 
 def _json_default(o: Any) -> Any:
