@@ -46,8 +46,9 @@ pub const MAX_BATCH: usize = 1 << 16;
 pub const MAX_EPISODES: usize = 1_000_000;
 /// Samples in one waypoint's dataset (observed interactions plus `add_samples`).
 pub const MAX_DATASET_ROWS: usize = 10_000_000;
-/// The memory a configuration may need by the estimate below: 4 GiB, about 40 000 times
-/// the paper's learner (≈ 100 KiB) and under the memory of any machine that trains one.
+/// The memory a configuration may need by the estimate below: 4 GiB, about 270 times
+/// the paper's learner (≈ 15 MiB by the same estimate: two waypoints of 10 × 2×128) and
+/// under the memory of any machine that trains one.
 pub const MAX_MEMORY_BYTES: u64 = 4 << 30;
 
 /// Refuses `value > max` for the setting `name`.
