@@ -22,7 +22,7 @@ import warnings
 import zlib
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,17 +36,70 @@ REFERENCE_AGENT = "ours"
 
 
 # ---------------------------------------------------------------------------- loading
+class _Missing:
+    """A key a config does not have (shown as ``—``)."""
+
+    def __repr__(self) -> str:
+        return "—"
+
+
+#: A key absent from a config: differs from every value, shown as ``—``.
+MISSING: Any = _Missing()
+
+#: Agent-config keys that restate the run's training budget (total episodes, episodes per
+#: waypoint). They are part of a run's identity through its budget (episodes per waypoint),
+#: so agent configurations are never told apart by them. The schedule keys ``ours`` derives
+#: from the budget (``random_episodes``, ``thompson_episodes``, ``noise_episodes``,
+#: ``reset_until``: :func:`waypoint_rl.agent.scaled_schedule`) are kept: configurations are
+#: compared within one budget, where they differ only if the schedule itself does.
+BUDGET_KEYS = ("budget", "episodes_per_waypoint")
+
+
+@dataclass
+class AgentConfigs:
+    """An agent that ran in several configurations at one budget: its labels and the
+    settings that tell them apart."""
+
+    agent: str
+    budget: float | None  # episodes per waypoint; None when the report has one budget
+    labels: list[str]
+    keys: list[str]
+
+
 @dataclass
 class Results:
     """The runs of one or more results files.
 
+    A run's task is its whole set-up (:func:`task_setup`: the task part of its config and
+    its evaluation protocol), not its name; an agent is its name, overrides and resolved
+    config at one budget (episodes per waypoint). Runs of different set-ups, configurations
+    or budgets never share a row.
+
     Attributes:
-        runs: the latest ``"ok"`` record of every run key, each with a ``"label"`` added (the
-            agent's name, plus its overrides or budget where an agent ran in several configs).
-        failures: the latest ``"error"`` record of every key that has no ``"ok"`` one.
+        runs: the latest ``"ok"`` record of every run key and resolved agent config (one
+            per task set-up, agent configuration and seed: a run repeated under another
+            suite counts once, the later one), each a copy with ``"task_name"`` (the task's
+            name), ``"task"`` (its label: the name, or where the name has several set-ups
+            ``name [field=value; ...]`` with the fields that differ), ``"per_waypoint"``
+            (training episodes per waypoint), ``"budget_group"`` (that, where some task ran
+            at several budgets; else None) and ``"label"`` (the agent's name, plus
+            ``(key=value, ...)`` where it ran in several configurations at one budget, plus
+            ``[K/wp]`` where the runs have several budgets) added.
+        failures: the latest ``"error"`` record of every key that has no ``"ok"`` one (copies,
+            labelled likewise).
         records: every record read, in order (``ok``, ``error``, any other).
-        tasks: the task names in first-seen order; ``labels``: the labels, likewise.
+        tasks: the task labels, grouped by name in first-seen order; ``labels``: the agent
+            labels, in first-seen order.
         sources: the files read.
+        task_names: task label -> task name.
+        task_differences: for every name with several set-ups, field -> the value of each
+            of its set-ups (as shown, in the order of ``tasks``).
+        budgets: the training budgets (episodes per waypoint) of the runs, ascending.
+        budget_groups: the budgets that get a leaderboard each (ascending), or ``[None]``
+            when every task has a single budget (one leaderboard).
+        agent_configs: the agents run in several configurations at one budget.
+        duplicates: runs dropped as repeats of a later one (same set-up, configuration and
+            seed under another suite).
     """
 
     runs: list[dict[str, Any]]
@@ -55,11 +108,17 @@ class Results:
     tasks: list[str]
     labels: list[str]
     sources: list[str] = field(default_factory=list)
+    task_names: dict[str, str] = field(default_factory=dict)
+    task_differences: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+    budgets: list[float] = field(default_factory=list)
+    budget_groups: list[float | None] = field(default_factory=lambda: [None])
+    agent_configs: list[AgentConfigs] = field(default_factory=list)
+    duplicates: list[dict[str, Any]] = field(default_factory=list)
 
     def of(
         self, label: str | None = None, task: str | None = None, suite: str | None = None
     ) -> list[dict[str, Any]]:
-        """The runs of one label, task and/or suite, sorted by seed."""
+        """The runs of one label, task (label) and/or suite, sorted by task and seed."""
         out = [
             r
             for r in self.runs
@@ -69,11 +128,37 @@ class Results:
         ]
         return sorted(out, key=lambda r: (r["task"], r["seed"]))
 
+    def name_of(self, task: str) -> str:
+        """The name of a task label (a label not in the results is its own name)."""
+        return self.task_names.get(task, task)
+
+    def tasks_named(self, name: str) -> list[str]:
+        """The labels of the set-ups of task ``name`` (in ``tasks`` order)."""
+        return [t for t in self.tasks if self.name_of(t) == name]
+
+    def subset(self, budget: float | None) -> Results:
+        """The runs (and failures) of one budget group: a :class:`Results` of their own,
+        with the tasks and labels that have runs in it. ``None``: every run."""
+        if budget is None:
+            return self
+        runs = [r for r in self.runs if r["budget_group"] == budget]
+        have_tasks = {r["task"] for r in runs}
+        have_labels = {r["label"] for r in runs}
+        return replace(
+            self,
+            runs=runs,
+            failures=[r for r in self.failures if r.get("budget_group") == budget],
+            tasks=[t for t in self.tasks if t in have_tasks],
+            labels=[lb for lb in self.labels if lb in have_labels],
+            budget_groups=[budget],
+        )
+
 
 def load_results(paths: Iterable[str | Path]) -> Results:
-    """Read results files (later lines and later files win for the same run key), keep
-    every run's latest successful record, label the runs. Raises ``FileNotFoundError``
-    naming a missing file and ``ValueError`` when no file holds a successful run."""
+    """Read results files (later lines and later files win for the same run key and
+    resolved agent config), keep every run's latest successful record, tell its task
+    set-up, budget and agent configuration apart (see :class:`Results`) and label the runs.
+    Raises ``FileNotFoundError`` naming a missing file."""
     records: list[dict[str, Any]] = []
     sources = []
     for p in paths:
@@ -82,49 +167,263 @@ def load_results(paths: Iterable[str | Path]) -> Results:
             raise FileNotFoundError(f"results file {path} does not exist")
         sources.append(str(path))
         records.extend(read_records(path))
+    # A run key names the requested config, not the resolved one: the same key run at two
+    # commits whose agent configs differ is two runs (two configurations), not a retry.
     ok: dict[tuple, dict[str, Any]] = {}
     errors: dict[tuple, dict[str, Any]] = {}
+    position = {id(r): i for i, r in enumerate(records)}
     for r in records:
         try:
             key = run_key(r)
         except (KeyError, TypeError, ValueError):
             continue
         if r.get("status") == "ok" and isinstance(r.get("eval"), dict):
-            ok[key] = r
+            ok[(key, canonical_json((r.get("config") or {}).get("agent")))] = r
         elif r.get("status") == "error":
             errors[key] = r
-    failures = [r for k, r in errors.items() if k not in ok]
-    runs = [dict(r) for r in ok.values()]
-    _label(runs)
-    for r in failures:
-        r.setdefault("label", r["agent"])
-    tasks = list(dict.fromkeys(r["task"] for r in runs))
+    done = {key for key, _ in ok}
+    runs = [dict(r, _position=position[id(r)]) for r in ok.values()]
+    failures = [dict(r) for k, r in errors.items() if k not in done]
+    task_differences = _label_tasks(runs, failures)
+    budget_groups = _budget_groups(runs, failures)
+    agent_configs = _label_agents(runs, failures)
+    runs, duplicates = _drop_repeats(runs)
+    names = list(dict.fromkeys(r["task_name"] for r in runs))
+    labels_of: dict[str, list[str]] = defaultdict(list)
+    for r in runs:
+        if r["task"] not in labels_of[r["task_name"]]:
+            labels_of[r["task_name"]].append(r["task"])
+    tasks = [t for name in names for t in labels_of[name]]
     labels = list(dict.fromkeys(r["label"] for r in runs))
-    return Results(runs, failures, records, tasks, labels, sources)
+    return Results(
+        runs,
+        failures,
+        records,
+        tasks,
+        labels,
+        sources,
+        task_names={r["task"]: r["task_name"] for r in runs + failures},
+        task_differences=task_differences,
+        budgets=sorted({r["per_waypoint"] for r in runs}),
+        budget_groups=budget_groups,
+        agent_configs=agent_configs,
+        duplicates=duplicates,
+    )
+
+
+def check_task_names_poolable(results: Results, option: str = "--pool-task-names") -> None:
+    """Raise ``ValueError`` where a task name has several set-ups: runs of one name can only
+    share a leaderboard row when their set-ups are the same. The message lists, per name,
+    the fields that differ and each set-up's value."""
+    if not results.task_differences:
+        return
+    parts = []
+    for name, fields in results.task_differences.items():
+        diffs = ", ".join(f"{f} ({' | '.join(values)})" for f, values in fields.items())
+        parts.append(f"{name} has {len(next(iter(fields.values())))} set-ups differing in {diffs}")
+    raise ValueError(
+        f"{option}: cannot pool runs by task name: " + "; ".join(parts) + f". Leave {option} "
+        "out to report each set-up as a task of its own."
+    )
+
+
+def task_setup(r: dict[str, Any]) -> dict[str, Any]:
+    """The set-up that identifies a run's task: the task part of its config (suite_env,
+    task, num_waypoints, anchors, anchor_box, steps_per_waypoint, success_bonus, and each
+    ``env_kwargs`` entry as ``env_kwargs.<key>``) and its evaluation protocol
+    (``eval_episodes``, ``eval_seed``)."""
+    spec = (r.get("config") or {}).get("task") or {}
+    out: dict[str, Any] = {"task": r["task"]}
+    for k, v in spec.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    out["eval_episodes"] = r.get("eval_episodes")
+    out["eval_seed"] = r.get("eval_seed")
+    return out
+
+
+def per_waypoint(r: dict[str, Any]) -> float:
+    """A run's training budget in episodes per waypoint: its episodes / num_waypoints."""
+    t = ((r.get("config") or {}).get("task") or {}).get("num_waypoints") or 1
+    return int(r["episodes"]) / int(t)
+
+
+def budget_text(budget: float) -> str:
+    """``100.0`` -> ``"100"``; ``100.5`` -> ``"100.5"``."""
+    return str(int(budget)) if float(budget).is_integer() else f"{budget:g}"
+
+
+def show_value(value: Any, key: str = "") -> str:
+    """A config value as a label shows it: lists joined by ``,``, an anchor None as
+    ``workspace``, a missing key as ``—``."""
+    if value is MISSING:
+        return "—"
+    if key == "anchors" and value is None:
+        return "workspace"
+    if isinstance(value, list | tuple):  # a None anchor among others is the workspace too
+        return ",".join(show_value(v, key) for v in value)
+    if isinstance(value, dict):
+        return canonical_json(value)
+    return str(value)
+
+
+def _canon(value: Any) -> str:
+    return "\x00missing" if value is MISSING else canonical_json(value)
+
+
+def _differing(dicts: Sequence[dict[str, Any]]) -> list[str]:
+    """The keys (first-seen order) whose values are not the same in all of ``dicts``."""
+    keys = list(dict.fromkeys(k for d in dicts for k in d))
+    return [k for k in keys if len({_canon(d.get(k, MISSING)) for d in dicts}) > 1]
+
+
+def _label_tasks(
+    runs: list[dict[str, Any]], failures: list[dict[str, Any]]
+) -> dict[str, dict[str, list[str]]]:
+    """Set every run's ``task_name`` (its name) and ``task`` (its set-up's label); returns,
+    for every name with several set-ups, the differing fields and each set-up's value."""
+    setups: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
+    for r in runs + failures:
+        s = task_setup(r)
+        r["task_name"] = r["task"]
+        r["_setup"] = canonical_json(s)
+        setups[r["task"]].setdefault(r["_setup"], s)
+    label: dict[tuple[str, str], str] = {}
+    differences: dict[str, dict[str, list[str]]] = {}
+    for name, by_key in setups.items():
+        if len(by_key) == 1:
+            label[(name, next(iter(by_key)))] = name
+            continue
+        fields = _differing(list(by_key.values()))
+        shown = {
+            key: [(f, show_value(s.get(f, MISSING), f)) for f in fields]
+            for key, s in by_key.items()
+        }
+        if len({tuple(v) for v in shown.values()}) < len(shown):  # e.g. None vs ["workspace"]
+            shown = {
+                key: [(f, _canon(s.get(f, MISSING)).replace("\x00missing", "—")) for f in fields]
+                for key, s in by_key.items()
+            }
+        for key, parts in shown.items():
+            label[(name, key)] = f"{name} [" + "; ".join(f"{f}={v}" for f, v in parts) + "]"
+        differences[name] = {f: [dict(shown[key])[f] for key in by_key] for f in fields}
+    for r in runs + failures:
+        r["task"] = label[(r["task_name"], r.pop("_setup"))]
+    return differences
+
+
+def _budget_groups(runs: list[dict[str, Any]], failures: list[dict[str, Any]]) -> list:
+    """Set every run's ``per_waypoint`` and ``budget_group``: its budget where some task
+    set-up ran at several budgets (one leaderboard per budget), else None (one leaderboard:
+    a suite may give each task a budget of its own). Returns the groups."""
+    for r in runs + failures:
+        r["per_waypoint"] = per_waypoint(r)
+    per_task: dict[str, set[float]] = defaultdict(set)
+    for r in runs:
+        per_task[r["task"]].add(r["per_waypoint"])
+    split = any(len(b) > 1 for b in per_task.values())
+    for r in runs + failures:
+        r["budget_group"] = r["per_waypoint"] if split else None
+    return sorted({r["per_waypoint"] for r in runs}) if split else [None]
 
 
 def _overrides(r: dict[str, Any]) -> dict[str, Any]:
     return (r.get("config") or {}).get("overrides") or {}
 
 
-def _label(runs: list[dict[str, Any]]) -> None:
-    """Label runs by agent; an agent run with several override sets gets them in its label,
-    and one run with several budgets on the same task gets ``[episodes=K]``."""
-    sets: dict[str, set[str]] = defaultdict(set)
+def _agent_config(r: dict[str, Any]) -> dict[str, Any]:
+    cfg = (r.get("config") or {}).get("agent") or {}
+    return {k: v for k, v in cfg.items() if k not in BUDGET_KEYS}
+
+
+def _label_agents(runs: list[dict[str, Any]], failures: list[dict[str, Any]]) -> list[AgentConfigs]:
+    """Set every run's ``label``: its agent's configuration at its budget.
+
+    Within one agent and budget group, a configuration is the run's overrides and the
+    values of the resolved-config keys (less :data:`BUDGET_KEYS`) that differ between runs
+    of one task set-up: keys that differ only between tasks (``learning_starts`` from the
+    episode length, ``ours``'s total ``budget``) are the same configuration sized to its
+    task. Several configurations get ``agent (key=value, ...)`` with the keys that tell
+    them apart; several budget groups add ``[K/wp]``. Returns the agents with several."""
+    found = []
+    groups: dict[tuple[str, Any], list[dict[str, Any]]] = defaultdict(list)
     for r in runs:
-        sets[r["agent"]].add(canonical_json(_overrides(r)))
+        groups[(r["agent"], r["budget_group"])].append(r)
+    by_overrides: dict[tuple[str, Any, str], set[str]] = defaultdict(set)
+    for (agent, budget), rs in groups.items():
+        suffix = "" if budget is None else f" [{budget_text(budget)}/wp]"
+        per_task: dict[str, list[dict[str, Any]]] = defaultdict(list)
+        for r in rs:
+            per_task[r["task"]].append(_agent_config(r))
+        varying = sorted({k for cfgs in per_task.values() for k in _differing(cfgs)})
+
+        def signature(r: dict[str, Any], varying: list[str] = varying) -> tuple:
+            cfg = _agent_config(r)
+            return (canonical_json(_overrides(r)), *(_canon(cfg.get(k, MISSING)) for k in varying))
+
+        idents: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
+        for r in rs:
+            idents[signature(r)].append(r)
+        if len(idents) == 1:
+            texts = {sig: "" for sig in idents}
+        else:
+            keys = sorted(set(varying) | {k for r in rs for k in _overrides(r)})
+            shown = {
+                sig: {k: _config_value(members, k) for k in keys} for sig, members in idents.items()
+            }
+            diff = [k for k in keys if len({shown[sig][k] for sig in idents}) > 1]
+            texts = {sig: ", ".join(f"{k}={shown[sig][k]}" for k in diff) for sig in idents}
+            if len(set(texts.values())) < len(idents):  # overrides that resolve alike
+                texts = {
+                    sig: ", ".join(t for t in (texts[sig], f"overrides={sig[0]}") if t)
+                    for sig in idents
+                }
+            found.append(
+                AgentConfigs(
+                    agent, budget, [f"{agent} ({texts[sig]}){suffix}" for sig in idents], diff
+                )
+            )
+        for sig, members in idents.items():
+            lbl = agent + (f" ({texts[sig]})" if texts[sig] else "") + suffix
+            for r in members:
+                r["label"] = lbl
+            by_overrides[(agent, budget, sig[0])].add(lbl)
+    for f in failures:
+        budget = f["budget_group"]
+        same = by_overrides.get((f["agent"], budget, canonical_json(_overrides(f))), set())
+        suffix = "" if budget is None else f" [{budget_text(budget)}/wp]"
+        f["label"] = next(iter(same)) if len(same) == 1 else f["agent"] + suffix
+    return found
+
+
+def _config_value(runs: list[dict[str, Any]], key: str) -> str:
+    """How a configuration's label shows ``key``: its override, else its resolved value
+    (``by task`` where that differs between its tasks)."""
+    over = _overrides(runs[0])
+    if key in over:
+        return show_value(over[key])
+    values = {
+        _canon(_agent_config(r).get(key, MISSING)): _agent_config(r).get(key, MISSING) for r in runs
+    }
+    return show_value(next(iter(values.values()))) if len(values) == 1 else "by task"
+
+
+def _drop_repeats(runs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Keep one run per (task set-up, agent label, seed), the latest record: two suites
+    with the same task set-up run the same runs under two keys."""
+    latest: dict[tuple, dict[str, Any]] = {}
     for r in runs:
-        label = r["agent"]
-        if len(sets[r["agent"]]) > 1 and _overrides(r):
-            label += " (" + ", ".join(f"{k}={v}" for k, v in sorted(_overrides(r).items())) + ")"
-        r["label"] = label
-    budgets: dict[tuple[str, str], set[int]] = defaultdict(set)
+        key = (r["task"], r["label"], r["seed"])
+        if key not in latest or r["_position"] > latest[key]["_position"]:
+            latest[key] = r
+    keep = {id(r) for r in latest.values()}
+    kept = [r for r in runs if id(r) in keep]
+    dropped = [r for r in runs if id(r) not in keep]
     for r in runs:
-        budgets[(r["label"], r["task"])].add(int(r["episodes"]))
-    multi = {label for (label, _), b in budgets.items() if len(b) > 1}
-    for r in runs:
-        if r["label"] in multi:
-            r["label"] = f"{r['label']} [episodes={r['episodes']}]"
+        r.pop("_position", None)
+    return kept, dropped
 
 
 # ---------------------------------------------------------------------------- statistics
@@ -381,13 +680,19 @@ def reference_table(
     """Every (task, agent) of ``reference.scores`` and every agent with runs on those tasks
     (of ``suite`` only, when given): the runs here beside the published number. Rows of a
     task: published agents in their order, then the others; an agent run in several
-    configurations gets a row per label."""
+    configurations gets a row per label. The published numbers are keyed by task name: a
+    name run in several set-ups gets the rows of each (``task`` is the set-up's label)."""
     key = "returns" if reference.metric == "return" else "successes"
     rows = []
-    tasks = [t for t in results.tasks if t in reference.scores]
-    tasks += [t for t in reference.scores if t not in tasks]
-    for task in tasks:
-        published = reference.scores[task]
+    names = [results.name_of(t) for t in results.tasks]
+    names = list(dict.fromkeys(n for n in names if n in reference.scores))
+    names += [n for n in reference.scores if n not in names]
+    tasks = []
+    for name in names:
+        ran_here = [t for t in results.tasks_named(name) if results.of(task=t, suite=suite)]
+        tasks += [(name, t) for t in ran_here or [name]]
+    for name, task in tasks:
+        published = reference.scores[name]
         ran = list(dict.fromkeys(r["agent"] for r in results.of(task=task, suite=suite)))
         for agent in list(published) + [a for a in ran if a not in published]:
             labels = [

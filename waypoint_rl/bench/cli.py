@@ -6,7 +6,8 @@
         [--backend process|ray] [--address ADDR]
     waypoint-rl bench --list
     waypoint-rl bench merge a.jsonl b.jsonl --out all.jsonl [--agents ours-paper,sac-wp]
-    waypoint-rl report results.jsonl [more.jsonl ...] --out report/
+    waypoint-rl report results.jsonl [more.jsonl ...] --out report/ [--one-leaderboard] \\
+        [--pool-task-names]
 
 ``waypoint_rl.cli.main`` registers both with :func:`add_parsers` and hands them to
 :func:`dispatch`. Imports stay inside the handlers so ``waypoint-rl --help`` is fast.
@@ -114,6 +115,18 @@ def add_parsers(sub: Any) -> None:
         "--suites-file",
         help="the suites file whose published reference numbers the report compares with "
         "(default: the packaged one)",
+    )
+    p.add_argument(
+        "--one-leaderboard",
+        action="store_true",
+        help="one leaderboard over every training budget (default: one per budget where a "
+        "task ran at several); each agent's label keeps its budget",
+    )
+    p.add_argument(
+        "--pool-task-names",
+        action="store_true",
+        help="treat runs of one task name as one task: refused, listing the fields that "
+        "differ, where a name ran in several set-ups (default: each set-up is a task)",
     )
     p.set_defaults(bench_parser=p)
 
@@ -304,6 +317,8 @@ def cmd_report(args: argparse.Namespace, command: str) -> int:
         title=args.title,
         command=command,
         suites_file=args.suites_file,
+        one_leaderboard=args.one_leaderboard,
+        pool_task_names=args.pool_task_names,
     )
     print(f"wrote {paths.markdown}, {paths.html} and {len(paths.images)} PNGs")
     return 0

@@ -3,7 +3,8 @@
 The HTML needs no network: its CSS is inline, its images are embedded as base64 ``data:``
 URIs, it loads no script or font. Both documents are rendered from the same list of blocks,
 so they say the same thing; the leaderboard is ``<table id="leaderboard">`` with one row
-(``<tr data-agent=…>``) per agent.
+(``<tr data-agent=…>``) per agent (one table per budget, ``id="leaderboard-<K>"``, where a
+task ran at several budgets of K episodes per waypoint).
 
 Example:
     >>> from waypoint_rl.bench import write_report
@@ -30,6 +31,8 @@ from waypoint_rl.bench.aggregate import (
     LeaderRow,
     Provenance,
     Results,
+    budget_text,
+    check_task_names_poolable,
     leaderboard,
     load_results,
     probability_of_improvement,
@@ -353,12 +356,15 @@ def write_report(
     title: str | None = None,
     command: str | None = None,
     suites_file: str | Path | None = None,
+    one_leaderboard: bool = False,
+    pool_task_names: bool = False,
 ) -> ReportPaths:
     """Write ``report.md``, ``report.html`` and their PNGs into ``out_dir`` from one or more
     results files.
 
     Args:
-        paths: results files (JSONL); later records of the same run win.
+        paths: results files (JSONL); later records of the same run (key and resolved
+            agent config) win.
         out_dir: created if needed; existing report files are replaced.
         reps: bootstrap replications of the aggregate (IQM, mean) CIs.
         poi_reps: bootstrap replications of the probability-of-improvement CIs.
@@ -371,6 +377,12 @@ def write_report(
         suites_file: the suites file whose ``reference`` numbers (a suite's published
             results) the report puts its runs beside (default: the packaged one; a suite
             not in it gets no such section).
+        one_leaderboard: one leaderboard (and probability-of-improvement table) over every
+            budget, instead of one per budget where some task ran at several; each agent's
+            label keeps its budget, so no row pools two budgets.
+        pool_task_names: the user's claim that runs of one task name belong together: a
+            ``ValueError`` listing the fields that differ where a name has several set-ups
+            (without it each set-up is a task of its own).
     """
     for name, v in (("--reps", reps), ("--poi-reps", poi_reps)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -381,6 +393,8 @@ def write_report(
             f"no successful runs in {', '.join(results.sources)} "
             f"({len(results.failures)} failed); nothing to report"
         )
+    if pool_task_names:
+        check_task_names_poolable(results)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     blocks, images = build_report(
@@ -393,6 +407,7 @@ def write_report(
         title=title,
         command=command,
         suites_file=suites_file,
+        one_leaderboard=one_leaderboard,
     )
     page_title = blocks[0][1]
     md = out / "report.md"
@@ -419,25 +434,32 @@ def build_report(
     title: str | None,
     command: str | None,
     suites_file: str | Path | None = None,
+    one_leaderboard: bool = False,
 ) -> tuple[list[Block], dict[str, bytes]]:
     """The report's blocks, and its PNGs (written into ``out``) by file name: its sections
-    in order."""
+    in order. One leaderboard per budget group (:attr:`Results.budget_groups`) unless
+    ``one_leaderboard``."""
     import matplotlib
 
     matplotlib.use("Agg")
 
     prov = provenance(results)
-    board = leaderboard(results, reps=reps, seed=seed)
-    colors = _colors([r.label for r in board])
+    groups = [None] if one_leaderboard else results.budget_groups
+    boards = [(b, results.subset(b)) for b in groups]
+    boards = [(b, sub, leaderboard(sub, reps=reps, seed=seed)) for b, sub in boards]
+    order = list(dict.fromkeys(r.label for _, _, board in boards for r in board))
+    colors = _colors(order)
     sections = [
-        _summary_section(results, prov, board, title),
-        _leaderboard_section(results, board, colors, out, reps=reps, seed=seed),
+        _summary_section(results, prov, title, one_leaderboard=one_leaderboard),
+        _leaderboard_section(
+            results, boards, colors, out, reps=reps, seed=seed, one_leaderboard=one_leaderboard
+        ),
         _improvement_section(
-            results, colors, out, reference_agent=reference_agent, poi_reps=poi_reps, seed=seed
+            boards, colors, out, reference_agent=reference_agent, poi_reps=poi_reps, seed=seed
         ),
         _tasks_section(results, prov),
         _published_section(results, prov, suites_file),
-        _sample_efficiency_section(results, board, colors, out),
+        _sample_efficiency_section(results, order, colors, out),
         _wallclock_section(results, prov, colors, out),
         _failures_section(results),
         _provenance_section(results, prov, command),
@@ -451,9 +473,11 @@ def build_report(
 
 
 def _summary_section(
-    results: Results, prov: Provenance, board: Sequence[LeaderRow], title: str | None
+    results: Results, prov: Provenance, title: str | None, *, one_leaderboard: bool = False
 ) -> Section:
-    """The title and the one-paragraph summary of what was run and how it is scored."""
+    """The title, the one-paragraph summary of what was run and how it is scored, and what
+    the report keeps apart (set-ups of one task name, budgets, configurations of one
+    agent), where it found any."""
     suites = ", ".join(prov.suites)
     all_seeds = sorted({r["seed"] for r in results.runs})
     eval_eps = sorted({int(r["eval_episodes"]) for r in results.runs})
@@ -461,7 +485,7 @@ def _summary_section(
         ("h1", title or f"waypoint_rl benchmark: {suites}"),
         (
             "p",
-            f"{_plural(len(results.runs), 'run')}: {_plural(len(board), 'agent')} x "
+            f"{_plural(len(results.runs), 'run')}: {_agents_text(results)} x "
             f"{_plural(len(results.tasks), 'task')} x "
             f"seeds {_seed_list(all_seeds)}"
             + (
@@ -475,19 +499,87 @@ def _summary_section(
             f"agent).",
         ),
     ]
+    apart = _kept_apart(results, one_leaderboard)
+    if apart:
+        blocks.append(
+            (
+                "p",
+                "Kept apart: "
+                + "; ".join(apart)
+                + ". Runs of different set-ups, budgets or agent configurations never share a "
+                "row or an average.",
+            )
+        )
     return blocks, {}
+
+
+def _agents_text(results: Results) -> str:
+    """``3 agents``, or ``3 agents (4 leaderboard entries)`` where an agent has several
+    configurations or budgets."""
+    agents = len({r["agent"] for r in results.runs})
+    text = _plural(agents, "agent")
+    if len(results.labels) > agents:
+        text += f" ({len(results.labels)} leaderboard entries)"
+    return text
+
+
+def _kept_apart(results: Results, one_leaderboard: bool) -> list[str]:
+    """What differs between runs that a name-based report would have pooled."""
+    items = []
+    by_fields: dict[tuple[int, tuple[str, ...]], list[str]] = {}
+    for name, fields in results.task_differences.items():
+        n = len(next(iter(fields.values())))  # the name's set-ups
+        by_fields.setdefault((n, tuple(fields)), []).append(name)
+    for (n, fields), names in by_fields.items():
+        each = " each" if len(names) > 1 else ""
+        items.append(
+            f"{n} set-ups{each} of {', '.join(names)} (differing in {', '.join(fields)}), "
+            "each a task of its own"
+        )
+    if len(results.budget_groups) > 1:
+        how = (
+            "pooled into one leaderboard (`--one-leaderboard`), each agent labelled with its budget"
+            if one_leaderboard
+            else "one leaderboard each"
+        )
+        items.append(
+            f"budgets: {', '.join(budget_text(b) for b in results.budgets)} episodes per "
+            f"waypoint ({how})"
+        )
+    for c in results.agent_configs:
+        at = "" if c.budget is None else f" at {budget_text(c.budget)} episodes per waypoint"
+        items.append(
+            f"{c.agent} ran in {len(c.labels)} configurations{at} "
+            f"({', '.join(c.keys) or 'overrides'})"
+        )
+    if results.duplicates:
+        items.append(
+            f"{_plural(len(results.duplicates), 'run')} repeated a later run (same set-up, "
+            "configuration and seed, another suite) and count once"
+        )
+    return items
+
+
+Board = tuple[float | None, Results, list[LeaderRow]]  # budget (None: all), its runs, rows
+
+
+def _budget_suffix(budget: float | None) -> str:
+    return "" if budget is None else f"-{budget_text(budget)}"
 
 
 def _leaderboard_section(
     results: Results,
-    board: Sequence[LeaderRow],
+    boards: Sequence[Board],
     colors: dict[str, Any],
     out: Path,
     *,
     reps: int,
     seed: int,
+    one_leaderboard: bool = False,
 ) -> Section:
-    """The leaderboard: its table (``id="leaderboard"``) and ``leaderboard.png``."""
+    """The leaderboard: its table (``id="leaderboard"``) and ``leaderboard.png``; with
+    several budgets one of each per budget (``id="leaderboard-<K>"``,
+    ``leaderboard-<K>.png``, K episodes per waypoint)."""
     blocks: list[Block] = [
         ("h2", "Leaderboard"),
         (
@@ -499,41 +591,65 @@ def _leaderboard_section(
             f"{seed}). Every agent is listed; one without runs on every task is ranked after "
             "those with (its scores come from other tasks) and flagged in the last column.",
         ),
-        (
-            "table",
-            Table(
-                [
-                    "Rank",
-                    "Agent",
-                    "IQM success [95% CI]",
-                    "Mean success [95% CI]",
-                    "Tasks",
-                    "Runs",
-                    "Mean eval return",
-                    "Note",
-                ],
-                [
-                    [
-                        str(r.rank),
-                        r.label,
-                        _ci(r.iqm, *r.iqm_ci),
-                        _ci(r.mean, *r.mean_ci),
-                        f"{r.tasks}/{len(results.tasks)}",
-                        str(r.runs) if r.runs == r.runs_used else f"{r.runs_used} of {r.runs}",
-                        _f(r.mean_return, 1),
-                        r.note or ("" if r.complete else "incomplete"),
-                    ]
-                    for r in board
-                ],
-                id="leaderboard",
-                numeric={0, 2, 3, 4, 5, 6},
-                row_keys=[r.label for r in board],
-            ),
-        ),
     ]
-    images = {
-        "leaderboard.png": _interval_figure(
-            out / "leaderboard.png",
+    if len(boards) > 1:
+        blocks.append(
+            (
+                "p",
+                "One leaderboard per training budget (episodes per waypoint): runs at "
+                "different budgets are never averaged together (`--one-leaderboard` puts "
+                "them in one table, each agent labelled with its budget).",
+            )
+        )
+    elif one_leaderboard and len(results.budget_groups) > 1:
+        blocks.append(
+            (
+                "p",
+                "Every budget in one leaderboard (`--one-leaderboard`): each agent's label "
+                "carries its budget (episodes per waypoint), so no row pools two budgets.",
+            )
+        )
+    images: dict[str, bytes] = {}
+    for budget, sub, board in boards:
+        suffix = _budget_suffix(budget)
+        if budget is not None:
+            blocks.append(("h3", f"Leaderboard: {budget_text(budget)} episodes per waypoint"))
+        blocks.append(
+            (
+                "table",
+                Table(
+                    [
+                        "Rank",
+                        "Agent",
+                        "IQM success [95% CI]",
+                        "Mean success [95% CI]",
+                        "Tasks",
+                        "Runs",
+                        "Mean eval return",
+                        "Note",
+                    ],
+                    [
+                        [
+                            str(r.rank),
+                            r.label,
+                            _ci(r.iqm, *r.iqm_ci),
+                            _ci(r.mean, *r.mean_ci),
+                            f"{r.tasks}/{len(sub.tasks)}",
+                            str(r.runs) if r.runs == r.runs_used else f"{r.runs_used} of {r.runs}",
+                            _f(r.mean_return, 1),
+                            r.note or ("" if r.complete else "incomplete"),
+                        ]
+                        for r in board
+                    ],
+                    id=f"leaderboard{suffix}",
+                    numeric={0, 2, 3, 4, 5, 6},
+                    row_keys=[r.label for r in board],
+                ),
+            )
+        )
+        name = f"leaderboard{suffix}.png"
+        images[name] = _interval_figure(
+            out / name,
             [r.label for r in board],
             [
                 (
@@ -549,13 +665,15 @@ def _leaderboard_section(
             ],
             [colors[r.label] for r in board],
         )
-    }
-    blocks.append(("img", ("leaderboard.png", "Leaderboard: IQM and mean evaluation success")))
+        alt = "Leaderboard: IQM and mean evaluation success"
+        if budget is not None:
+            alt += f" at {budget_text(budget)} episodes per waypoint"
+        blocks.append(("img", (name, alt)))
     return blocks, images
 
 
 def _improvement_section(
-    results: Results,
+    boards: Sequence[Board],
     colors: dict[str, Any],
     out: Path,
     *,
@@ -564,13 +682,20 @@ def _improvement_section(
     seed: int,
 ) -> Section:
     """The probability of improvement of ``reference_agent`` over every other agent: its
-    table (``id="improvement"``) and ``improvement.png``, or a note that there is none."""
+    table (``id="improvement"``) and ``improvement.png``, or a note that there is none;
+    with several budgets one of each per budget (``-<K>`` suffixed)."""
     blocks: list[Block] = [("h2", f"Probability of improvement of {reference_agent}")]
     images: dict[str, bytes] = {}
-    poi = probability_of_improvement(
-        results, reference_agent=reference_agent, reps=poi_reps, seed=seed
-    )
-    if not poi:
+    per_board = [
+        (
+            budget,
+            probability_of_improvement(
+                sub, reference_agent=reference_agent, reps=poi_reps, seed=seed
+            ),
+        )
+        for budget, sub, _ in boards
+    ]
+    if not any(poi for _, poi in per_board):
         blocks.append(
             ("p", f"No runs of {reference_agent} together with another agent: nothing to compare.")
         )
@@ -582,38 +707,56 @@ def _improvement_section(
             "scores higher than a run of X on the same task (Mann-Whitney U statistic), "
             "averaged over their common tasks (rliable `metrics.probability_of_improvement`; "
             f"95 % stratified independent bootstrap CIs, {poi_reps} replications, seed "
-            f"{seed}). Above 0.5: {reference_agent} is better.",
+            f"{seed}). Above 0.5: {reference_agent} is better."
+            + (" One table per training budget." if len(per_board) > 1 else ""),
         )
     )
-    blocks.append(
-        (
-            "table",
-            Table(
-                ["Comparison", "P(improvement) [95% CI]", "Common tasks"],
-                [
-                    [f"{p.reference} > {p.other}", _ci(p.probability, *p.ci), str(p.tasks)]
-                    for p in poi
-                ],
-                id="improvement",
-                numeric={1, 2},
-            ),
-        )
-    )
-    names = [f"{p.reference} > {p.other}" for p in poi]
-    images["improvement.png"] = _interval_figure(
-        out / "improvement.png",
-        names,
-        [
-            (
-                "Probability of improvement (95% CI)",
-                [p.probability for p in poi],
-                [p.ci for p in poi],
+    for budget, poi in per_board:
+        suffix = _budget_suffix(budget)
+        if budget is not None:
+            blocks.append(("h3", f"Improvement: {budget_text(budget)} episodes per waypoint"))
+        if not poi:
+            blocks.append(
+                (
+                    "p",
+                    f"No runs of {reference_agent} together with another agent at this "
+                    "budget: nothing to compare.",
+                )
             )
-        ],
-        [colors.get(p.other, "0.3") for p in poi],
-        vline=0.5,
-    )
-    blocks.append(("img", ("improvement.png", "Probability of improvement")))
+            continue
+        blocks.append(
+            (
+                "table",
+                Table(
+                    ["Comparison", "P(improvement) [95% CI]", "Common tasks"],
+                    [
+                        [f"{p.reference} > {p.other}", _ci(p.probability, *p.ci), str(p.tasks)]
+                        for p in poi
+                    ],
+                    id=f"improvement{suffix}",
+                    numeric={1, 2},
+                ),
+            )
+        )
+        names = [f"{p.reference} > {p.other}" for p in poi]
+        name = f"improvement{suffix}.png"
+        images[name] = _interval_figure(
+            out / name,
+            names,
+            [
+                (
+                    "Probability of improvement (95% CI)",
+                    [p.probability for p in poi],
+                    [p.ci for p in poi],
+                )
+            ],
+            [colors.get(p.other, "0.3") for p in poi],
+            vline=0.5,
+        )
+        alt = "Probability of improvement"
+        if budget is not None:
+            alt += f" at {budget_text(budget)} episodes per waypoint"
+        blocks.append(("img", (name, alt)))
     return blocks, images
 
 
@@ -671,7 +814,7 @@ def _tasks_section(results: Results, prov: Provenance) -> Section:
                         ]
                         for r in rows
                     ],
-                    id=f"task-{task}",
+                    id=f"task-{_slug(task)}",
                     numeric={2, 3, 4, 5, 6},
                 ),
             )
@@ -691,7 +834,7 @@ def _published_section(
 
 
 def _sample_efficiency_section(
-    results: Results, board: Sequence[LeaderRow], colors: dict[str, Any], out: Path
+    results: Results, labels: Sequence[str], colors: dict[str, Any], out: Path
 ) -> Section:
     """Training success curves per task: ``curves_episodes.png`` and ``curves_steps.png``."""
     blocks: list[Block] = [("h2", "Sample efficiency")]
@@ -700,8 +843,8 @@ def _sample_efficiency_section(
     windows = set()
     for task in results.tasks:
         curves[task] = []
-        for r in board:
-            c = training_curve(results, r.label, task)
+        for label in labels:
+            c = training_curve(results, label, task)
             if c is not None:
                 curves[task].append(c)
                 windows.add(c.window)
@@ -905,7 +1048,19 @@ def _provenance_section(results: Results, prov: Provenance, command: str | None)
             "p",
             "Every hyperparameter each agent used (its `config`, as its runs recorded it); a "
             "value that differs between tasks is given per task. Overrides given with `--set` "
-            "are part of the agent's label where an agent ran with several.",
+            "are part of the agent's label where an agent ran with several."
+            + (
+                " An agent run in several configurations at one budget (overrides, or "
+                "resolved settings that differ on one task) is an agent of its own per "
+                "configuration, labelled with the settings that tell them apart."
+                if results.agent_configs
+                else ""
+            )
+            + (
+                " Every label carries its budget (`[K/wp]`: K training episodes per waypoint)."
+                if len(results.budget_groups) > 1
+                else ""
+            ),
         )
     )
     for label in results.labels:
@@ -978,6 +1133,12 @@ def _reference_blocks(
         ("p", text),
         ("table", Table(headers, table_rows, id=f"reference-{suite_name}", numeric=numeric)),
     ]
+
+
+def _slug(text: str) -> str:
+    """``push-v3`` -> ``push-v3``; ``push-v3 [anchors=object,goal]`` ->
+    ``push-v3-anchors-object-goal`` (an HTML id without spaces)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-")
 
 
 def _window_text(windows: set[int]) -> str:
