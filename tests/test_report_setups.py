@@ -428,43 +428,72 @@ def test_two_override_sets_of_one_agent_are_two_entries_with_their_settings(tmp_
 
 
 def test_one_agent_with_two_resolved_configs_is_two_entries(tmp_path):
-    """The same agent name and overrides at two commits whose configs differ (a key added,
-    a default changed): two entries; keys that differ only between tasks (sac-wp's
-    learning_starts, ours's total budget) are one configuration sized to its task."""
+    """The same agent name and overrides at two commits whose configs differ (a default
+    changed: prior_scale): two entries; a key only the newer commit records (joint_plan,
+    added with the older behaviour as its value) does not split them; keys that differ
+    only between tasks (sac-wp's learning_starts, ours's total budget) are one
+    configuration sized to its task."""
     recs = []
     for task, t in WAYPOINTS.items():
-        for seed in range(3):  # the older commit: no joint_plan, seeds 0-2
-            recs.append(record(task, "ours", seed, 0.8, agent_config=ours_config(20, t)))
-        for seed in range(3, 5):  # the newer one: joint_plan=False, seeds 3-4
+        for seed in range(3):  # the older commit: no joint_plan key, prior_scale 1
+            cfg = ours_config(20, t, prior_scale=1.0)
+            recs.append(record(task, "ours", seed, 0.8, agent_config=cfg))
+        for seed in range(3, 5):  # the newer one: joint_plan=False, prior_scale 3
             cfg = ours_config(20, t, joint_plan=False)
             recs.append(record(task, "ours", seed, 0.4, agent_config=cfg))
         for seed in range(5):
             recs.append(record(task, "sac-wp", seed, 0.6))
     path = write_jsonl(tmp_path / "r.jsonl", recs)
     results = load_results([path])
-    assert results.labels == ["ours (joint_plan=—)", "ours (joint_plan=False)", "sac-wp"]
-    assert [(c.agent, c.keys) for c in results.agent_configs] == [("ours", ["joint_plan"])]
+    assert results.labels == ["ours (prior_scale=1.0)", "ours (prior_scale=3.0)", "sac-wp"]
+    assert [(c.agent, c.keys) for c in results.agent_configs] == [("ours", ["prior_scale"])]
     md = write_report([path], tmp_path / "out", **FAST).markdown.read_text()
     board = table_rows(section(md, "## Leaderboard"))
     assert [(r[1], r[5], r[7]) for r in board] == [
-        ("ours (joint_plan=—)", "6", ""),
+        ("ours (prior_scale=1.0)", "6", ""),
         ("sac-wp", "10", ""),
-        ("ours (joint_plan=False)", "4", ""),
+        ("ours (prior_scale=3.0)", "4", ""),
     ]
-    assert "Kept apart: ours ran in 2 configurations (joint_plan)." in md
+    assert "Kept apart: ours ran in 2 configurations (prior_scale)." in md
     reach = table_rows(section(md, "### reach-v3"))
     assert {(r[0], r[1]) for r in reach} == {
-        ("ours (joint_plan=—)", "3 (0-2)"),
-        ("ours (joint_plan=False)", "2 (3-4)"),
+        ("ours (prior_scale=1.0)", "3 (0-2)"),
+        ("ours (prior_scale=3.0)", "2 (3-4)"),
         ("sac-wp", "5 (0-4)"),
     }
+
+
+def test_a_key_recorded_by_newer_runs_only_pools_where_they_agree(tmp_path):
+    """Records written before a setting existed lack its key: with every newer record of
+    the task agreeing on its value (joint_plan=False) they are one configuration; where the
+    newer records disagree (True and False), the key tells three apart, '—' among them."""
+    recs = []
+    for task, t in WAYPOINTS.items():
+        recs += [record(task, "ours", s, 0.8, agent_config=ours_config(20, t)) for s in (0, 1)]
+        cfg = ours_config(20, t, joint_plan=False)
+        recs += [record(task, "ours", s, 0.4, agent_config=cfg) for s in (2, 3)]
+    results = load_results([write_jsonl(tmp_path / "a.jsonl", recs)])
+    assert results.labels == ["ours"] and len(results.of("ours")) == 4 * len(WAYPOINTS)
+    for task, t in WAYPOINTS.items():
+        cfg = ours_config(20, t, joint_plan=True)
+        recs.append(record(task, "ours", 4, 0.9, agent_config=cfg))
+    results = load_results([write_jsonl(tmp_path / "b.jsonl", recs)])
+    assert results.labels == [
+        "ours (joint_plan=—)",
+        "ours (joint_plan=False)",
+        "ours (joint_plan=True)",
+    ]
 
 
 def test_the_same_run_key_at_two_commits_is_two_configurations(tmp_path):
     """Two files with the same runs (same key: suite, task, agent, seed, requested config)
     whose resolved configs differ: both kept, as two configurations; with the same resolved
     config the later file's record wins, as for a rerun."""
-    old = [record(t, "ours", seed, 0.8) for t in WAYPOINTS for seed in range(2)]
+    old = [
+        record(t, "ours", seed, 0.8, agent_config=ours_config(20, n, prior_scale=1.0))
+        for t, n in WAYPOINTS.items()
+        for seed in range(2)
+    ]
     new = [
         record(t, "ours", seed, 0.4, agent_config=ours_config(20, n, joint_plan=False))
         for t, n in WAYPOINTS.items()
@@ -472,14 +501,18 @@ def test_the_same_run_key_at_two_commits_is_two_configurations(tmp_path):
     ]
     a, b = write_jsonl(tmp_path / "a.jsonl", old), write_jsonl(tmp_path / "b.jsonl", new)
     results = load_results([a, b])
-    assert results.labels == ["ours (joint_plan=—)", "ours (joint_plan=False)"]
-    for label, rate in (("ours (joint_plan=—)", 0.8), ("ours (joint_plan=False)", 0.4)):
+    assert results.labels == ["ours (prior_scale=1.0)", "ours (prior_scale=3.0)"]
+    for label, rate in (("ours (prior_scale=1.0)", 0.8), ("ours (prior_scale=3.0)", 0.4)):
         runs = results.of(label)
         assert [(r["task"], r["seed"]) for r in runs] == [
             (t, s) for t in sorted(WAYPOINTS) for s in range(2)
         ]
         assert {r["eval"]["success_rate"] for r in runs} == {rate}
-    rerun = [record(t, "ours", seed, 0.6) for t in WAYPOINTS for seed in range(2)]
+    rerun = [
+        record(t, "ours", seed, 0.6, agent_config=ours_config(20, n, prior_scale=1.0))
+        for t, n in WAYPOINTS.items()
+        for seed in range(2)
+    ]
     results = load_results([a, write_jsonl(tmp_path / "c.jsonl", rerun)])
     assert results.labels == ["ours"] and len(results.runs) == 4
     assert {r["eval"]["success_rate"] for r in results.runs} == {0.6}

@@ -334,8 +334,36 @@ def _overrides(r: dict[str, Any]) -> dict[str, Any]:
 
 
 def _agent_config(r: dict[str, Any]) -> dict[str, Any]:
+    """The resolved agent config less :data:`BUDGET_KEYS`, with the keys filled in by
+    :func:`_fill_missing_keys` where it ran."""
+    if "_agent_config" in r:
+        return r["_agent_config"]
     cfg = (r.get("config") or {}).get("agent") or {}
     return {k: v for k, v in cfg.items() if k not in BUDGET_KEYS}
+
+
+def _fill_missing_keys(rs: list[dict[str, Any]]) -> None:
+    """A record written before a setting existed lacks its key. Where every record of the
+    same task set-up that has the key agrees on its value, the record missing it gets that
+    value: a setting is added with a default that keeps what ran before (the agent's
+    earlier behaviour), so it is the same configuration. Where those records disagree, the
+    missing key stays missing (``—``) and tells a configuration of its own."""
+    per_task: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rs:
+        r.pop("_agent_config", None)
+        per_task[r["task"]].append(r)
+    for task_runs in per_task.values():
+        cfgs = [_agent_config(r) for r in task_runs]
+        values: dict[str, dict[str, Any]] = defaultdict(dict)
+        for cfg in cfgs:
+            for k, v in cfg.items():
+                values[k][canonical_json(v)] = v
+        for r, cfg in zip(task_runs, cfgs, strict=True):
+            filled = dict(cfg)
+            for k, seen in values.items():
+                if k not in filled and len(seen) == 1:
+                    filled[k] = next(iter(seen.values()))
+            r["_agent_config"] = filled
 
 
 def _label_agents(runs: list[dict[str, Any]], failures: list[dict[str, Any]]) -> list[AgentConfigs]:
@@ -354,6 +382,7 @@ def _label_agents(runs: list[dict[str, Any]], failures: list[dict[str, Any]]) ->
     by_overrides: dict[tuple[str, Any, str], set[str]] = defaultdict(set)
     for (agent, budget), rs in groups.items():
         suffix = "" if budget is None else f" [{budget_text(budget)}/wp]"
+        _fill_missing_keys(rs)
         per_task: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for r in rs:
             per_task[r["task"]].append(_agent_config(r))
