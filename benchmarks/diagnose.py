@@ -66,11 +66,11 @@ ORACLES: dict[str, Callable[[np.ndarray], list[tuple[np.ndarray, float]]]] = {
     # above the button, then 5 cm below its top (pressing)
     "button-press-topdown-v3": lambda c: [(np.r_[0, 0, 0.1], -1.0), (np.r_[0, 0, -0.05], -1.0)],
     "push-v3": _push,
-    # above the handle, down to it, pull 15 cm towards -y
+    # above the handle, down to it, pull 15 cm towards -y (4 cm short of the goal)
     "drawer-open-v3": lambda c: [
         (np.r_[0, 0, 0.12], -1.0),
         (np.r_[0, 0, -0.02], -1.0),
-        (np.r_[0, -0.15, -0.02], -1.0),
+        (np.r_[0, 0.04, -0.02], -1.0),
     ],
     # grasp at the puck (closing), carry it to the goal (closed)
     "pick-place-v3": lambda c: [(np.zeros(3), 1.0), (np.zeros(3), 1.0)],
