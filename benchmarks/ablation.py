@@ -71,6 +71,10 @@ def improvement(x: np.ndarray, y: np.ndarray, reps: int = 2000) -> tuple[float, 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("rows", nargs="+", metavar="NAME=DIR")
+    p.add_argument(
+        "--tasks",
+        help="comma-separated: only these tasks (e.g. those whose set-up every row shares)",
+    )
     p.add_argument("--out", default="benchmarks/results/ablation")
     args = p.parse_args(argv)
     rows = []
@@ -80,6 +84,12 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"rows: expected NAME=DIR or NAME=FILE.jsonl:AGENT, got {spec!r}")
         rows.append((name, load(folder)))
     tasks = list(dict.fromkeys(r["task"] for r in rows[0][1]["runs"]))
+    if args.tasks:
+        wanted = [t for t in args.tasks.split(",") if t]
+        unknown = [t for t in wanted if t not in tasks]
+        if unknown:
+            raise SystemExit(f"--tasks: {unknown} not among the first row's tasks {tasks}")
+        tasks = wanted
     seeds = sorted({r["seed"] for r in rows[0][1]["runs"]})
     for name, row in rows:
         have = {(r["task"], r["seed"]) for r in row["runs"]}
