@@ -225,6 +225,24 @@ def test_scripted_waypoints_open_the_door_in_most_seeded_episodes():
     assert solved >= 4
 
 
+def test_two_straight_segments_do_not_open_the_door():
+    """Why DoorSimple runs with three waypoints: the same grasp and pull without the
+    approach from above (onto the handle and close, then pull) open the door in none of
+    the seeded episodes where three waypoints open it in most (the test above)."""
+    env = gym.make("waypoint_rl/Robosuite-DoorSimple", seed=0, num_waypoints=2)
+    to_action = env.get_wrapper_attr("to_action")
+    lo, hi = env.get_wrapper_attr("waypoint_low"), env.get_wrapper_attr("waypoint_high")
+    down = (lo[3:6] + hi[3:6]) / 2
+    solved = 0
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        hx, hy, hz = info["context"][:3]
+        for w in ([hx, hy, hz, *down, 1], [hx, hy + 0.15, hz, *down, 1]):
+            info = env.step(to_action(np.array(w)))[-1]
+        solved += bool(info["success"])
+    assert solved <= 1, solved
+
+
 # ---------------------------------------------------------------- the authors' rewards
 
 
