@@ -50,8 +50,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "button-press-topdown-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
     "push-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
     # Above the handle, down to it, then the pull's end in the goal's frame (where the open
-    # drawer has its handle): in the handle's frame the pull needs an offset of -0.15 m or
-    # more in y, the last quarter of the box; from the goal any y offset up to +0.05 opens it.
+    # drawer has its handle): in the handle's frame the pull needs a y offset of about
+    # -0.14 m or less, the box's last 15 %; from the goal, 0 to +0.05 m all open it.
     "drawer-open-v3": {"num_waypoints": 3, "anchors": ("object", "object", "goal")},
     # A grasp needs the hand within a centimetre or so: a tighter frame (±0.1 m).
     "pick-place-v3": {"num_waypoints": 2, "anchors": ("object", "goal"), "anchor_box": 0.1},
