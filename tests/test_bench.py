@@ -377,6 +377,44 @@ def test_a_sweep_killed_mid_way_loses_nothing_and_resumes_each_run_once(
     assert sum(executed(markers).values()) == 8 - len(before)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl(PR_SET_PDEATHSIG)")
+def test_workers_exit_when_the_sweep_is_killed(suite_path, markers, tmp_path):
+    """SIGKILL of the sweep's process (no handler runs) must not leave its workers running:
+    each exits when its parent dies."""
+    out = tmp_path / "results.jsonl"
+    code = (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_bench as t; "
+        f"t.sweep(t.get_suite('fake-suite', {str(suite_path)!r}), {str(out)!r}, seeds=2, "
+        "workers=2)"
+    )
+    env = {**os.environ, SLOW: "0.2", HOLD: str(tmp_path / "never")}  # seed-1 runs hold 10 s
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out.exists() and out.read_bytes().count(b"\n") >= 1):
+            assert proc.poll() is None and time.monotonic() < deadline, "sweep did not start"
+            time.sleep(0.05)
+        children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+        workers = [int(c) for c in children]
+        assert workers, "no worker processes"
+        proc.kill()
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+
+    def alive(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except FileNotFoundError:
+            return False
+        return state != "Z"
+
+    deadline = time.monotonic() + 10
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if alive(w)], "workers outlived the killed sweep"
+
+
 def test_a_failing_run_is_recorded_and_retried_on_resume(suite, markers, tmp_path, monkeypatch):
     out = tmp_path / "results.jsonl"
     monkeypatch.setenv(FAIL, "push-v3/bad/1")

@@ -227,9 +227,22 @@ def check_committed_results(out: str | Path, git: Mapping[str, Any], allow_dirty
         )
 
 
-def _limit_threads() -> None:
-    """One thread per worker for the engine and BLAS (before they start their pools)."""
+def _limit_threads(parent: int | None = None) -> None:
+    """A worker's set-up: one thread for the engine and BLAS (before they start their
+    pools), and, on Linux, an exit when the sweep's process dies. A parent killed with
+    SIGKILL cannot stop its workers, so each asks the kernel for SIGTERM when its parent
+    goes (``prctl(PR_SET_PDEATHSIG)``), and exits at once when the parent ``parent`` is
+    already gone."""
     os.environ.update(WORKER_ENV)
+    if sys.platform.startswith("linux") and parent is not None:
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        if os.getppid() != parent:
+            os._exit(1)
 
 
 def default_agent_factory(*args: Any, **kwargs: Any) -> Any:
@@ -537,7 +550,10 @@ class _ProcessBackend:
 
         self._current = set()
         return ProcessPoolExecutor(
-            max_workers=self.slots, mp_context=mp.get_context("spawn"), initializer=_limit_threads
+            max_workers=self.slots,
+            mp_context=mp.get_context("spawn"),
+            initializer=_limit_threads,
+            initargs=(os.getpid(),),
         )
 
     def submit(self, spec: RunSpec) -> Any:
