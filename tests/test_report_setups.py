@@ -538,3 +538,26 @@ def test_a_single_set_up_file_gives_the_committed_report(tmp_path, monkeypatch):
     command = f"waypoint-rl report {source} --out benchmarks/results/robosuite-objects-report"
     paths = write_report([source], tmp_path / "out", command=command)
     assert paths.markdown.read_text() == committed.read_text()
+
+
+def test_markdown_shows_names_holding_tags_as_text(tmp_path):
+    """A task or agent name with a tag in it is escaped in report.md as in report.html:
+    shown, never interpreted."""
+    recs = [
+        r
+        for seed in range(2)
+        for r in (
+            {**record("reach-v3", "ours", seed, 0.5), "agent": "<script>alert(1)</script>"},
+            record("reach-v3", "sac-wp", seed, 0.5),
+        )
+    ]
+    for r in recs:
+        r["task"] = "reach<img src=x onerror=alert(1)>"
+    path = write_jsonl(tmp_path / "r.jsonl", recs)
+    report = write_report([path], tmp_path / "out", **FAST)
+    md, page = report.markdown.read_text(), report.html.read_text()
+    # Outside code (where Markdown shows text literally) no tag survives.
+    prose = re.sub(r"`[^`]*`", "", re.sub(r"```.*?```", "", md, flags=re.S))
+    assert "<script>" not in prose and "<img" not in prose
+    assert "&lt;script>alert(1)&lt;/script>" in md and "reach&lt;img src=x" in md
+    assert "<script>alert" not in page and "&lt;script&gt;alert(1)" in page

@@ -76,8 +76,15 @@ def _inline_html(text: str) -> str:
     )
 
 
+def _md_text(text: str) -> str:
+    """Text for Markdown with ``<`` escaped outside `code` spans, so a task or agent name
+    holding a tag (``<script>``) is shown, never interpreted, as the HTML report does."""
+    parts = re.split(r"(`[^`]*`)", text)
+    return "".join(p if i % 2 else p.replace("<", "&lt;") for i, p in enumerate(parts))
+
+
 def _md_cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    return _md_text(text).replace("|", "\\|").replace("\n", " ")
 
 
 def render_markdown(blocks: Sequence[Block]) -> str:
@@ -85,16 +92,16 @@ def render_markdown(blocks: Sequence[Block]) -> str:
     out: list[str] = []
     for kind, value in blocks:
         if kind in ("h1", "h2", "h3"):
-            out.append("#" * int(kind[1]) + " " + value)
+            out.append("#" * int(kind[1]) + " " + _md_text(value))
         elif kind == "p":
-            out.append(value)
+            out.append(_md_text(value))
         elif kind == "code":
             out.append("```\n" + value.rstrip("\n") + "\n```")
         elif kind == "list":
-            out.append("\n".join(f"- {item}" for item in value))
+            out.append("\n".join(f"- {_md_text(item)}" for item in value))
         elif kind == "img":
             file, alt = value
-            out.append(f"![{alt}]({file})")
+            out.append(f"![{_md_text(alt)}]({file})")
         elif kind == "table":
             t: Table = value
             lines = ["| " + " | ".join(_md_cell(h) for h in t.headers) + " |"]
