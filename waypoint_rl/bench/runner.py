@@ -165,25 +165,27 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+def _git(where: str | Path | None, *args: str) -> subprocess.CompletedProcess[str]:
+    """``git ARGS`` in the checkout holding ``where`` (default: this package's source);
+    raises ``OSError`` / ``SubprocessError`` where git cannot run."""
+    cwd = Path(where) if where is not None else Path(__file__).resolve().parent
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=30)
+
+
 def git_commit(where: str | Path | None = None) -> dict[str, Any]:
     """``{"commit": HEAD or None, "dirty": bool or None}`` of the git checkout holding
     ``where`` (default: this package's source), None where there is no git or no checkout.
     A dirty tree also gets ``"diff_sha256"``: the SHA-256 of ``git diff HEAD`` (tracked
     files), so a record says which uncommitted changes it ran with."""
-    cwd = Path(where) if where is not None else Path(__file__).resolve().parent
-
-    def git(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=30)
-
     try:
-        head = git("rev-parse", "HEAD")
+        head = _git(where, "rev-parse", "HEAD")
         if head.returncode != 0:
             return {"commit": None, "dirty": None}
-        status = git("status", "--porcelain", "--untracked-files=no")
+        status = _git(where, "status", "--porcelain", "--untracked-files=no")
         dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
         out: dict[str, Any] = {"commit": head.stdout.strip() or None, "dirty": dirty}
         if dirty:
-            diff = git("diff", "HEAD", "--binary")
+            diff = _git(where, "diff", "HEAD", "--binary")
             if diff.returncode == 0:
                 out["diff_sha256"] = hashlib.sha256(diff.stdout.encode()).hexdigest()
     except (OSError, subprocess.SubprocessError):
@@ -193,15 +195,8 @@ def git_commit(where: str | Path | None = None) -> dict[str, Any]:
 
 def repository_root(where: str | Path | None = None) -> Path | None:
     """The top of the git checkout holding ``where`` (default: this package's source)."""
-    cwd = Path(where) if where is not None else Path(__file__).resolve().parent
     try:
-        top = subprocess.run(
-            ["git", "rev-parse", "--show-toplevel"],
-            cwd=cwd,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
+        top = _git(where, "rev-parse", "--show-toplevel")
     except (OSError, subprocess.SubprocessError):
         return None
     path = top.stdout.strip()
