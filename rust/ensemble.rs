@@ -728,6 +728,19 @@ impl Ensemble {
                 format!("expected finite targets, got {} at index {i}", y[i]),
             ));
         }
+        for (name, v) in [("x", x), ("y", y)] {
+            if let Some(i) = v.iter().position(|v| v.abs() > limits::MAX_ABS_VALUE) {
+                return Err(invalid(
+                    name,
+                    format!(
+                        "expected values of magnitude at most {:e} (their squares must stay \
+                         finite in float32; scale them), got {:e} at index {i}",
+                        limits::MAX_ABS_VALUE,
+                        v[i]
+                    ),
+                ));
+            }
+        }
         if steps == 0 {
             return Ok(f32::NAN);
         }
@@ -773,6 +786,21 @@ impl Ensemble {
             })
             .collect::<Option<Vec<f32>>>()
             .ok_or(Error::Interrupted)?;
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !losses.iter().all(|l| l.is_finite())
+            || !self
+                .members
+                .iter()
+                .all(|m| finite(&m.params) && finite(&m.adam_v))
+        {
+            // The members are part-trained and unusable: a caller that must keep the
+            // ensemble restores its copy on this error, as on an interrupt.
+            return Err(invalid(
+                "y",
+                "training diverged (a non-finite loss or weight): scale the inputs and \
+                 targets, or lower lr",
+            ));
+        }
         self.train_steps += steps as u64;
         Ok(losses.iter().sum::<f32>() / losses.len() as f32)
     }
@@ -1050,6 +1078,35 @@ mod tests {
         let mut rng = Pcg64::seed_from_u64(seed);
         let e = Ensemble::new(EnsembleConfig::default(), input_dim, &mut rng).unwrap();
         (e, rng)
+    }
+
+    #[test]
+    fn targets_whose_squares_overflow_and_diverging_training_are_refused() {
+        let (mut e, mut rng) = ens(1, 0);
+        let x = [0.1f32, 0.5, -0.3];
+        let err = e.train(&x, &[3e38, 0.0, 1.0], 5, &mut rng).unwrap_err();
+        assert!(
+            err.to_string().contains("y: expected values of magnitude"),
+            "{err}"
+        );
+        let err = e
+            .train(&[1e20, 0.0, 1.0], &[0.0, 0.0, 1.0], 5, &mut rng)
+            .unwrap_err();
+        assert!(err.to_string().starts_with("x: "), "{err}");
+        assert_eq!(e.train_steps(), 0);
+        // A learning rate this large sends the weights past float32 within a few steps.
+        let cfg = EnsembleConfig {
+            lr: 1e30,
+            ..EnsembleConfig::default()
+        };
+        let mut e = Ensemble::new(cfg, 1, &mut rng).unwrap();
+        let err = e.train(&x, &[1e14, -1e14, 1e14], 20, &mut rng).unwrap_err();
+        assert!(err.to_string().contains("training diverged"), "{err}");
+        assert_eq!(e.train_steps(), 0);
+        // Large but representable targets still train to a finite loss.
+        let (mut e, mut rng) = ens(1, 1);
+        let loss = e.train(&x, &[1e12, -1e12, 5e11], 20, &mut rng).unwrap();
+        assert!(loss.is_finite(), "{loss}");
     }
 
     #[test]

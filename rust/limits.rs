@@ -46,6 +46,11 @@ pub const MAX_BATCH: usize = 1 << 16;
 pub const MAX_EPISODES: usize = 1_000_000;
 /// Samples in one waypoint's dataset (observed interactions plus `add_samples`).
 pub const MAX_DATASET_ROWS: usize = 10_000_000;
+/// Magnitude of a bare `Ensemble`'s training inputs and targets (`x`, `y`): float32
+/// holds values up to 3.4e38, but the squared error of a target near that bound overflows
+/// and the loss becomes NaN; at 1e15 a minibatch's squared errors stay finite. A bandit's
+/// inputs are normalised to [-1, 1] and its targets standardised, far inside this.
+pub const MAX_ABS_VALUE: f32 = 1e15;
 /// The memory a configuration may need by the estimate below: 4 GiB, about 270 times
 /// the paper's learner (≈ 15 MiB by the same estimate: two waypoints of 10 × 2×128) and
 /// under the memory of any machine that trains one.

@@ -413,8 +413,10 @@ class TestReadObsPart:
         assert str(info.value) == (
             "ee_pos: slice 0:3 is out of range for the observation of size 2"
         )
-        with pytest.raises(ValueError, match="could not convert"):
+        with pytest.raises(TypeError, match=r"^observation: expected real numbers .* dtype <U3"):
             read_obs_part({"eef": "abc"}, 0, 1, "eef")
+        with pytest.raises(TypeError, match=r"^ee_pos: expected real numbers .* complex128"):
+            read_obs_part({"eef": [1j, 2.0]}, 0, 1, "eef", "ee_pos")
 
 
 def test_predict_return_has_one_value_per_member_in_return_units():

@@ -26,11 +26,12 @@ import zlib
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import waypoint_rl  # noqa: F401
 from waypoint_rl import ThompsonEnsemble
-from waypoint_rl._core import SequentialBandit
+from waypoint_rl._core import Ensemble, SequentialBandit
 
 MEMORY_CAP = 2 << 30
 #: Inputs per child process (children are batched so the suite stays near a minute).
@@ -405,6 +406,133 @@ def test_add_samples_and_observe_refuse_what_does_not_fit_float32_and_change_not
     b.observe([0.0], [[0.0, 0.0]], 1.0)
     b.observe([0.1], [[0.1, 0.0]], 2.0)
     assert b.dataset_size() == 2 and b.total_episodes == 2
+
+
+def test_ensemble_training_that_would_overflow_float32_is_refused_and_changes_nothing():
+    """y = 3e38 is finite in float32, but its square is not: the loss was NaN, silently."""
+    e = Ensemble(1, seed=0)
+    x = np.array([[0.1], [0.5], [-0.3]])
+    e.train(x, np.array([0.0, 1.0, 2.0]), steps=3)
+    before = e.predict_members(x).tobytes(), e.train_steps
+    with pytest.raises(ValueError, match=r"^y: expected values of magnitude at most 1e15"):
+        e.train(x, np.array([3e38, 0.0, 1.0]), steps=5)
+    with pytest.raises(ValueError, match=r"^x: expected values of magnitude"):
+        e.train(np.array([[1e20], [0.0], [1.0]]), np.zeros(3), steps=5)
+    fast = Ensemble(1, seed=0, lr=1e30)
+    fast_before = fast.predict_members(x).tobytes()
+    with pytest.raises(ValueError, match="training diverged"):
+        fast.train(x, np.array([1e14, -1e14, 1e14]), steps=20)
+    assert fast.predict_members(x).tobytes() == fast_before and fast.train_steps == 0
+    assert (e.predict_members(x).tobytes(), e.train_steps) == before
+    assert np.isfinite(e.train(x, np.array([1e12, -1e12, 5e11]), steps=20))
+
+
+def _reach(**kwargs):
+    return gym.make("waypoint_rl/MetaWorld-reach-v3", **kwargs)
+
+
+SMALL_CASES = {
+    # name: (call, exception, message start)
+    "complex context": (
+        lambda: SequentialBandit([-1.0], [1.0], [-1.0], [1.0]).plan(np.array([0.1 + 2j])),
+        TypeError,
+        "context: expected real numbers",
+    ),
+    "complex list as x": (
+        lambda: Ensemble(1).predict([[1 + 1j]]),
+        TypeError,
+        "x: expected real numbers",
+    ),
+    "strings as returns": (
+        lambda: SequentialBandit([-1.0], [1.0], [-1.0], [1.0]).add_samples(
+            [[0.0]], [[[0.0], [0.0]]], ["1"]
+        ),
+        TypeError,
+        "returns: expected real numbers",
+    ),
+    "ragged context": (
+        lambda: SequentialBandit([-1.0], [1.0], [-1.0], [1.0]).plan([[0.1], [0.1, 0.2]]),
+        TypeError,
+        "context: expected an array of real numbers",
+    ),
+    "num_waypoints=True": (
+        lambda: SequentialBandit([-1.0], [1.0], [-1.0], [1.0], num_waypoints=True),
+        TypeError,
+        "num_waypoints: expected a number, got True",
+    ),
+    "hidden=[True]": (
+        lambda: Ensemble(2, hidden=[True]),
+        TypeError,
+        "hidden: expected numbers, got [True]",
+    ),
+    "make(num_waypoints=True)": (
+        lambda: _reach(num_waypoints=True),
+        ValueError,
+        "num_waypoints: expected an integer >= 1, got True",
+    ),
+    "reset(options='str')": (
+        lambda: _reach().reset(options="str"),
+        TypeError,
+        "options: expected None or a dict, got str",
+    ),
+    "reset(seed=1.5)": (
+        lambda: _reach().reset(seed=1.5),
+        ValueError,
+        "seed: expected None or an integer >= 0, got 1.5",
+    ),
+    "reset(seed=True)": (
+        lambda: gym.make("waypoint_rl/MetaWorldBandit-reach-v3").reset(seed=True),
+        ValueError,
+        "seed: expected None or an integer >= 0, got True",
+    ),
+    "bandit reset(options={'num_waypoints': True})": (
+        lambda: gym.make("waypoint_rl/MetaWorldBandit-reach-v3").reset(
+            options={"num_waypoints": True}
+        ),
+        ValueError,
+        "options['num_waypoints']: expected an integer",
+    ),
+    "render_mode='bogus'": (
+        lambda: _reach(render_mode="bogus"),
+        ValueError,
+        "render_mode: expected one of ['human', 'rgb_array', 'depth_array'] or None",
+    ),
+    "complex action": (
+        lambda: (lambda e: (e.reset(seed=0), e.step(np.zeros(4, dtype=complex))))(_reach()),
+        TypeError,
+        "action: expected real numbers",
+    ),
+    "complex observation to predict": (
+        lambda: ThompsonEnsemble(_reach(), seed=0).predict(np.zeros(39, dtype=complex)),
+        TypeError,
+        "observation: expected real numbers",
+    ),
+    "ThompsonEnsemble(seed=True)": (
+        lambda: ThompsonEnsemble(_reach(), seed=True),
+        ValueError,
+        "seed: expected a non-negative integer or None, got True",
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SMALL_CASES))
+def test_smaller_hostile_inputs_are_refused_by_name(name):
+    """Each was accepted (its imaginary part or its truth silently dropped, a string of
+    options ignored) or failed deep inside with a message that did not name it."""
+    call, exc, start = SMALL_CASES[name]
+    with pytest.raises(exc) as info:
+        call()
+    assert str(info.value).startswith(start), str(info.value)
+
+
+def test_what_the_stricter_checks_still_accept():
+    b = SequentialBandit([-1.0], [1.0], [-1.0, -1.0], [1.0, 1.0])
+    for context in ([True], [1], np.array([0.5], dtype=np.float32), np.asfortranarray([0.5])):
+        assert b.plan(context).shape == (1, 2)  # the first waypoint is being learned
+    env = _reach(render_mode="rgb_array")
+    env.reset(seed=np.int64(3))
+    env.reset(seed=0, options={})
+    assert SequentialBandit([-1.0], [1.0], [-1.0], [1.0], normalize_returns=False)
 
 
 # ------------------------------------------------------------------ Ctrl-C

@@ -44,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl._core import SequentialBandit
+from waypoint_rl.config import real_array
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
 
@@ -187,7 +188,7 @@ class ThompsonEnsemble:
         self.settings = {**defaults, **settings}
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0]) & 0x7FFFFFFF
-        if not isinstance(seed, int | np.integer) or seed < 0:
+        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"seed: expected a non-negative integer or None, got {seed!r}")
         self.seed = int(seed)
         self.verbose = verbose
@@ -273,7 +274,7 @@ class ThompsonEnsemble:
 
     def set_random_seed(self, seed: int) -> None:
         """Reseed the learner, the per-episode env seeds and stochastic ``predict``."""
-        if not isinstance(seed, int | np.integer) or seed < 0:
+        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
         self.seed = int(seed)
         self.bandit.reseed(self.seed)
@@ -309,11 +310,11 @@ class ThompsonEnsemble:
     # ------------------------------------------------------------------ the bandit level
     def plan(self, context: np.ndarray, explore: bool = True) -> np.ndarray:
         """The trajectory (normalised waypoints) the learner would execute from ``context``."""
-        return self.bandit.plan(np.asarray(context, dtype=np.float64), explore=explore)
+        return self.bandit.plan(real_array("context", context), explore=explore)
 
     def observe(self, context: np.ndarray, trajectory: np.ndarray, ret: float) -> None:
         """Record an executed trajectory and its return (for users who drive it by hand)."""
-        self.bandit.observe(np.asarray(context, dtype=np.float64), trajectory, ret)
+        self.bandit.observe(real_array("context", context), trajectory, ret)
 
     def _episode_seed(self, episode: int) -> int:
         """The env seed of training episode ``episode``: a pure function of (seed, episode),
@@ -519,7 +520,7 @@ class ThompsonEnsemble:
     # ------------------------------------------------------------------ acting
     def _context_of(self, obs: Any) -> np.ndarray:
         if self.spec["mode"] == "bandit":
-            return np.asarray(obs, dtype=np.float64).reshape(-1)
+            return real_array("observation", obs).reshape(-1)
         parts = [ObsPart(a, b, key) for a, b, key in self.spec["context"]]
         if not parts:
             return np.zeros(0)

@@ -121,6 +121,20 @@ def _anchor_box(value: Any) -> float | tuple[float, float, float]:
     return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
 
 
+def real_array(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float64 array, refusing what a cast would silently change: complex
+    numbers (their imaginary part), strings and objects. ``TypeError`` names ``name``."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"{name}: expected an array of real numbers ({e})") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(
+            f"{name}: expected real numbers (bool, int or float), got an array of dtype {arr.dtype}"
+        )
+    return arr.astype(np.float64, copy=False)
+
+
 def _seq(value: Any) -> bool:
     return isinstance(value, Sequence | np.ndarray) and not isinstance(value, str)
 

@@ -17,6 +17,7 @@ would; non-finite ones raise ``ValueError``. The low-level control loop runs in 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -24,8 +25,29 @@ import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
 from waypoint_rl._core import WaypointController
-from waypoint_rl.config import WaypointConfig, check_bonus
+from waypoint_rl.config import WaypointConfig, check_bonus, real_array
 from waypoint_rl.robots import RobotInterface, reset_env, robot_for
+
+
+def check_reset_args(seed: Any, options: Any) -> None:
+    """``reset``'s arguments as Gymnasium defines them: ``seed`` None or an integer >= 0,
+    ``options`` None or a dict. (Gymnasium's own check takes ``1.5`` and ``True`` as seeds;
+    a string as options would be ignored or fail deep inside.)"""
+    if seed is not None and (
+        isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise ValueError(f"seed: expected None or an integer >= 0, got {seed!r}")
+    if options is not None and not isinstance(options, Mapping):
+        raise TypeError(f"options: expected None or a dict, got {type(options).__name__}")
+
+
+def check_render_mode(env: gym.Env) -> None:
+    """Refuses a ``render_mode`` the env does not list in ``metadata["render_modes"]``
+    (Meta-World, for one, accepts any string and fails only when rendering)."""
+    mode = getattr(env, "render_mode", None)
+    modes = list((getattr(env, "metadata", None) or {}).get("render_modes") or [])
+    if mode is not None and modes and mode not in modes:
+        raise ValueError(f"render_mode: expected one of {modes} or None, got {mode!r}")
 
 
 class FirstSuccess:
@@ -150,6 +172,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             self, robot=robot, robot_overrides=robot_overrides, **config.to_kwargs()
         )
         gym.Wrapper.__init__(self, env)
+        check_render_mode(env)
         if robot is None:
             robot = robot_for(env)
         elif not isinstance(robot, RobotInterface):
@@ -279,7 +302,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         return self._steps
 
     def _validate_action(self, action: Any) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+        a = real_array("action", action)
         if a.shape != self.action_space.shape:
             raise ValueError(
                 f"action: expected shape {self.action_space.shape} (one normalised waypoint), "
@@ -293,6 +316,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
+        check_reset_args(seed, options)
         obs, info = reset_env(self.env, seed=seed, options=options, seed_fn=self.robot.seed_fn)
         self._controller.reset(obs)
         self._obs = obs
@@ -391,9 +415,14 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_reset_args(seed, options)
         options = dict(options or {})
         k = options.pop("num_waypoints", self.num_waypoints)
-        if not isinstance(k, int | np.integer) or not 1 <= k <= self.num_waypoints:
+        if (
+            isinstance(k, bool | np.bool_)
+            or not isinstance(k, int | np.integer)
+            or not 1 <= k <= self.num_waypoints
+        ):
             raise ValueError(
                 f"options['num_waypoints']: expected an integer in [1, {self.num_waypoints}], "
                 f"got {k!r}"
@@ -408,7 +437,7 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
             raise RuntimeError("step() after the episode ended: call reset() first")
-        traj = np.asarray(action, dtype=np.float64)
+        traj = real_array("action", action)
         d = self.action_space.shape[1]
         if (
             traj.ndim != 2

@@ -2,7 +2,10 @@
 //! checked, the argument named), arrays out, engine errors to Python exceptions, engine work
 //! run without the GIL, and settings deserialised from keyword arguments.
 
-use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn, PyArrayMethods};
+use numpy::{
+    AllowTypeChange, PyArray1, PyArrayDescrMethods, PyArrayLikeDyn, PyArrayMethods, PyUntypedArray,
+    PyUntypedArrayMethods,
+};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::Duration;
@@ -11,7 +14,7 @@ use pyo3::exceptions::{
     PyKeyboardInterrupt, PyOverflowError, PyRuntimeError, PyTypeError, PyValueError,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyInt};
+use pyo3::types::{PyBool, PyDict, PyInt, PyList, PyTuple};
 use pythonize::{Depythonizer, PythonizeError};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -20,8 +23,63 @@ use serde_path_to_error::{Path, Segment};
 use crate::error::Error;
 use crate::interrupt::Interrupt;
 
-/// An array-like argument: any numpy array or nested sequence of numbers, as float64.
-pub type ArrayIn<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
+/// An array-like argument: any numpy array or nested sequence of real numbers (bool, int
+/// or float), as float64. Anything else — complex numbers, whose imaginary part a cast to
+/// float64 would drop, strings, objects, ragged lists — is refused by [`flat`] with a
+/// `TypeError` that names the argument (pyo3 0.30 no longer prefixes extraction errors
+/// with it).
+pub enum ArrayIn<'py> {
+    Real(PyArrayLikeDyn<'py, f64, AllowTypeChange>),
+    Refused(String),
+}
+
+/// Why an array is not real numbers, if it is not.
+fn not_real(a: &Bound<'_, PyUntypedArray>) -> PyResult<Option<String>> {
+    let dtype = a.dtype();
+    if matches!(dtype.kind(), b'b' | b'i' | b'u' | b'f') {
+        return Ok(None);
+    }
+    Ok(Some(format!(
+        "expected real numbers (bool, int or float), got an array of dtype {}",
+        dtype.str()?
+    )))
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for ArrayIn<'py> {
+    type Error = PyErr;
+
+    fn extract(ob: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let array = match ob.cast::<PyUntypedArray>() {
+            Ok(a) => a.to_owned(),
+            // A sequence: what numpy makes of it, checked the same way.
+            Err(_) => match ob.py().import("numpy")?.call_method1("asarray", (ob,)) {
+                Ok(a) => match a.cast_into::<PyUntypedArray>() {
+                    Ok(a) => a,
+                    Err(_) => return Ok(Self::Refused("expected an array of real numbers".into())),
+                },
+                Err(e) => {
+                    return Ok(Self::Refused(format!(
+                        "expected an array of real numbers ({e})"
+                    )))
+                }
+            },
+        };
+        if let Some(why) = not_real(&array)? {
+            return Ok(Self::Refused(why));
+        }
+        Ok(Self::Real(array.as_any().as_borrowed().extract()?))
+    }
+}
+
+impl<'py> ArrayIn<'py> {
+    /// The float64 array, or a `TypeError` naming the argument `name`.
+    fn real(&self, name: &str) -> PyResult<&PyArrayLikeDyn<'py, f64, AllowTypeChange>> {
+        match self {
+            Self::Real(a) => Ok(a),
+            Self::Refused(why) => Err(PyTypeError::new_err(format!("{name}: {why}"))),
+        }
+    }
+}
 
 /// An engine error as a Python exception: `ValueError("name: message")`.
 pub fn to_py(e: Error) -> PyErr {
@@ -111,7 +169,7 @@ pub fn interruptible<T: Send, F: FnOnce(Interrupt<'_>) -> Result<T, Error> + Sen
 
 /// Refuses an array-like of more than `max` entries, before it is copied.
 pub fn at_most_entries(name: &str, a: &ArrayIn<'_>, max: usize) -> PyResult<()> {
-    let n = a.len()?;
+    let n = a.real(name)?.len();
     if n > max {
         return Err(PyValueError::new_err(format!(
             "{name}: expected at most {max} entries (the engine's limit), got {n}"
@@ -140,7 +198,7 @@ pub fn flat(
     a: &ArrayIn<'_>,
     expected: &[Option<usize>],
 ) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let view = a.as_array();
+    let view = a.real(name)?.as_array();
     let shape = view.shape().to_vec();
     let ok = shape.len() == expected.len()
         && shape
@@ -235,12 +293,39 @@ pub fn from_kwargs_over<T: DeserializeOwned + Serialize>(
             } else {
                 v
             };
+            // Python's bool is an int: serde would read True as 1 where a count is asked.
+            if holds_bool(&v)? && !holds_bool(&dict.as_any().get_item(&k)?)? {
+                return Err(PyTypeError::new_err(format!(
+                    "{k}: expected {}, got {} (True and False are not numbers here)",
+                    if v.is_instance_of::<PyBool>() {
+                        "a number"
+                    } else {
+                        "numbers"
+                    },
+                    v.repr()?
+                )));
+            }
             dict.set_item(k, v)?;
         }
     }
     let obj = dict.into_any();
     serde_path_to_error::deserialize(&mut Depythonizer::from_object(&obj))
         .map_err(|e| settings_error(&obj, e))
+}
+
+/// Whether `v` is a bool or a list or tuple that holds one (at any depth).
+fn holds_bool(v: &Bound<'_, PyAny>) -> PyResult<bool> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(true);
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        for item in v.try_iter()? {
+            if holds_bool(&item?)? {
+                return Ok(true);
+            }
+        }
+    }
+    Ok(false)
 }
 
 /// The value at `path` in `obj`, if it can be found.

@@ -3,7 +3,7 @@
 //! `_core.read_obs_part`).
 
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyMapping, PyString};
 
@@ -39,8 +39,9 @@ impl ObsPart {
     /// Copies the part of `obs` into `out` (`size()` entries): it is
     /// `np.asarray(obs[key], dtype=np.float64).reshape(-1)[start:stop]` (`obs` itself
     /// without a key). Errors name `name`: a missing key (or an observation that is not a
-    /// mapping) and a slice past the end raise ValueError; values numpy cannot read as
-    /// float64 raise what numpy raises.
+    /// mapping) and a slice past the end raise ValueError; values that are not real
+    /// numbers (complex, strings, objects) raise TypeError; what numpy cannot read as an
+    /// array raises what numpy raises.
     pub fn read_into(&self, name: &str, obs: &Bound<'_, PyAny>, out: &mut [f64]) -> PyResult<()> {
         debug_assert_eq!(out.len(), self.size());
         let py = obs.py();
@@ -59,10 +60,19 @@ impl ObsPart {
             Ok(a) => a,
             Err(_) => {
                 let np = py.import("numpy")?;
+                let raw = np.call_method1("asarray", (part,))?;
+                let kind: String = raw.getattr("dtype")?.getattr("kind")?.extract()?;
+                if !matches!(kind.as_str(), "b" | "i" | "u" | "f") {
+                    return Err(PyTypeError::new_err(format!(
+                        "{name}: expected real numbers (bool, int or float) in the \
+                         observation, got dtype {}",
+                        raw.getattr("dtype")?.str()?
+                    )));
+                }
                 let kwargs = PyDict::new(py);
                 kwargs.set_item("dtype", np.getattr("float64")?)?;
                 converted = np
-                    .call_method("asarray", (part,), Some(&kwargs))?
+                    .call_method("asarray", (raw,), Some(&kwargs))?
                     .cast_into::<PyArrayDyn<f64>>()?;
                 &converted
             }
