@@ -74,6 +74,33 @@ def test_evaluation_episodes_do_not_move_the_training_counters(reach_agent):
     assert reach_agent.num_episodes == 100
 
 
+def test_an_observe_that_fails_moves_no_counter():
+    """The counters moved before the learner had the episode: an interrupted (Ctrl-C) or
+    failed observe left them one episode ahead of the learner, and a checkpoint with them."""
+    env = gym.make(
+        "waypoint_rl/MetaWorld-reach-v3", num_waypoints=1, steps_per_waypoint=10, grip_steps=2
+    )
+    agent = ThompsonEnsemble(env, seed=0, **small(episodes_per_waypoint=10))
+    agent.learn(total_episodes=2)
+    before = (agent.num_timesteps, agent.num_low_level_steps, agent.num_episodes)
+    assert before == (2, 20, 2)
+
+    class Interrupted:
+        def __init__(self, bandit):
+            self._bandit = bandit
+
+        def __getattr__(self, name):
+            return getattr(self._bandit, name)
+
+        def observe(self, *args):
+            raise KeyboardInterrupt
+
+    agent.bandit = Interrupted(agent.bandit)
+    with pytest.raises(KeyboardInterrupt):
+        agent.learn(total_episodes=1, reset_num_timesteps=False)
+    assert (agent.num_timesteps, agent.num_low_level_steps, agent.num_episodes) == before
+
+
 def test_evaluate_policy_runs_the_agent_unchanged(reach_agent):
     before = reach_agent.bandit.to_bytes()
     mean, std = evaluate_policy(reach_agent, reach_env(), n_eval_episodes=10, deterministic=True)
@@ -350,7 +377,10 @@ def cli(*args: str, **kw) -> subprocess.CompletedProcess:
     )
 
 
-def test_resume_after_a_kill_loses_no_episode(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill", "ctrl-c"])
+def test_resume_after_a_kill_or_ctrl_c_loses_no_episode(tmp_path, sig):
+    """SIGKILL: the last periodic checkpoint. Ctrl-C: a checkpoint at the interrupt, a
+    message saying how to continue (no traceback), exit status 130."""
     common = [
         "--env",
         "reach-v3",
@@ -386,7 +416,8 @@ def test_resume_after_a_kill_loses_no_episode(tmp_path):
             "r",
         ],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -398,9 +429,16 @@ def test_resume_after_a_kill_loses_no_episode(tmp_path):
         if rows >= 18:
             break
         time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
     assert not (run / "agent.zip").exists(), "the run finished before it was killed"
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130, err
+        assert "Traceback" not in err and f"waypoint-rl train --resume {run}" in err, err
+        done = int(err.split("interrupted at episode ")[1].split()[0])
+        assert ThompsonEnsemble.load(run / "checkpoints" / "latest.zip").num_episodes == done
+        rows = (run / "metrics.csv").read_text().count("\n") - 1
+        assert rows == done >= 18, (rows, done)  # the checkpoint is at the interrupt
     resumed = cli("train", "--resume", str(run), "--no-progress", "--eval-episodes", "5")
     assert resumed.returncode == 0, resumed.stderr
 

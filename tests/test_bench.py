@@ -334,6 +334,16 @@ def test_interrupted_sweep_resumes_without_rerunning_or_losing_runs(suite, marke
 
     again = sweep(suite, out, seeds=2)
     assert (again.skipped, again.ran) == (8, 0)
+
+    # The crash came after the record and before its newline: the record is whole and kept.
+    whole = out.read_bytes()
+    out.write_bytes(whole[:-1])
+    for p in markers.iterdir():
+        p.unlink()
+    kept = sweep(suite, out, seeds=2)
+    assert (kept.skipped, kept.ran, kept.torn_bytes) == (8, 0, 0) and not executed(markers)
+    assert out.read_bytes() == whole
+
     changed = sweep(suite, out, seeds=2, eval_episodes=3, agents=["good"])  # a new config
     assert (changed.skipped, changed.ran) == (0, 4)
 

@@ -352,23 +352,26 @@ class ThompsonEnsemble:
                 info["success"],
                 info["num_executed"],
             )
-            self.num_timesteps += int(explore)
+            timesteps = 1
             yield_info = [(ret, True, info)]
         else:
-            yield_info = []
+            yield_info, timesteps = [], 0
             for j in range(len(trajectory)):
                 _, r, term, trunc, info = env.step(trajectory[j].astype(np.float32))
                 ret += r
                 executed += 1
-                self.num_timesteps += int(explore)
+                timesteps += 1
                 done = term or trunc or j == len(trajectory) - 1
                 yield_info.append((r, done, info))
                 if term or trunc:
                     break
             steps, success = info["total_low_level_steps"], bool(info["success"])
         if explore:
-            self.num_low_level_steps += int(steps)
+            # The counters move once the learner has the episode: an observe that fails or
+            # is interrupted (Ctrl-C) leaves the learner as it was, and them too.
             self.bandit.observe(context, trajectory, float(ret))
+            self.num_timesteps += timesteps
+            self.num_low_level_steps += int(steps)
         row = {
             "episode": episode,
             "waypoint": phase_index + 1 if explore else self.spec["num_waypoints"],

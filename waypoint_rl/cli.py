@@ -206,6 +206,18 @@ def cmd_train(args: argparse.Namespace) -> int:
             log_interval=args.log_interval,
             on_episode=on_episode,
         )
+    except KeyboardInterrupt:
+        # Ctrl-C: the learner holds every episode it observed (an interrupted observe
+        # changes nothing), so checkpoint it where --resume looks and say how to go on.
+        f.close()
+        agent.save(ckpt_dir / "latest.zip")
+        print(
+            f"\ninterrupted at episode {agent.num_episodes} of {agent.total_episodes_planned}; "
+            f"checkpoint: {ckpt_dir / 'latest.zip'}\n"
+            f"continue with: waypoint-rl train --resume {shlex.quote(str(run))}",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         f.close()
     agent.save(run / "agent.zip")

@@ -114,10 +114,20 @@ def run_key(record: Mapping[str, Any]) -> RunKey:
     )
 
 
+def _is_record(line: bytes) -> bool:
+    """Whether ``line`` is one whole JSON object (a record)."""
+    try:
+        return isinstance(json.loads(line), dict)
+    except ValueError:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        return False
+
+
 def repair_torn_tail(path: str | Path) -> int:
     """Cut a torn last line (no final newline: a write interrupted by a crash) off the file
-    so that the next appended record starts on a line of its own. Returns the number of
-    bytes dropped (0 when the file is whole or absent)."""
+    so that the next appended record starts on a line of its own. A last line that is a
+    whole record and lacks only its newline (the crash came between the two) is kept and
+    its newline written. Returns the number of bytes dropped (0 when the file is whole,
+    absent, or only lacked the newline)."""
     p = Path(path)
     if not p.exists():
         return 0
@@ -139,6 +149,13 @@ def repair_torn_tail(path: str | Path) -> int:
                 keep = start + i + 1
                 break
             pos = start
+        f.seek(keep)
+        if _is_record(f.read(size - keep)):
+            f.seek(size)
+            f.write(b"\n")
+            f.flush()
+            os.fsync(f.fileno())
+            return 0
         f.truncate(keep)
         f.flush()
         os.fsync(f.fileno())
