@@ -244,6 +244,11 @@ def test_learn_by_timesteps_and_by_the_whole_schedule():
     agent.learn(reset_num_timesteps=False)  # the rest of the schedule
     assert agent.bandit.done and agent.num_episodes == 10
     assert agent.num_timesteps == 5 + 5 * 2
+    tail = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]), execute_tail=True)
+    tail.learn(total_timesteps=7)  # two-waypoint episodes: the first and the tail
+    assert tail.num_timesteps == 8 and tail.num_episodes == 4
+    tail.learn(reset_num_timesteps=False)
+    assert tail.num_timesteps == 10 * 2
     assert [r["waypoint"] for r in agent.episode_log] == [1] * 5 + [2] * 5
 
 

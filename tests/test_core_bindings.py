@@ -49,6 +49,10 @@ def run(bandit: SequentialBandit, episodes: int, seed: int) -> list[np.ndarray]:
 
 
 def test_plan_returns_float64_waypoints_inside_the_box_one_per_learned_waypoint():
+    # `execute_tail` executes the waypoints not learned yet too, at the centre of the box
+    # with the gripper held; without it a plan has one row per started waypoint.
+    tail = small_bandit(gripper_index=3, execute_tail=True).plan(np.array([0.5, 0.0]))
+    assert tail.shape == (2, 4) and tail[1].tolist() == [0.0, 0.0, 0.15, tail[0, 3]]
     bandit = small_bandit()
     trajectory = bandit.plan(np.array([0.5, 0.0]))
     assert trajectory.dtype == np.float64 and trajectory.shape == (1, 4)
@@ -275,6 +279,8 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_
         ({"normalize_returns": 1}, TypeError, "normalize_returns: "),
         ({"normalize_returns": "no"}, TypeError, "normalize_returns: "),
         ({"joint_plan": 1}, TypeError, "joint_plan: "),
+        ({"execute_tail": "yes"}, TypeError, "execute_tail: "),
+        ({"carry_tail_episodes": 0}, TypeError, "carry_tail_episodes: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -321,6 +327,8 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "return_scale": 1.0,
         "normalize_returns": True,
         "joint_plan": False,
+        "execute_tail": False,
+        "carry_tail_episodes": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

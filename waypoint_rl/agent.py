@@ -332,8 +332,11 @@ class ThompsonEnsemble:
         episode = self.num_episodes
         if seed is None:
             seed = self._episode_seed(episode)
-        # While waypoint i is learned the first i + 1 are executed; once all are learned, all.
-        k = min(self.bandit.current_waypoint + 1, self.spec["num_waypoints"])
+        # While waypoint i is learned the first i + 1 are executed (all of them with
+        # `execute_tail`: the rest at the centre of their box); once all are learned, all.
+        k = self.spec["num_waypoints"]
+        if not self.bandit.config()["execute_tail"]:
+            k = min(self.bandit.current_waypoint + 1, k)
         if self.spec["mode"] == "bandit":
             _, info = env.reset(seed=seed, options={"num_waypoints": k})
         else:
@@ -451,7 +454,8 @@ class ThompsonEnsemble:
                         }
                     )
                     if not cb.on_step():
-                        keep_going = False
+                        keep_going = False  # as in SB3: no further step is reported
+                        break
                 cb.on_rollout_end()
                 self.episode_log.append(row)
                 recent_success.append(row["success"])

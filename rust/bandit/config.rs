@@ -187,6 +187,23 @@ pub struct Settings {
     /// what follows them, not only of their own prefix (look-ahead).
     #[serde(deserialize_with = "strict_bool")]
     pub joint_plan: bool,
+    /// While a waypoint other than the last is learned, plan the whole trajectory anyway:
+    /// the waypoints not learned yet at the centre of their box (for a `WaypointEnv` with
+    /// frames, each one at its frame's anchor: the object, the goal) with the gripper
+    /// command of the waypoint being learned, so that the episode runs to its end and
+    /// waypoint i is learned on the return of a whole trajectory — what it makes possible
+    /// after it — not on the return of its prefix alone. The reward model of waypoint i
+    /// still takes the waypoints up to i (the rest is a function of the context).
+    #[serde(deserialize_with = "strict_bool")]
+    pub execute_tail: bool,
+    /// With `execute_tail`: a waypoint's dataset starts with the episodes of the waypoint
+    /// before it, each extended by the tail waypoint it executed (the centre of the box,
+    /// the gripper held) — they are samples of the new waypoint's reward model too, so its
+    /// phase starts from what the last one found instead of from nothing. Its ensemble is
+    /// trained on them when the phase starts, and the phase skips `random_episodes`: it
+    /// samples the posterior from its first interaction.
+    #[serde(deserialize_with = "strict_bool")]
+    pub carry_tail_episodes: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -274,6 +291,8 @@ impl Settings {
             return_scale: 1.0,
             normalize_returns: true,
             joint_plan: false,
+            execute_tail: false,
+            carry_tail_episodes: false,
             seed: 0,
         }
     }
@@ -332,14 +351,33 @@ pub struct BanditConfig<E = EnsembleConfig, P = PlanConfig> {
     pub return_scale: f64,
     pub normalize_returns: bool,
     pub seed: u64,
-    /// `joint_plan` (added in state format 3).
+    /// `joint_plan` (added in state format 3) and `execute_tail` (format 4).
     pub plan: P,
 }
 
-/// How plans use the frozen waypoints' ensembles (see the namesakes in [`Settings`]).
+/// How plans use the frozen waypoints' ensembles and what they execute (see the namesakes
+/// in [`Settings`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanConfig {
     pub joint_plan: bool,
+    /// Added in state format 4, as is the next.
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+}
+
+/// [`PlanConfig`] as state format 3 stored it (read as a learner without `execute_tail`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanConfigV3 {
+    pub joint_plan: bool,
+}
+
+impl From<PlanConfigV3> for PlanConfig {
+    fn from(v: PlanConfigV3) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            ..Self::default()
+        }
+    }
 }
 
 impl<E, P> BanditConfig<E, P> {
@@ -465,6 +503,8 @@ impl BanditConfig {
             return_scale,
             normalize_returns,
             joint_plan,
+            execute_tail,
+            carry_tail_episodes,
             seed,
         } = settings;
         Self {
@@ -508,7 +548,11 @@ impl BanditConfig {
             return_scale,
             normalize_returns,
             seed,
-            plan: PlanConfig { joint_plan },
+            plan: PlanConfig {
+                joint_plan,
+                execute_tail,
+                carry_tail_episodes,
+            },
         }
     }
 
@@ -552,6 +596,8 @@ impl BanditConfig {
             return_scale: self.return_scale,
             normalize_returns: self.normalize_returns,
             joint_plan: self.plan.joint_plan,
+            execute_tail: self.plan.execute_tail,
+            carry_tail_episodes: self.plan.carry_tail_episodes,
             seed: self.seed,
         }
     }
@@ -879,6 +925,8 @@ mod tests {
             return_scale: 2.5,
             normalize_returns: false,
             joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

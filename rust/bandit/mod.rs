@@ -301,7 +301,11 @@ impl SequentialBandit {
         let e = self.episode;
         let trained = self.ensembles[self.waypoint].train_steps() > 0;
         let c = &self.config;
-        if e < c.random_episodes || !trained {
+        // A waypoint whose dataset starts with the last one's episodes (`carry_tail_episodes`)
+        // is sampled from its posterior as soon as its ensemble is trained: those episodes
+        // already cover the box the random phase would have explored blindly.
+        let carried = c.plan.execute_tail && c.plan.carry_tail_episodes && self.waypoint > 0;
+        if (e < c.random_episodes && !carried) || !trained {
             Phase::Random
         } else if e < c.thompson_episodes {
             Phase::Thompson(0)
@@ -587,6 +591,19 @@ impl SequentialBandit {
             let starts = self.joint_starts(last, &traj_n, rng);
             traj_n = self.maximize_tail(last, Head::Mean, ctx, &starts, it)?;
         }
+        // `execute_tail`: the waypoints not learned yet at the centre of their box, the
+        // gripper as the last planned waypoint commands it, so the episode runs to its end.
+        let mut k = k;
+        if c.plan.execute_tail && k < c.num_waypoints {
+            let mut rest = vec![0.0; d];
+            if let Some(g) = c.gripper_index {
+                rest[g] = traj_n[(k - 1) * d + g];
+            }
+            for _ in k..c.num_waypoints {
+                traj_n.extend_from_slice(&rest);
+            }
+            k = c.num_waypoints;
+        }
         let trajectory = traj_n
             .chunks_exact(d)
             .flat_map(|w| {
@@ -767,10 +784,33 @@ impl SequentialBandit {
         self.waypoint += 1;
         self.episode = 0;
         if !self.done() {
-            let dim = self.config.context_dim() + (self.waypoint + 1) * self.config.waypoint_dim();
+            let d = self.config.waypoint_dim();
+            let dim = self.config.context_dim() + (self.waypoint + 1) * d;
             let e = Ensemble::new(self.config.ensemble.clone(), dim, &mut self.rng)?;
             self.ensembles.push(e);
-            self.datasets.push(Dataset::new(dim));
+            let mut data = Dataset::new(dim);
+            let plan = self.config.plan;
+            if plan.execute_tail && plan.carry_tail_episodes {
+                // Each episode of the last waypoint executed this one at the centre of its
+                // box (normalised 0) with the gripper held: the same sample, one row wider.
+                let prev = &self.datasets[self.waypoint - 1];
+                let mut row = Vec::with_capacity(dim);
+                for (x, &y) in prev.x.chunks_exact(prev.input_dim).zip(&prev.y) {
+                    row.clear();
+                    row.extend_from_slice(x);
+                    let start = row.len();
+                    row.resize(dim, 0.0);
+                    if let Some(g) = self.config.gripper_index {
+                        row[start + g] = x[prev.input_dim - d + g];
+                    }
+                    data.push(&row, y);
+                }
+            }
+            self.datasets.push(data);
+            if plan.execute_tail && plan.carry_tail_episodes {
+                // Trained on them now, so the waypoint's first plan samples its posterior.
+                self.train_current(Interrupt::NEVER)?;
+            }
         }
         Ok(())
     }
@@ -1035,7 +1075,10 @@ pub(super) mod tests {
             let mut c = config(1, 1, 2, vec![60, 150], seed);
             c.plan = PlanConfig::default();
             let paper = flat_prefix_score(c.clone());
-            c.plan = PlanConfig { joint_plan: true };
+            c.plan = PlanConfig {
+                joint_plan: true,
+                ..PlanConfig::default()
+            };
             let joint = flat_prefix_score(c);
             // The best plan earns 2 on every probe.
             assert!(joint > 1.8, "seed {seed}: joint plans earn {joint:.3}");
@@ -1046,6 +1089,90 @@ pub(super) mod tests {
             paper_failed >= 1,
             "the flat prefix did not trouble Algorithm 1"
         );
+    }
+
+    #[test]
+    fn execute_tail_plans_the_rest_at_the_centre_holding_the_gripper_and_learns_the_prefix() {
+        // Three waypoints of (x, gripper): the box of the gripper is [0, 2], its centre 1.
+        let mut c = config(1, 2, 3, vec![20, 20, 20], 3);
+        c.waypoint_low = vec![-1.0, 0.0];
+        c.waypoint_high = vec![1.0, 2.0];
+        c.gripper_index = Some(1);
+        c.plan.execute_tail = true;
+        c.plan.carry_tail_episodes = true;
+        c.min_samples = 5;
+        let mut b = SequentialBandit::new(c.clone()).unwrap();
+        for e in 0..45 {
+            let ctx = [0.1 * (e % 7) as f64 - 0.3];
+            let plan = b.plan(&ctx, true).unwrap();
+            let i = b.current_waypoint();
+            assert_eq!(plan.num_waypoints, 3, "episode {e}");
+            let t = &plan.trajectory;
+            for j in i + 1..3 {
+                // The centre of the box, the gripper as waypoint i commands it.
+                assert_eq!(t[2 * j], 0.0, "episode {e}: {t:?}");
+                assert!(
+                    (t[2 * j + 1] - t[2 * i + 1]).abs() < 1e-12,
+                    "episode {e}: {t:?}"
+                );
+            }
+            if e == 10 {
+                // A greedy plan mid-training executes the tail too.
+                assert_eq!(b.plan(&ctx, false).unwrap().num_waypoints, 3);
+            }
+            b.observe(&ctx, t, -t[0].abs()).unwrap();
+            // The reward model of waypoint i sees the waypoints up to i, nothing after.
+            assert_eq!(b.datasets[i].input_dim, 1 + 2 * (i + 1));
+            if e == 19 || e == 39 {
+                // The next waypoint's data starts as this one's, each row extended by the
+                // tail waypoint it executed (normalised: 0, the gripper as waypoint i's).
+                let (prev, next) = (&b.datasets[i], &b.datasets[i + 1]);
+                assert_eq!((prev.len(), next.len()), (20 * (i + 1), 20 * (i + 1)));
+                assert_eq!(next.y, prev.y);
+                for (p, n) in prev
+                    .x
+                    .chunks(prev.input_dim)
+                    .zip(next.x.chunks(next.input_dim))
+                {
+                    assert_eq!(&n[..prev.input_dim], p);
+                    assert_eq!(&n[prev.input_dim..], &[0.0, p[prev.input_dim - 1]]);
+                }
+                // Trained on them already: the new phase samples its posterior at once
+                // (its 30 random episodes skipped).
+                assert!(b.ensembles[i + 1].train_steps() > 0);
+                assert!(matches!(b.next_phase(), Phase::Thompson(_)));
+            }
+        }
+        c.plan.execute_tail = false;
+        let mut off = SequentialBandit::new(c).unwrap();
+        assert_eq!(off.plan(&[0.0], true).unwrap().num_waypoints, 1);
+    }
+
+    #[test]
+    fn with_the_tail_executed_a_flat_prefix_is_learned_in_its_own_phase() {
+        // `flat_prefix_return` pays nothing for the first waypoint alone. Executed with the
+        // second at the centre (0), a first waypoint below -0.4 earns twice as much.
+        for seed in 0..3 {
+            let mut c = config(1, 1, 2, vec![60, 150], seed);
+            c.plan = PlanConfig {
+                joint_plan: false,
+                execute_tail: true,
+                carry_tail_episodes: false,
+            };
+            let mut b = SequentialBandit::new(c).unwrap();
+            let mut ctx_rng = Pcg64::seed_from_u64(7);
+            while b.current_waypoint() == 0 {
+                let ctx = [ctx_rng.random_range(-1.0..1.0)];
+                let plan = b.plan(&ctx, true).unwrap();
+                let r = flat_prefix_return(ctx[0], &plan.trajectory);
+                b.observe(&ctx, &plan.trajectory, r).unwrap();
+            }
+            // Frozen after its own phase, the first waypoint is already the one that pays.
+            for k in 0..5 {
+                let w = b.plan(&[-0.8 + 0.4 * k as f64], false).unwrap().trajectory[0];
+                assert!(w < -0.4, "seed {seed}: first waypoint {w:.3}");
+            }
+        }
     }
 
     pub(super) fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {
@@ -1077,7 +1204,10 @@ pub(super) mod tests {
     fn frozen_waypoints_do_not_change_after_switch() {
         for joint_plan in [false, true] {
             let mut c = config(1, 2, 2, vec![50, 100], 9);
-            c.plan = PlanConfig { joint_plan };
+            c.plan = PlanConfig {
+                joint_plan,
+                ..PlanConfig::default()
+            };
             let mut b = SequentialBandit::new(c).unwrap();
             run(&mut b, 50, 3);
             assert_eq!(b.current_waypoint(), 1);

@@ -9,14 +9,17 @@
 //!
 //! Versions: 1 (the first), 2 (randomised prior functions: `EnsembleConfig::prior_scale` and
 //! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
-//! configuration). Older data still loads, as a learner without the later features that
-//! continues exactly as it would have (`rust/testdata/bandit-v1.bin`, a learner written by
-//! the version-1 engine, is the committed test of it; version 2 differs from 3 only by the
-//! missing `PlanConfig`, read as the paper's).
+//! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`). Older data still loads, as a learner
+//! without the later features that continues exactly as it would have
+//! (`rust/testdata/bandit-v{1,2,3}.bin`, the golden learner as each of those engines wrote
+//! it, are the committed tests of it; version 2 differs from 3 only by the missing
+//! `PlanConfig`, read as the paper's, and 3 from 4 by the two missing settings, read as
+//! off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
+use super::config::PlanConfigV3;
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -24,15 +27,15 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 3;
+pub const STATE_FORMAT_VERSION: u32 = 4;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
 /// A learner as an older version wrote it: the fields of [`SequentialBandit`], in order,
-/// with the reward models `E`, `M` of that version and no planner configuration.
+/// with the reward models `E`, `M` and the planner configuration `P` of that version.
 #[derive(Deserialize)]
-struct SequentialBanditOld<E, M> {
-    config: BanditConfig<E, ()>,
+struct SequentialBanditOld<E, M, P = ()> {
+    config: BanditConfig<E, P>,
     ensembles: Vec<M>,
     datasets: Vec<Dataset>,
     waypoint: usize,
@@ -45,14 +48,34 @@ struct SequentialBanditOld<E, M> {
 type SequentialBanditV1 = SequentialBanditOld<ensemble_v1::EnsembleConfig, ensemble_v1::Ensemble>;
 /// Version 2: today's reward models, no `PlanConfig`.
 type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
+/// Version 3: a `PlanConfig` without `execute_tail`.
+type SequentialBanditV3 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV3>;
 
-impl<E: Into<EnsembleConfig>, M: Into<Ensemble>> From<SequentialBanditOld<E, M>>
-    for SequentialBandit
+/// What an older planner configuration reads as today.
+trait OldPlan {
+    fn upgrade(self) -> PlanConfig;
+}
+
+impl OldPlan for () {
+    /// Learners before format 3 planned as the paper does.
+    fn upgrade(self) -> PlanConfig {
+        PlanConfig::default()
+    }
+}
+
+impl OldPlan for PlanConfigV3 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy>
+    From<SequentialBanditOld<E, M, P>> for SequentialBandit
 {
-    fn from(v: SequentialBanditOld<E, M>) -> Self {
+    fn from(v: SequentialBanditOld<E, M, P>) -> Self {
+        let plan = v.config.plan.upgrade();
         Self {
-            // Older learners planned as the paper does.
-            config: v.config.upgrade(Into::into, PlanConfig::default()),
+            config: v.config.upgrade(Into::into, plan),
             ensembles: v.ensembles.into_iter().map(Into::into).collect(),
             datasets: v.datasets,
             waypoint: v.waypoint,
@@ -114,6 +137,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             2 => bincode::deserialize::<SequentialBanditV2>(payload)
+                .map_err(malformed)?
+                .into(),
+            3 => bincode::deserialize::<SequentialBanditV3>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -298,6 +324,8 @@ mod tests {
             return_scale: 0.5,
             normalize_returns: true,
             joint_plan: plan.joint_plan,
+            execute_tail: plan.execute_tail,
+            carry_tail_episodes: plan.carry_tail_episodes,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -358,7 +386,11 @@ mod tests {
     /// learners no longer load as they were, or learning changed.
     #[test]
     fn golden_bytes_do_not_drift() {
-        let plan = PlanConfig { joint_plan: true };
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+        };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
             (bytes.len(), crc32fast::hash(&bytes), fnv1a64(&bytes)),
@@ -368,9 +400,9 @@ mod tests {
         assert_eq!(loaded.to_bytes().unwrap(), bytes);
     }
 
-    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan on).to_bytes()`
-    /// in format version 3.
-    const GOLDEN: (usize, u32, u64) = (8525, 0x6d6f_2cde, 0x9b6d_c4dd_baa7_bd44);
+    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan and execute_tail on)
+    /// .to_bytes()` in format version 4.
+    const GOLDEN: (usize, u32, u64) = (8743, 0x44d2_c65b, 0x2407_7093_e3f6_9608);
 
     /// `rust/testdata/bandit-v1.bin` is the golden learner as the version-1 engine wrote it
     /// (length 8464, CRC-32 0x19f6463e; bandit.rs of commit 09a6220 wrote the same bytes).
@@ -387,6 +419,30 @@ mod tests {
                 .prior_scale,
             0.0
         );
+    }
+
+    /// `rust/testdata/bandit-v3.bin` is the golden learner with `joint_plan` on as the
+    /// version-3 engine wrote it (commit 4ab9e92; its golden test pinned the same length
+    /// and CRC-32): it loads with `execute_tail` off and plans and learns as it did.
+    #[test]
+    fn version_3_learners_load_and_continue_as_they_would_have() {
+        let v3: &[u8] = include_bytes!("../testdata/bandit-v3.bin");
+        assert_eq!((v3.len(), crc32fast::hash(v3)), (8525, 0x6d6f_2cde));
+        assert_eq!(u32::from_le_bytes([v3[8], v3[9], v3[10], v3[11]]), 3);
+        let plan = PlanConfig {
+            joint_plan: true,
+            ..PlanConfig::default()
+        };
+        let mut loaded = SequentialBandit::from_bytes(v3).unwrap();
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// `rust/testdata/bandit-v2.bin` is the golden learner as the version-2 engine wrote it
