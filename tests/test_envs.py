@@ -258,19 +258,22 @@ def test_scripted_waypoints_solve_metaworld_tasks_in_most_seeded_episodes(task):
 # ---------------------------------------------------------------- episode ends
 
 
-def test_metaworlds_step_limit_truncates_and_never_reaches_the_user():
-    env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=12)  # 12 x 50 > 500
+def test_an_env_that_truncates_ends_the_episode_and_is_never_stepped_past_its_end():
+    # The arm truncates by itself after 230 steps (no TimeLimit the wrapper could check).
+    env = WaypointEnv(
+        ToyArmEnv(max_steps=230), toy_robot(), num_waypoints=12, steps_per_waypoint=25
+    )
     env.reset(seed=0)
     for k in range(12):  # noqa: B007 (k is read after the loop)
-        _, _, term, trunc, info = env.step(np.zeros(4))
+        _, _, term, trunc, info = env.step(np.zeros(7))
         if trunc:
             break
     assert trunc and not term and k == 9
-    assert info["total_low_level_steps"] == 500
+    assert info["total_low_level_steps"] == 230
     with pytest.raises(RuntimeError, match="reset"):
-        env.step(np.zeros(4))
+        env.step(np.zeros(7))
     env.reset(seed=1)
-    env.step(np.zeros(4))  # a fresh episode works
+    env.step(np.zeros(7))  # a fresh episode works
 
 
 def test_episode_ends_after_num_waypoints_with_terminated():
@@ -527,7 +530,8 @@ def test_unknown_env_without_a_robot_says_what_to_do():
         ({"tolerance": -0.1}, ValueError, "tolerance"),
         ({"robot_overrides": {"waypoint_lo": (0, 0, 0, 0)}}, TypeError, "waypoint_lo"),
         ({"robot_overrides": {"waypoint_low": (0, 0, 0)}}, ValueError, "waypoint_low"),
-        ({"robot": "sawyer"}, TypeError, "robot"),
+        ({"robot": "sawyer"}, ValueError, "robot: expected an import path"),
+        ({"robot": 3}, TypeError, "robot"),
         ({"success_bonus": -1.0}, ValueError, "success_bonus"),
         ({"success_bonus": float("nan")}, ValueError, "success_bonus"),
         ({"anchors": ("handle",)}, ValueError, "anchors"),

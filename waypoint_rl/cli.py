@@ -63,6 +63,7 @@ def _floats(text: str) -> float | tuple[float, ...]:
 _OPTION_TYPES: dict[str, Any] = {
     "int": int,
     "float": float,
+    "str": str,
     "float | None": float,
     "tuple[str | None, ...] | None": str,
     "float | tuple[float, float, float]": _floats,

@@ -37,6 +37,10 @@ import numpy as np
 #: Python ``None`` means the same.
 WORKSPACE = "workspace"
 
+#: When an episode counts as a success (``WaypointConfig.success``): ``"any"``, the task
+#: succeeded at some low-level step (Meta-World's scoring); ``"final"``, at its last step.
+SUCCESS_RULES = ("any", "final")
+
 
 def _fail(name: str, expected: str, value: Any) -> ValueError:
     return ValueError(f"{name}: expected {expected}, got {value!r}")
@@ -145,6 +149,12 @@ def _flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def _choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise _fail(name, f"one of {list(choices)}", value)
+    return value
+
+
 def _help(text: str, metavar: str | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {"help": text}
     if metavar is not None:
@@ -193,7 +203,19 @@ class WaypointConfig:
         default=False, metadata=_help("end the episode at the first success")
     )
     success_bonus: float = field(
-        default=0.0, metadata=_help("reward added once, in the segment of the first success")
+        default=0.0,
+        metadata=_help(
+            "reward added once, in the segment of the first success (success=final: in the "
+            "last segment, if the episode ends in success)"
+        ),
+    )
+    success: str = field(
+        default="any",
+        metadata=_help(
+            "when an episode succeeds: any (at any low-level step, as Meta-World scores it) or "
+            "final (at its last step)",
+            "{any,final}",
+        ),
     )
     anchors: tuple[str | None, ...] | None = field(
         default=None,
@@ -223,6 +245,7 @@ class WaypointConfig:
             "kp_rot": _positive("kp_rot", self.kp_rot, optional=True),
             "terminate_on_success": _flag("terminate_on_success", self.terminate_on_success),
             "success_bonus": check_bonus("success_bonus", self.success_bonus),
+            "success": _choice("success", self.success, SUCCESS_RULES),
             "anchors": parse_anchors(self.anchors),
             "anchor_box": _anchor_box(self.anchor_box),
         }
@@ -295,4 +318,11 @@ class WaypointConfig:
         return self.anchors[min(k, len(self.anchors) - 1)]
 
 
-__all__ = ["WORKSPACE", "WaypointConfig", "check_bonus", "check_int", "parse_anchors"]
+__all__ = [
+    "SUCCESS_RULES",
+    "WORKSPACE",
+    "WaypointConfig",
+    "check_bonus",
+    "check_int",
+    "parse_anchors",
+]

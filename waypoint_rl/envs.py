@@ -17,6 +17,8 @@ would; non-finite ones raise ``ValueError``. The low-level control loop runs in 
 
 from __future__ import annotations
 
+import difflib
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -26,7 +28,11 @@ from gymnasium.utils import RecordConstructorArgs
 
 from waypoint_rl._core import WaypointController
 from waypoint_rl.config import WaypointConfig, check_bonus, real_array
-from waypoint_rl.robots import RobotInterface, reset_env, robot_for
+from waypoint_rl.robots import ObsPart, RobotInterface, load_robot, reset_env, robot_for
+
+#: Gripper commands that switch open/closed yet leave ``robot.gripper_obs`` unchanged before
+#: ``WaypointEnv`` warns that the gripper action seems to have no effect.
+GRIPPER_IDLE_SWITCHES = 3
 
 
 def check_reset_args(seed: Any, options: Any) -> None:
@@ -48,6 +54,59 @@ def check_render_mode(env: gym.Env) -> None:
     modes = list((getattr(env, "metadata", None) or {}).get("render_modes") or [])
     if mode is not None and modes and mode not in modes:
         raise ValueError(f"render_mode: expected one of {modes} or None, got {mode!r}")
+
+
+def time_limit(env: gym.Env) -> int | None:
+    """The smallest ``max_episode_steps`` of the ``TimeLimit`` wrappers in ``env``'s wrapper
+    chain (None: there is none)."""
+    limits = []
+    e: Any = env
+    while e is not None:
+        if isinstance(e, gym.wrappers.TimeLimit):
+            limits.append(int(e._max_episode_steps))
+        e = getattr(e, "env", None)
+    return min(limits) if limits else None
+
+
+def check_episode_budget(env: gym.Env, config: WaypointConfig) -> None:
+    """Refuses an episode longer than the inner env's ``TimeLimit``: a waypoint episode
+    executes ``num_waypoints * steps_per_waypoint`` low-level steps (open and grip steps
+    included), and a limit below that truncates it silently part-way."""
+    limit = time_limit(env)
+    t, s, budget = config.num_waypoints, config.steps_per_waypoint, config.episode_steps
+    if limit is None or budget <= limit:
+        return
+    fixes = [f"make the env with max_episode_steps >= {budget}"]
+    if limit // t >= 1:
+        fixes.append(f"give steps_per_waypoint <= {limit // t}")
+    if limit // s >= 1:
+        fixes.append(f"num_waypoints <= {limit // s}")
+    raise ValueError(
+        f"steps_per_waypoint: an episode executes num_waypoints x steps_per_waypoint = {t} x {s}"
+        f" = {budget} low-level steps (the gripper's open and grip steps count inside "
+        f"steps_per_waypoint), but the env's TimeLimit ends episodes after max_episode_steps="
+        f"{limit}, so each would be truncated after {limit} of its {budget} steps (in waypoint "
+        f"{-(-limit // s)} of {t}); " + ", or ".join(fixes)
+    )
+
+
+def success_key_warning(key: str, info: Mapping[str, Any], where: str) -> str:
+    """The message for a ``success_key`` the env's step ``info`` lacks, with the key it
+    most likely meant."""
+    keys = sorted(str(k) for k in info)
+    close = [k for k in keys if "success" in k.lower()] or difflib.get_close_matches(
+        key, keys, n=1, cutoff=0.5
+    )
+    hint = (
+        f"; did you mean success_key={close[0]!r}? (generic_robot(..., success_key="
+        f"{close[0]!r}) or robot_overrides={{'success_key': {close[0]!r}}})"
+        if close
+        else "; name the key that reports success (or success_key=None if the env reports none)"
+    )
+    return (
+        f"success_key: the env's step info has no key {key!r}, so {where} never sees a "
+        f"success; its keys are {keys}{hint}"
+    )
 
 
 class FirstSuccess:
@@ -86,6 +145,7 @@ class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
         self._success = FirstSuccess(bonus)
         self.bonus = self._success.bonus
         self.success_key = success_key
+        self._key_checked = False
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -99,6 +159,14 @@ class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
+        if not self._key_checked:
+            self._key_checked = True
+            if self.success_key is not None and self.success_key not in info:
+                warnings.warn(
+                    success_key_warning(self.success_key, info, "SuccessBonus"),
+                    UserWarning,
+                    stacklevel=2,
+                )
         now = bool(info.get(self.success_key, False))
         reward = self._success.reward(reward, now)
         info["step_success"] = now
@@ -120,13 +188,33 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     steps of an episode; in the last ``grip_steps`` of each segment the arm holds still while
     the gripper executes the waypoint's command) and returns the observation after it, the
     summed low-level reward of the segment, and an ``info`` with ``context``, ``success``
-    (at any low-level step so far), ``low_level_steps`` (this segment),
+    (by the ``success`` rule), ``success_any`` (at any low-level step so far),
+    ``success_final`` (at the last low-level step so far), ``low_level_steps`` (this segment),
     ``total_low_level_steps``, ``segment_return``, ``trajectory_return``,
     ``waypoint_index``, ``waypoint`` (workspace coordinates) and ``tracking_error`` (metres),
     on top of the inner env's last ``info``.
 
+    The gripper's steps count inside ``steps_per_waypoint``: the ``open_steps`` at the start
+    of an episode and the ``grip_steps`` at the end of each segment are part of its
+    ``steps_per_waypoint`` low-level steps, never added to them, so an episode is exactly
+    ``num_waypoints * steps_per_waypoint`` low-level steps (fewer only with a ``tolerance``
+    or when the inner env ends first).
+
+    ``success`` says when an episode succeeds: ``"any"`` (the default, as Meta-World scores
+    it) if the task succeeded at any low-level step, ``"final"`` if at the episode's last
+    step; ``info`` carries both (``success_any``, ``success_final``), ``info["success"]``
+    the chosen one.
+
+    Checks when it is built and in its first episodes, each naming the fix: an episode
+    longer than the inner env's ``TimeLimit`` (``ValueError``); a context part without a
+    box (``context_low`` None) whose observation bounds are infinite (``ValueError``); and,
+    warned once (``UserWarning``), a ``success_key`` missing from the first step's ``info``
+    (its keys listed), a context outside its box at reset (the value shown), and gripper
+    commands that leave ``robot.gripper_obs`` unchanged (when the interface names it).
+
     ``success_bonus`` (default 0: the env's own reward, as in the paper) is added once to the
-    reward of the segment in which the task first succeeds. Dense rewards of many tasks
+    reward of the segment in which the task first succeeds (``success="final"``: to the last
+    segment's, if the episode ends in success). Dense rewards of many tasks
     (Meta-World's among them) do not rank trajectories by success — a trajectory that hovers
     near the goal can out-earn one that completes it — and the authors changed rewards of
     their robosuite tasks for the same reason; a bonus of a few segments' worth of the
@@ -175,15 +263,28 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         check_render_mode(env)
         if robot is None:
             robot = robot_for(env)
+        elif isinstance(robot, str):
+            robot = load_robot(robot)
         elif not isinstance(robot, RobotInterface):
-            raise TypeError(f"robot: expected a RobotInterface or None, got {type(robot).__name__}")
+            raise TypeError(
+                "robot: expected a RobotInterface, an import path 'module:attr' to one, or "
+                f"None, got {type(robot).__name__}"
+            )
         if robot_overrides:
             robot = robot.replace(**robot_overrides)
         robot.check_action_space(env.action_space)
+        observation_space = (
+            env.observation_space
+            if robot.observation_space_fn is None
+            else robot.observation_space_fn(env)
+        )
+        robot = robot.with_context_box(observation_space)
+        check_episode_budget(env, config)
         self.config = config
         self.robot = robot
         self.num_waypoints = config.num_waypoints
         self.success_bonus = config.success_bonus
+        self.success_rule = config.success
         self.terminate_on_success = config.terminate_on_success
         space = env.action_space
         self._controller = WaypointController(
@@ -227,14 +328,21 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         ).copy()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(d,), dtype=np.float32)
         if robot.observation_space_fn is not None:
-            self.observation_space = robot.observation_space_fn(env)
+            self.observation_space = observation_space
         self._obs: Any = None
         self._context: np.ndarray | None = None
         self._k = 0
         self._done = True
-        self._success = FirstSuccess(config.success_bonus)
+        # Under "final" the bonus is added at the episode's end instead (see step).
+        self._success = FirstSuccess(config.success_bonus if config.success == "any" else 0.0)
         self._return = 0.0
         self._steps = 0
+        # The one-time checks: done once per env.
+        self._success_key_checked = False
+        self._context_warned = False
+        self._gripper_verdict: str | None = None  # "works" or "warned": no more checks
+        self._gripper_idle = 0
+        self._gripper_closed = False
 
     @staticmethod
     def _check_anchors(
@@ -261,6 +369,70 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             return None
         i = self.robot.anchors[name]
         return self._context[i : i + 3]
+
+    # -- the one-time checks
+    def _check_success_key(self, info: Mapping[str, Any]) -> None:
+        self._success_key_checked = True
+        key = self.robot.success_key
+        if key is not None and key not in info:
+            warnings.warn(success_key_warning(key, info, "WaypointEnv"), UserWarning, stacklevel=3)
+
+    def _check_context(self, context: np.ndarray) -> None:
+        outside = np.flatnonzero((context < self.context_low) | (context > self.context_high))
+        if outside.size == 0:
+            return
+        self._context_warned = True
+        i = int(outside[0])
+        part, first = self._context_part(i)
+        warnings.warn(
+            f"context: the context at reset, {context.tolist()}, lies outside the context box "
+            f"at entr{'y' if outside.size == 1 else 'ies'} {outside.tolist()} (entry {i}, "
+            f"{part} [{i - first}]: {context[i]!r} not in [{self.context_low[i]!r}, "
+            f"{self.context_high[i]!r}]); the learner normalises contexts by this box, so "
+            "widen context_low/context_high (generic_robot(...) or robot_overrides) to cover "
+            "every context at reset",
+            UserWarning,
+            stacklevel=3,
+        )
+
+    def _context_part(self, i: int) -> tuple[ObsPart, int]:
+        """The context part entry ``i`` of the context comes from, and its first entry."""
+        first = 0
+        for part in self.robot.context:
+            if i < first + part.size:
+                return part, first
+            first += part.size
+        raise IndexError(i)
+
+    def _check_gripper(self, before: Any, after: Any, waypoint: np.ndarray, start: int) -> None:
+        """Counts gripper commands that switched open/closed, ran their whole grip phase
+        after the open steps, and left ``robot.gripper_obs`` unchanged; warns once at
+        :data:`GRIPPER_IDLE_SWITCHES` of them unless one ever changed it."""
+        closing = bool(waypoint[-1] > 0)
+        switched = closing != self._gripper_closed
+        self._gripper_closed = closing
+        cfg = self.config
+        grip_start = start + cfg.steps_per_waypoint - cfg.grip_steps
+        if not switched or cfg.grip_steps == 0 or grip_start < cfg.open_steps:
+            return
+        part = self.robot.gripper_obs
+        change = float(np.max(np.abs(part.read(after, "gripper_obs") - part.read(before))))
+        if change > 1e-6:
+            self._gripper_verdict = "works"
+            return
+        self._gripper_idle += 1
+        if self._gripper_idle < GRIPPER_IDLE_SWITCHES:
+            return
+        self._gripper_verdict = "warned"
+        warnings.warn(
+            f"gripper_action: {self._gripper_idle} gripper commands that switched between open "
+            f"and closed left the gripper's observation {part} unchanged, so action "
+            f"{self.robot.gripper_action} seems to have no effect; check gripper_action (the "
+            "action index), gripper_open/gripper_close (the values that open and close it), "
+            "or whether the env's gripper is blocked",
+            UserWarning,
+            stacklevel=3,
+        )
 
     # -- coordinates
     def to_waypoint(self, action: np.ndarray, index: int | None = None) -> np.ndarray:
@@ -321,6 +493,9 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         self._controller.reset(obs)
         self._obs = obs
         self._context = self.robot.read_context(obs)
+        if not self._context_warned:
+            self._check_context(self._context)
+        self._gripper_closed = False
         self._k = 0
         self._done = False
         self._success.reset()
@@ -330,6 +505,8 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         info.update(
             context=self._context.copy(),
             success=False,
+            success_any=False,
+            success_final=False,
             low_level_steps=0,
             total_low_level_steps=0,
             trajectory_return=0.0,
@@ -343,25 +520,36 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             )
         a = self._validate_action(action)
         waypoint = self.to_waypoint(a)
+        before, start = self._obs, self._steps
         obs, reward, term, trunc, inner_info, steps, success, pos_err, _ = self._controller.execute(
             self.env, self._obs, waypoint
         )
         self._obs = obs
         self._k += 1
         self._steps += steps
+        info = dict(inner_info) if isinstance(inner_info, dict) else {}
+        if not self._success_key_checked:
+            self._check_success_key(info)
+        if self._gripper_verdict is None and self.robot.gripper_obs is not None and steps:
+            self._check_gripper(before, obs, waypoint, start)
+        key = self.robot.success_key
+        success_final = key is not None and bool(info.get(key, False))
         reward = self._success.reward(reward, success)
-        self._return += reward
+        success_any = self._success.seen
+        succeeded = success_any if self.success_rule == "any" else success_final
         terminated = bool(
-            term
-            or self._k >= self.num_waypoints
-            or (self.terminate_on_success and self._success.seen)
+            term or self._k >= self.num_waypoints or (self.terminate_on_success and succeeded)
         )
         truncated = bool(trunc) and not terminated
         self._done = terminated or truncated
-        info = dict(inner_info) if isinstance(inner_info, dict) else {}
+        if self.success_rule == "final" and self._done and success_final:
+            reward += self.success_bonus
+        self._return += reward
         info.update(
             context=self._context.copy(),
-            success=self._success.seen,
+            success=succeeded,
+            success_any=success_any,
+            success_final=success_final,
             segment_success=bool(success),
             low_level_steps=int(steps),
             total_low_level_steps=self._steps,

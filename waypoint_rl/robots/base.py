@@ -91,7 +91,9 @@ class RobotInterface:
         ee_pos: where the end-effector position (3) is in the observation.
         waypoint_low, waypoint_high: the waypoint box, one bound per waypoint entry.
         context: the observation parts, read at reset, that form the bandit context.
-        context_low, context_high: known bounds of the context (used to normalise it).
+        context_low, context_high: known bounds of the context (the learner normalises it
+            by them); None (both): the observation space's bounds of the context parts, which
+            must then be finite (``WaypointEnv`` reads them and says so otherwise).
         pos_action: first of the three action dimensions that move the hand.
         pos_scale: metres of hand motion per unit of a delta position action.
         rot_action: first of the three rotation action dimensions (axis-angle), if any.
@@ -115,6 +117,10 @@ class RobotInterface:
         anchors: named positions in the context (name -> index of the first of its three
             entries), the frames a waypoint's position may be given in
             (``WaypointEnv(anchors=…)``), e.g. ``{"object": 0, "goal": 6}``.
+        gripper_obs: where the gripper's state (its opening, its fingers) is in the
+            observation, if anywhere; with it ``WaypointEnv`` warns once when gripper
+            commands that switch between open and closed leave it unchanged (a wrong
+            ``gripper_action`` or a blocked gripper). None: not checked.
     """
 
     name: str
@@ -122,8 +128,8 @@ class RobotInterface:
     waypoint_low: tuple[float, ...]
     waypoint_high: tuple[float, ...]
     context: tuple[ObsPart, ...]
-    context_low: tuple[float, ...]
-    context_high: tuple[float, ...]
+    context_low: tuple[float, ...] | None = None
+    context_high: tuple[float, ...] | None = None
     pos_action: int = 0
     pos_scale: float = 1.0
     rot_action: int | None = None
@@ -143,11 +149,26 @@ class RobotInterface:
     seed_fn: Callable[[gym.Env, int], None] | None = field(default=None, compare=False)
     observation_space_fn: Callable[[gym.Env], gym.Space] | None = field(default=None, compare=False)
     anchors: dict[str, int] = field(default_factory=dict)
+    gripper_obs: ObsPart | None = None
 
     def __post_init__(self) -> None:
-        for name in ("waypoint_low", "waypoint_high", "context_low", "context_high"):
-            object.__setattr__(self, name, _tuple(name, getattr(self, name)))
         object.__setattr__(self, "context", tuple(self.context))
+        if not self.context:
+            for name in ("context_low", "context_high"):
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, ())
+        if (self.context_low is None) != (self.context_high is None):
+            raise ValueError(
+                "context_low/context_high: give both (the context box) or neither (the "
+                "observation space's bounds)"
+            )
+        names = ["waypoint_low", "waypoint_high"]
+        if self.context_low is not None:
+            names += ["context_low", "context_high"]
+        for name in names:
+            object.__setattr__(self, name, _tuple(name, getattr(self, name)))
+        if self.gripper_obs is not None and not isinstance(self.gripper_obs, ObsPart):
+            raise ValueError(f"gripper_obs: expected an ObsPart or None, got {self.gripper_obs!r}")
         if not isinstance(self.ee_pos, ObsPart) or self.ee_pos.size != 3:
             raise ValueError(f"ee_pos: expected an ObsPart of 3 entries, got {self.ee_pos!r}")
         if self.ee_quat is not None and (
@@ -180,14 +201,15 @@ class RobotInterface:
             if not isinstance(part, ObsPart):
                 raise TypeError(f"context: expected ObsPart entries, got {part!r}")
         c = self.context_dim
-        for name in ("context_low", "context_high"):
-            if len(getattr(self, name)) != c:
-                raise ValueError(
-                    f"{name}: expected {c} bounds (one per context entry), "
-                    f"got {len(getattr(self, name))}"
-                )
-        if np.any(np.array(self.context_low) > np.array(self.context_high)):
-            raise ValueError("context_high: expected context_low <= context_high")
+        if self.context_low is not None:
+            for name in ("context_low", "context_high"):
+                if len(getattr(self, name)) != c:
+                    raise ValueError(
+                        f"{name}: expected {c} bounds (one per context entry), "
+                        f"got {len(getattr(self, name))}"
+                    )
+            if np.any(np.array(self.context_low) > np.array(self.context_high)):
+                raise ValueError("context_high: expected context_low <= context_high")
         for name in ("pos_scale", "rot_scale", "kp", "kp_rot"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -219,6 +241,38 @@ class RobotInterface:
                 f"robot overrides: unknown field(s) {unknown}; the fields are {sorted(names)}"
             )
         return dataclasses.replace(self, **overrides)
+
+    def with_context_box(self, observation_space: gym.Space) -> RobotInterface:
+        """This interface with its context box filled in from ``observation_space`` when it
+        gives none (itself otherwise). Infinite (or missing) bounds of a context part raise
+        ``ValueError`` naming the part and how to give the box."""
+        if self.context_low is not None:
+            return self
+        lows, highs = [], []
+        how = (
+            "give the box the contexts at reset lie in (e.g. where the env places its "
+            "objects): generic_robot(..., context_low=[...], context_high=[...]), or "
+            "WaypointEnv(..., robot_overrides={'context_low': [...], 'context_high': [...]})"
+        )
+        for part in self.context:
+            try:
+                lo, hi = part.space_bounds(observation_space)
+            except (TypeError, ValueError) as e:
+                raise ValueError(
+                    f"context_low: no bounds for context part {part} in the observation "
+                    f"space ({e}); {how}"
+                ) from None
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                raise ValueError(
+                    f"context_low: context part {part} has infinite observation bounds "
+                    f"(low {lo.tolist()}, high {hi.tolist()}), so it has no box to be "
+                    f"normalised by; {how}"
+                )
+            lows.append(lo)
+            highs.append(hi)
+        return self.replace(
+            context_low=tuple(np.concatenate(lows)), context_high=tuple(np.concatenate(highs))
+        )
 
     def read_context(self, obs: Any) -> np.ndarray:
         """The bandit context in ``obs`` (float64, ``context_dim``)."""

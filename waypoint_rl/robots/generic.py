@@ -32,8 +32,8 @@ def generic_robot(
     workspace_low: Sequence[float],
     workspace_high: Sequence[float],
     context: Sequence[ObsPart] = (),
-    context_low: Sequence[float] = (),
-    context_high: Sequence[float] = (),
+    context_low: Sequence[float] | None = None,
+    context_high: Sequence[float] | None = None,
     pos_action: int = 0,
     pos_scale: float = 1.0,
     gripper_action: int | None = None,
@@ -46,7 +46,9 @@ def generic_robot(
 ) -> RobotInterface:
     """A :class:`RobotInterface` from the facts about an arm, with the box assembled for you.
 
-    ``workspace_low/high`` bound the position (3); ``rotation_low/high`` (3, radians, given
+    ``workspace_low/high`` bound the position (3); ``context_low/high`` bound the context
+    (None: the observation space's bounds of the context parts, which must be finite);
+    ``rotation_low/high`` (3, radians, given
     together with ``rot_action`` and ``ee_quat``) turn on orientation waypoints; a
     ``gripper_action`` adds the gripper command, bounded by [-1, 1]. Any other
     :class:`RobotInterface` field can be passed by name.
@@ -72,8 +74,8 @@ def generic_robot(
         waypoint_low=tuple(low),
         waypoint_high=tuple(high),
         context=tuple(context),
-        context_low=tuple(context_low),
-        context_high=tuple(context_high),
+        context_low=None if context_low is None else tuple(context_low),
+        context_high=None if context_high is None else tuple(context_high),
         pos_action=pos_action,
         pos_scale=pos_scale,
         gripper_action=gripper_action,

@@ -212,4 +212,5 @@ def metaworld_robot(env: gym.Env) -> RobotInterface:
         seed_fn=_seed,
         observation_space_fn=_observation_space,
         anchors={"object": 0, "object2": 3, "goal": 6},
+        gripper_obs=ObsPart(3, 4),  # the fingers' opening
     )

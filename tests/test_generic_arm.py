@@ -1,0 +1,238 @@
+"""Any Gymnasium arm, end to end (issue 14): a registered Dict-observation arm from "another
+suite" (``tests/arm_env.py``: ``info["is_success"]``, a short ``TimeLimit``, observation
+bounds of ±inf) through the wrapper's checks, the success rules, the command line (``train``,
+``bench`` with ``ours`` and ``sac-wp``, ``report``) and the benchmark's generic tasks."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot
+
+import waypoint_rl  # noqa: F401  (registers the ids)
+from waypoint_rl import WaypointEnv
+from waypoint_rl.robots import load_robot
+
+ROBOT_PATH = "tests.arm_env:toy_arm_robot"
+
+
+def robot(**overrides):
+    return toy_arm_robot().replace(**overrides)
+
+
+def plan(context, lift=True):
+    """Scripted waypoints that grasp and lift the cube (success), or grasp and stay."""
+    x, y, z, yaw = context
+    return [
+        [x, y, z + 0.1, 0, 0, yaw, -1.0],
+        [x, y, z, 0, 0, yaw, 1.0],
+        [x, y, z + (0.2 if lift else 0.0), 0, 0, yaw, 1.0],
+    ]
+
+
+def episode(env, seed, waypoints=None):
+    _, info = env.reset(seed=seed)
+    infos = []
+    for w in waypoints or plan(info["context"]):
+        _, _, term, trunc, info = env.step(env.get_wrapper_attr("to_action")(np.array(w)))
+        infos.append(info)
+        if term or trunc:
+            break
+    return infos
+
+
+def arm(**settings):
+    settings.setdefault("num_waypoints", 3)
+    settings.setdefault("steps_per_waypoint", 25)
+    settings.setdefault("grip_steps", 5)
+    return gym.make("waypoint_rl/Waypoint-v0", env_id=TOY_ARM_ID, robot=ROBOT_PATH, **settings)
+
+
+# ---------------------------------------------------------------- the registered arm
+def test_the_registered_arm_learns_its_robot_by_import_path_and_succeeds():
+    env = arm()
+    assert env.get_wrapper_attr("robot") == toy_arm_robot()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # none of the checks fires on a correct set-up
+        infos = episode(env, 0)
+    assert infos[-1]["success"] and infos[-1]["is_success"]
+    assert infos[-1]["total_low_level_steps"] == 75
+
+
+# ---------------------------------------------------------------- construction checks
+def test_a_success_key_missing_from_the_info_warns_once_naming_the_keys_there():
+    env = arm(robot_overrides={"success_key": "success"})
+    with pytest.warns(UserWarning, match=r"success_key: .*no key 'success'.*\['is_success'"):
+        infos = episode(env, 0)
+    assert "success_key='is_success'" in str(_last_warning(env, 0))
+    assert not infos[-1]["success"]  # what the warning is about
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        episode(env, 1)  # once
+
+
+def _last_warning(env, seed):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fresh = arm(robot_overrides={"success_key": "success"})
+        episode(fresh, seed)
+    return next(w.message for w in caught if "success_key" in str(w.message))
+
+
+def test_the_low_level_success_bonus_warns_too():
+    from waypoint_rl.envs import SuccessBonus
+
+    env = SuccessBonus(gym.make(TOY_ARM_ID), bonus=1.0)  # success_key "success" by default
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match=r"no key 'success'.*did you mean success_key='is_"):
+        env.step(np.zeros(7))
+
+
+def test_an_episode_longer_than_the_time_limit_is_refused_with_what_would_fit():
+    with pytest.raises(ValueError, match="steps_per_waypoint") as e:
+        arm(num_waypoints=2, steps_per_waypoint=50)  # 100 steps, the arm's limit is 80
+    message = str(e.value)
+    assert f"max_episode_steps={TIME_LIMIT}" in message
+    assert "max_episode_steps >= 100" in message
+    assert "steps_per_waypoint <= 40" in message
+    assert "open and grip steps count inside" in message
+    arm(num_waypoints=2, steps_per_waypoint=40)  # fits exactly
+    # Meta-World's own 500-step TimeLimit is found through its wrappers.
+    with pytest.raises(ValueError, match=r"max_episode_steps=500.*num_waypoints <= 10"):
+        gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=12)
+
+
+def test_a_context_without_a_box_where_the_bounds_are_infinite_is_refused():
+    no_box = robot(context_low=None, context_high=None)
+    with pytest.raises(
+        ValueError,
+        match=r"context_low: context part ObsPart\(start=0, stop=4, "
+        r"key='cube'\) has infinite observation bounds.*context_low=\[",
+    ) as e:
+        WaypointEnv(gym.make(TOY_ARM_ID), no_box)
+    assert "robot_overrides" in str(e.value)
+    # Finite observation bounds are the box when none is given.
+    env = WaypointEnv(ToyArmEnv(), no_box, steps_per_waypoint=25)
+    assert env.context_low.tolist() == [-2.0] * 4 and env.context_high.tolist() == [2.0] * 4
+
+
+def test_one_of_the_two_context_bounds_alone_is_refused():
+    with pytest.raises(ValueError, match="context_low/context_high: give both"):
+        robot(context_low=None)
+
+
+def test_a_context_outside_its_box_at_reset_warns_once_with_the_value():
+    narrow = robot(context_low=[-0.01, -0.01, 0.82, -0.8], context_high=[0.01, 0.01, 0.82, 0.8])
+    env = arm(
+        robot_overrides={"context_low": narrow.context_low, "context_high": narrow.context_high}
+    )
+    with pytest.warns(
+        UserWarning,
+        match=r"context: the context at reset, \[.*\], lies outside "
+        r"the context box.*key='cube'.*widen context_low/context_high",
+    ) as caught:
+        _, info = env.reset(seed=0)
+    assert repr(info["context"][0]).removeprefix("np.float64(").rstrip(")") in str(
+        caught[0].message
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.reset(seed=1)  # once
+
+
+def test_a_gripper_action_without_effect_warns_once():
+    env = WaypointEnv(
+        ToyArmEnv(gripper_blocked=True),
+        robot(),
+        num_waypoints=3,
+        steps_per_waypoint=25,
+        grip_steps=5,
+    )
+    with pytest.warns(
+        UserWarning,
+        match=r"gripper_action: 3 gripper commands .* action 6 seems "
+        "to have no effect",
+    ) as caught:
+        for seed in range(3):  # one switch to closed per episode
+            episode(env, seed)
+    assert sum("gripper_action" in str(w.message) for w in caught) == 1
+    # A working gripper: never.
+    env = WaypointEnv(ToyArmEnv(), robot(), num_waypoints=3, steps_per_waypoint=25, grip_steps=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for seed in range(4):
+            episode(env, seed)
+
+
+def test_the_gripper_steps_count_inside_steps_per_waypoint():
+    env = arm(open_steps=10, grip_steps=5)
+    infos = episode(env, 0)
+    assert [i["low_level_steps"] for i in infos] == [25, 25, 25]
+
+
+# ---------------------------------------------------------------- success rules
+def test_success_any_and_final_are_both_in_info_and_success_follows_the_rule():
+    # Lift the cube, then put it back down and let go: succeeded at some step, not at the end.
+    def down_again(context):
+        x, y, z, yaw = context
+        return [*plan(context)[:3], [x, y, z, 0, 0, yaw, -1.0]]
+
+    for rule in ("any", "final"):
+        env = arm(num_waypoints=4, steps_per_waypoint=20, success=rule)
+        _, info = env.reset(seed=0)
+        assert info["success_any"] is False and info["success_final"] is False
+        infos = episode(env, 0, down_again(info["context"]))
+        last = infos[-1]
+        assert last["success_any"] is True and last["success_final"] is False
+        assert last["success"] is (rule == "any")
+        lifted = infos[2]
+        assert lifted["success_any"] and lifted["success_final"] and lifted["success"]
+        # The bonus follows the rule: the first success under "any", none under "final"
+        # (the episode does not end in success).
+        with_bonus = arm(num_waypoints=4, steps_per_waypoint=20, success=rule, success_bonus=10.0)
+        gained = [
+            b["segment_return"] - i["segment_return"]
+            for b, i in zip(episode(with_bonus, 0, down_again(info["context"])), infos, strict=True)
+        ]
+        assert gained == pytest.approx([0, 0, 10, 0] if rule == "any" else [0, 0, 0, 0])
+    # The bonus: at the first success under "any", at a successful end under "final".
+    for rule in ("any", "final"):
+        with_bonus = [
+            i["segment_return"] for i in episode(arm(success=rule, success_bonus=10.0), 0)
+        ]
+        plain = [i["segment_return"] for i in episode(arm(success=rule), 0)]
+        assert np.subtract(with_bonus, plain).tolist() == pytest.approx([0.0, 0.0, 10.0])
+
+
+def test_success_final_with_terminate_on_success_ends_at_a_successful_segment():
+    env = arm(num_waypoints=4, steps_per_waypoint=20, success="final", terminate_on_success=True)
+    infos = episode(env, 0)
+    assert len(infos) == 3 and infos[-1]["success_final"]
+
+
+def test_a_bad_success_rule_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"success: expected one of \['any', 'final'\]"):
+        arm(success="last")
+
+
+# ---------------------------------------------------------------- robots by import path
+def test_load_robot_takes_an_instance_or_a_factory_and_names_a_bad_path():
+    assert load_robot(ROBOT_PATH) == toy_arm_robot()
+    assert load_robot("tests.test_generic_arm:INSTANCE") == toy_arm_robot()
+    for path, exc, match in [
+        ("tests.arm_env", ValueError, "robot: expected an import path 'module:attr'"),
+        ("no_such_module_xyz:arm", ValueError, "robot: cannot import 'no_such_module_xyz'"),
+        ("tests.arm_env:toy_arm_robt", ValueError, "did you mean 'toy_arm_robot'"),
+        ("tests.arm_env:TIME_LIMIT", TypeError, "robot: 'tests.arm_env:TIME_LIMIT' is a int"),
+        ("tests.arm_env:ToyArmEnv", TypeError, "returned a ToyArmEnv"),
+        ("tests.arm_env:register_toy_arm", TypeError, "returned a NoneType"),
+        ("tests.arm_env:plan_with_args", TypeError, "no arguments"),
+    ]:
+        with pytest.raises(exc, match=match):
+            load_robot(path)
+
+
+INSTANCE = toy_arm_robot()
