@@ -5,7 +5,13 @@ bounds of ±inf) through the wrapper's checks, the success rules, the command li
 
 from __future__ import annotations
 
+import csv
+import json
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -236,3 +242,271 @@ def test_load_robot_takes_an_instance_or_a_factory_and_names_a_bad_path():
 
 
 INSTANCE = toy_arm_robot()
+
+
+# ---------------------------------------------------------------- the command line
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, cwd):
+    """``waypoint-rl ARGS`` in a fresh process, with the repository on PYTHONPATH so that
+    ``tests.arm_env`` (the arm's module) imports, as a user's own package would."""
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+    return subprocess.run(
+        [sys.executable, "-m", "waypoint_rl.cli", *args],
+        cwd=cwd,
+        env={**os.environ, "PYTHONPATH": path},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+TINY = ["--set", "n_members=2", "--set", "hidden=[16]", "--set", "train_steps=5"]
+ARM = ["--env", TOY_ARM_ID, "--robot", ROBOT_PATH]
+CUT = ["--num-waypoints", "3", "--steps-per-waypoint", "25", "--grip-steps", "5"]
+
+
+def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
+    train = [*ARM, *CUT, "--episodes", "2", *TINY, "--eval-episodes", "2", "--no-progress"]
+    done = cli("train", *train, "--runs-dir", "runs", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    run = tmp_path / "runs" / f"{TOY_ARM_ID}-T3-seed0"
+    config = json.loads((run / "config.json").read_text())
+    assert config["env_id"] == "waypoint_rl/Waypoint-v0" and config["robot"] == ROBOT_PATH
+    assert config["env_kwargs"]["env_id"] == TOY_ARM_ID
+    assert config["env_kwargs"]["robot"] == ROBOT_PATH
+    with (run / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["waypoint"]) for r in rows] == [1, 1, 2, 2, 3, 3]
+    assert [int(r["low_level_steps"]) for r in rows] == [25, 25, 50, 50, 75, 75]
+    assert (run / "agent.zip").exists() and json.loads((run / "eval.json").read_text())[
+        "episodes"
+    ] == 2
+    # Both rebuild the env from config.json alone, in a fresh process.
+    resumed = cli(
+        "train", "--resume", str(run), "--no-progress", "--eval-episodes", "0", cwd=tmp_path
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert "at episode 6 of 6" in resumed.stdout
+    evaluated = cli("eval", str(run), "--episodes", "2", cwd=tmp_path)
+    assert evaluated.returncode == 0, evaluated.stderr
+    assert "over 2 seeded episodes" in evaluated.stdout
+    # waypoint_rl/Waypoint-v0 itself, the inner id as an --env-arg.
+    generic = cli(
+        "train",
+        "--env",
+        "waypoint_rl/Waypoint-v0",
+        "--env-arg",
+        f"env_id={TOY_ARM_ID}",
+        "--robot",
+        ROBOT_PATH,
+        *CUT,
+        "--episodes",
+        "1",
+        *TINY,
+        "--eval-episodes",
+        "0",
+        "--no-progress",
+        "--run-name",
+        "g",
+        cwd=tmp_path,
+    )
+    assert generic.returncode == 0, generic.stderr
+    assert (tmp_path / "runs" / "g" / "agent.zip").exists()
+
+
+def test_cli_train_names_what_is_wrong_with_a_new_arm(tmp_path):
+    bad_path = cli("train", "--env", TOY_ARM_ID, "--robot", "tests.arm_env:toy_arm", cwd=tmp_path)
+    assert bad_path.returncode == 2
+    assert "--robot: 'tests.arm_env' has no attribute 'toy_arm'" in bad_path.stderr
+    wrong_type = cli(
+        "train", "--env", TOY_ARM_ID, "--robot", "tests.arm_env:TIME_LIMIT", cwd=tmp_path
+    )
+    assert wrong_type.returncode == 2 and "expected a RobotInterface" in wrong_type.stderr
+    too_long = cli("train", *ARM, "--steps-per-waypoint", "50", cwd=tmp_path)
+    assert too_long.returncode == 1
+    assert "--steps-per-waypoint:" in too_long.stderr
+    assert f"max_episode_steps={TIME_LIMIT}" in too_long.stderr
+    assert "Traceback" not in too_long.stderr and not (tmp_path / "runs").exists()
+    no_robot = cli("train", "--env", f"tests.arm_env:{TOY_ARM_ID}", *CUT, cwd=tmp_path)
+    assert no_robot.returncode == 1 and "--robot: no built-in robot interface" in no_robot.stderr
+    inner_missing = cli("train", "--env", "waypoint_rl/Waypoint-v0", cwd=tmp_path)
+    assert inner_missing.returncode == 1 and "--env MyArm-v0 --robot" in inner_missing.stderr
+    close = cli("train", "--env", "faucet-open", cwd=tmp_path)
+    assert close.returncode == 1 and "did you mean ['faucet-open-v3'" in close.stderr
+
+
+def test_cli_train_notes_the_workspace_fallback_of_a_task_without_preset(tmp_path):
+    args = ["--episodes", "1", "--steps-per-waypoint", "10", "--grip-steps", "2", *TINY]
+    args += ["--eval-episodes", "0", "--no-progress"]
+    fallback = cli("train", "--env", "faucet-open-v3", *args, cwd=tmp_path)
+    assert fallback.returncode == 0, fallback.stderr
+    assert "note: faucet-open-v3 has no waypoint preset" in fallback.stderr
+    assert "--anchors object,goal" in fallback.stderr
+    framed = cli(
+        "train",
+        "--env",
+        "faucet-open-v3",
+        "--anchors",
+        "object",
+        *args,
+        "--run-name",
+        "framed",
+        cwd=tmp_path,
+    )
+    assert framed.returncode == 0 and "note:" not in framed.stderr
+    preset = cli("train", "--env", "reach-v3", *args, cwd=tmp_path)
+    assert preset.returncode == 0 and "note:" not in preset.stderr
+
+
+SUITES = f"""
+[toy-generic]
+description = "the registered toy arm, dense and sparse"
+suite_env = "generic"
+robot = "{ROBOT_PATH}"
+num_waypoints = 3
+steps_per_waypoint = 25
+episodes = 3
+eval_episodes = 2
+seeds = 1
+agents = ["ours", "sac-wp"]
+
+[[toy-generic.tasks]]
+env_id = "{TOY_ARM_ID}"
+
+[[toy-generic.tasks]]
+task = "toy-arm-sparse"
+env_id = "WaypointToyArmSparse-v0"
+success_bonus = 1.0
+"""
+
+
+def test_cli_bench_and_report_on_a_generic_suite(tmp_path):
+    suites = tmp_path / "suites.toml"
+    suites.write_text(SUITES)
+    out = tmp_path / "toy.jsonl"
+    bench = cli(
+        "bench",
+        "--suites-file",
+        str(suites),
+        "--suite",
+        "toy-generic",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--no-progress",
+        "--set",
+        "ours.n_members=2",
+        "--set",
+        "ours.hidden=[16]",
+        "--set",
+        "sac-wp.learning_starts=2",
+        cwd=tmp_path,
+    )
+    assert bench.returncode == 0, bench.stderr + bench.stdout
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert {(r["task"], r["agent"], r["status"]) for r in records} == {
+        (t, a, "ok") for t in (TOY_ARM_ID, "toy-arm-sparse") for a in ("ours", "sac-wp")
+    }, [r.get("error") for r in records]
+    for r in records:
+        task = r["config"]["task"]
+        assert task["suite_env"] == "generic" and task["robot"] == ROBOT_PATH
+        assert r["train"]["episodes"] == 3 and r["eval"]["episodes"] == 2
+        assert r["eval"]["low_level_steps"] == 75
+    report = tmp_path / "report"
+    made = cli(
+        "report", str(out), "--out", str(report), "--reps", "50", "--poi-reps", "20", cwd=tmp_path
+    )
+    assert made.returncode == 0, made.stderr
+    md = (report / "report.md").read_text()
+    assert TOY_ARM_ID in md and "toy-arm-sparse" in md and "toy-generic" in md
+    assert "| ours |" in md and "| sac-wp |" in md
+    assert (report / "report.html").exists()
+
+
+# ---------------------------------------------------------------- generic tasks in Python
+def test_a_generic_task_spec_checks_its_fields_and_keeps_other_specs_unchanged():
+    from waypoint_rl.baselines import TaskSpec
+    from waypoint_rl.bench.suites import task_spec
+
+    spec = TaskSpec(
+        "generic",
+        "toy",
+        num_waypoints=3,
+        steps_per_waypoint=25,
+        env_id=TOY_ARM_ID,
+        robot=ROBOT_PATH,
+    )
+    assert task_spec(spec.to_dict()) == spec and spec.name == "generic/toy/T3"
+    assert "env_id" not in TaskSpec("metaworld", "reach-v3", num_waypoints=1).to_dict()
+    for kwargs, match in [
+        ({"env_id": None}, "env_id: a generic task needs"),
+        ({"env_id": "waypoint_rl/Waypoint-v0"}, "env_id: expected the arm's own id"),
+        ({"robot": "tests.arm_env"}, "robot: expected the import path"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            TaskSpec(
+                "generic",
+                "toy",
+                num_waypoints=3,
+                **{"env_id": TOY_ARM_ID, "robot": ROBOT_PATH, **kwargs},
+            )
+    with pytest.raises(ValueError, match="env_id: only a 'generic' task"):
+        TaskSpec("metaworld", "reach-v3", num_waypoints=1, env_id=TOY_ARM_ID)
+    with pytest.raises(ValueError, match=r"suite_env: expected one of \[.*'generic'\]"):
+        TaskSpec("gym", "toy", num_waypoints=1)
+
+
+@pytest.mark.parametrize("agent", ["ours", "sac-wp", "sac"])
+def test_make_agent_trains_and_evaluates_on_a_generic_task(agent):
+    from waypoint_rl.baselines import TaskSpec, make_agent
+
+    spec = TaskSpec(
+        "generic",
+        "toy",
+        num_waypoints=3,
+        steps_per_waypoint=25,
+        env_id=TOY_ARM_ID,
+        robot=ROBOT_PATH,
+        success_bonus=1.0,
+    )
+    overrides = {"n_members": 2, "hidden": [16]} if agent == "ours" else {}
+    with make_agent(agent, spec, seed=0, overrides=overrides, budget=3) as a:
+        a.train(3)
+        result = a.evaluate(2, seed=1_000)
+    assert [h["low_level_steps"] for h in a.history] == (
+        [25, 50, 75] if agent == "ours" else [75] * 3
+    )
+    assert len(result["returns"]) == 2 and result["low_level_steps"] == 75
+
+
+def test_the_low_level_view_of_a_generic_task_is_cut_to_the_episode_and_checks_the_limit():
+    from waypoint_rl.baselines import TaskSpec, make_lowlevel_env
+
+    spec = TaskSpec(
+        "generic",
+        "toy",
+        num_waypoints=3,
+        steps_per_waypoint=25,
+        env_id=TOY_ARM_ID,
+        robot=ROBOT_PATH,
+    )
+    env = make_lowlevel_env(spec, seed=0)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (12,) and obs.dtype == np.float32  # the Dict, flattened
+    for t in range(75):
+        _, _, term, trunc, info = env.step(np.zeros(7))
+        assert not term and trunc == (t == 74)
+    assert info["success"] is False and "step_success" in info
+    too_long = TaskSpec(
+        "generic",
+        "toy",
+        num_waypoints=2,
+        steps_per_waypoint=50,
+        env_id=TOY_ARM_ID,
+        robot=ROBOT_PATH,
+    )
+    with pytest.raises(ValueError, match="max_episode_steps=80"):
+        make_lowlevel_env(too_long, seed=0)

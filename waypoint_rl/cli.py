@@ -1,6 +1,7 @@
 """The ``waypoint-rl`` command line.
 
     waypoint-rl train [--env push-v3] [--episodes 200] [--num-waypoints 2] [--seed 0]
+    waypoint-rl train --env MyArm-v0 --robot mypkg.robots:my_arm [--num-waypoints 3 ...]
     waypoint-rl train --resume runs/MetaWorld-push-v3-T2-seed0
     waypoint-rl eval RUN_OR_CHECKPOINT [--episodes 100]
     waypoint-rl bench --suite metaworld-learning --agents ours,sac,ppo --seeds 3 --out r.jsonl
@@ -12,9 +13,13 @@ then the goal's; ``waypoint_rl.robots.metaworld.PRESETS``) and the authors' sche
 episodes per waypoint). The run folder gets ``config.json``,
 ``metrics.csv`` (one row per episode), TensorBoard events and SB3's ``progress.csv`` under
 ``tb/``, checkpoints under ``checkpoints/``, the final ``agent.zip`` and
-``learning_curve.png``. ``--resume`` continues an interrupted run from its last checkpoint:
-training episodes are seeded by (seed, episode index), so the episodes after the checkpoint
-are replayed exactly and nothing is lost.
+``learning_curve.png``. ``--env`` also takes any registered Gymnasium id (``module:Id``
+imports the module that registers it first) with ``--robot``, the import path of its
+:class:`~waypoint_rl.robots.RobotInterface` (or of a factory returning one); ``config.json``
+records both, so ``--resume`` and ``waypoint-rl eval`` rebuild the env. ``--resume``
+continues an interrupted run from its last checkpoint: training episodes are seeded by
+(seed, episode index), so the episodes after the checkpoint are replayed exactly and nothing
+is lost.
 """
 
 from __future__ import annotations
@@ -40,16 +45,75 @@ DEFAULT_TASK = "push-v3"
 
 
 # ---------------------------------------------------------------------------- helpers
-def env_id_of(name: str) -> str:
-    """``drawer-open-v3`` -> ``waypoint_rl/MetaWorld-drawer-open-v3``; ids pass through."""
-    from waypoint_rl import METAWORLD_TASKS
+def _registered(name: str) -> bool:
+    """Whether ``name`` is a registered Gymnasium id; ``module:Id`` imports ``module`` first
+    (as ``gym.make`` does)."""
+    import importlib
 
-    if "/" in name:
-        return name
+    import gymnasium as gym
+
+    if ":" in name:
+        module, _, name = name.partition(":")
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise SystemExit(f"--env: cannot import {module!r}: {e}") from None
+    return name in gym.registry
+
+
+def env_id_of(name: str, make_kwargs: dict[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+    """The id ``--env name`` makes and the kwargs of ``gym.make`` it needs beside the wrapper
+    settings (``make_kwargs`` are ``--robot`` and ``--env-arg``'s): a Meta-World v3 task
+    (``drawer-open-v3``) -> ``waypoint_rl/MetaWorld-drawer-open-v3``; a waypoint_rl id
+    passes through; any other registered Gymnasium id -> ``waypoint_rl/Waypoint-v0`` with
+    ``env_id=name``. An unknown name exits with the close names (Meta-World tasks, ids)."""
+    import difflib
+
+    import gymnasium as gym
+
+    from waypoint_rl import METAWORLD_TASKS
+    from waypoint_rl.registration import GENERIC_IDS, NAMESPACE
+    from waypoint_rl.robots.metaworld import close_tasks
+
+    kwargs = dict(make_kwargs or {})
     if name in METAWORLD_TASKS:
-        return f"waypoint_rl/MetaWorld-{name}"
+        return f"{NAMESPACE}/MetaWorld-{name}", kwargs
+    if _registered(name):
+        if name.startswith(f"{NAMESPACE}/"):
+            if name in GENERIC_IDS and "env_id" not in kwargs:
+                raise SystemExit(
+                    f"--env: {name} wraps another env; name that env instead, e.g. --env "
+                    "MyArm-v0 --robot mypkg.robots:my_arm (or add --env-arg env_id=MyArm-v0)"
+                )
+            return name, kwargs
+        return GENERIC_IDS[0], {**kwargs, "env_id": name}
+    close = close_tasks(name) + [
+        c
+        for c in difflib.get_close_matches(name, list(gym.registry), n=3)
+        if c not in close_tasks(name)
+    ]
+    hint = f"; did you mean {close}?" if close else ""
     raise SystemExit(
-        f"--env: {name!r} is neither a Meta-World v3 task (e.g. {DEFAULT_TASK}) nor an env id"
+        f"--env: {name!r} is neither a Meta-World v3 task (e.g. {DEFAULT_TASK}) nor a "
+        f"registered Gymnasium id{hint} (an id registered by a module of yours: --env "
+        "mypkg.envs:MyArm-v0 imports it first)"
+    )
+
+
+def fallback_note(env_id: str, given: dict[str, Any]) -> str | None:
+    """The note for a Meta-World task without a preset run without frames: it falls back to
+    workspace-box waypoints (None for any other case)."""
+    from waypoint_rl.robots.metaworld import PRESETS, TASKS
+
+    task = env_id.removeprefix("waypoint_rl/MetaWorld-")
+    if task not in TASKS or task in PRESETS or given.get("anchors") is not None:
+        return None
+    t = given.get("num_waypoints", 2)
+    return (
+        f"note: {task} has no waypoint preset (waypoint_rl.robots.metaworld.PRESETS), so its "
+        f"{t} waypoints are learned in the workspace box; object frames usually learn far "
+        f"faster: e.g. --num-waypoints 2 --anchors object,goal (frames: object, object2, "
+        "goal, workspace)"
     )
 
 
@@ -104,15 +168,15 @@ def env_kwargs_of(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
         kw["anchors"] = (anchors + anchors[-1:] * t)[:t]
     kw.update(given)
     config = WaypointConfig(**kw)  # a bad value raises ValueError naming the setting
-    return {k: v for k, v in config.to_kwargs().items() if k in kw}
+    return {k: v for k, v in config.to_kwargs().items() if k in kw or k == "num_waypoints"}
 
 
-def parse_settings(pairs: list[str]) -> dict[str, Any]:
+def parse_settings(pairs: list[str], option: str = "--set") -> dict[str, Any]:
     """``key=value`` pairs (values parsed as JSON when they can be)."""
     out: dict[str, Any] = {}
     for pair in pairs:
         if "=" not in pair:
-            raise SystemExit(f"--set: expected key=value, got {pair!r}")
+            raise SystemExit(f"{option}: expected key=value, got {pair!r}")
         key, value = pair.split("=", 1)
         try:
             out[key] = json.loads(value)
@@ -157,16 +221,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         method = overrides.pop("method", "default")
         settings = {**scaled_schedule(args.episodes, method), **overrides}
         t = env_kwargs["num_waypoints"]
-        name = args.run_name or f"{env_id.split('/')[-1]}-T{t}-seed{args.seed}"
+        label = str(env_kwargs.get("env_id", env_id)).split("/")[-1].split(":")[-1]
+        name = args.run_name or f"{label}-T{t}-seed{args.seed}"
         run = Path(args.runs_dir) / name
         if (run / "config.json").exists() and not args.overwrite:
             raise SystemExit(f"{run} exists: use --resume {run} to continue it, or --overwrite")
+        env = make_env_or_exit(env_id, env_kwargs, args.env)
         run.mkdir(parents=True, exist_ok=True)
-        env = gym.make(env_id, **env_kwargs)
         agent = ThompsonEnsemble(env, seed=args.seed, method=method, **settings)
         config = {
             "env_id": env_id,
             "env_kwargs": env_kwargs,
+            "robot": args.robot,
             "seed": args.seed,
             "method": agent.method,
             "settings": agent.settings,
@@ -234,6 +300,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         print_eval(result)
     print(f"run folder: {run}")
     return 0
+
+
+def make_env_or_exit(env_id: str, kwargs: dict[str, Any], name: str) -> Any:
+    """``gym.make(env_id, **kwargs)``; a ValueError or TypeError of the env's construction
+    (its checks: a time limit, a context box, a robot) exits naming the option to change."""
+    import gymnasium as gym
+
+    try:
+        return gym.make(env_id, **kwargs)
+    except (TypeError, ValueError) as e:
+        # Gymnasium appends where a TypeError of an env creator came from: not news here.
+        text = str(e).split(" was raised from the environment creator")[0]
+        key, _, message = text.partition(": ")
+        if key == "robot":
+            message += " (here: --robot mypkg.robots:my_arm, its import path)"
+        if key in WaypointConfig.names() or key == "robot":
+            raise SystemExit(f"--{key.replace('_', '-')}: {message}") from None
+        raise SystemExit(f"--env {name}: {text}") from None
 
 
 # ---------------------------------------------------------------------------- eval
@@ -315,7 +399,27 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="learn a task one waypoint at a time")
-    p.add_argument("--env", default=DEFAULT_TASK, help="a Meta-World v3 task or an env id")
+    p.add_argument(
+        "--env",
+        default=DEFAULT_TASK,
+        help="a Meta-World v3 task, a waypoint_rl id, or any registered Gymnasium id (with "
+        "--robot; module:Id imports the module that registers it)",
+    )
+    p.add_argument(
+        "--robot",
+        metavar="MODULE:ATTR",
+        help="import path of the arm's RobotInterface, or of a factory returning one (e.g. "
+        "mypkg.robots:my_arm); needed for an env without a built-in interface",
+    )
+    p.add_argument(
+        "--env-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a keyword argument of gym.make beside the waypoint settings, e.g. --env-arg "
+        '\'env_kwargs={"reward": "sparse"}\' (the inner env\'s kwargs) or env_id=MyArm-v0 for '
+        "--env waypoint_rl/Waypoint-v0",
+    )
     p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -363,12 +467,28 @@ def _check_train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> N
             parser.error(f"--{name.replace('_', '-')}: expected an integer >= 1")
     if args.resume:
         return
-    args.env_id = env_id_of(args.env)
+    make_kwargs = parse_settings(args.env_arg, "--env-arg")
+    if args.robot is not None:
+        from waypoint_rl.robots import load_robot
+
+        try:
+            load_robot(args.robot)  # checked now; imported again when the env is made
+        except (TypeError, ValueError) as e:
+            parser.error(f"--robot: {str(e).removeprefix('robot: ')}")
+        make_kwargs["robot"] = args.robot
+    clash = sorted(set(make_kwargs) & set(WaypointConfig.names()))
+    if clash:
+        parser.error(f"--env-arg: {clash} are waypoint settings: give them as their options")
+    args.env_id, make_kwargs = env_id_of(args.env, make_kwargs)
     try:
-        args.env_kwargs = env_kwargs_of(args.env_id, args)
+        args.env_kwargs = {**make_kwargs, **env_kwargs_of(args.env_id, args)}
     except ValueError as e:
         name, _, message = str(e).partition(": ")
         parser.error(f"--{name.replace('_', '-')}: {message}")
+    given = {k: getattr(args, k) for k in WaypointConfig.names() if getattr(args, k) is not None}
+    note = fallback_note(args.env_id, given)
+    if note:
+        print(note, file=sys.stderr)
     from waypoint_rl.agent import METHODS, default_settings
 
     given = parse_settings(args.set)

@@ -35,6 +35,7 @@ from gymnasium.envs.registration import register, registry
 
 from waypoint_rl.config import WaypointConfig
 from waypoint_rl.envs import BanditEnv, WaypointEnv
+from waypoint_rl.robots import load_robot
 
 NAMESPACE = "waypoint_rl"
 
@@ -124,12 +125,20 @@ def make_generic_waypoint_env(
     **kwargs: Any,
 ) -> WaypointEnv:
     """Entry point of ``waypoint_rl/Waypoint-v0``: any registered env id as waypoints,
-    e.g. ``gym.make("waypoint_rl/Waypoint-v0", env_id="MyArm-v0", robot=my_robot)``."""
+    e.g. ``gym.make("waypoint_rl/Waypoint-v0", env_id="MyArm-v0", robot=my_robot)``.
+    ``robot`` may be an import path (``"mypkg.robots:my_arm"``, see
+    :func:`~waypoint_rl.robots.load_robot`); it is imported before the env is made, so a
+    module that registers the env on import can name both."""
     if not isinstance(env_id, str):
-        raise TypeError(f"env_id: expected the id of a registered env, got {env_id!r}")
+        raise TypeError(
+            f"env_id: expected the id of a registered env (gym.make('{GENERIC_IDS[0]}', "
+            f"env_id='MyArm-v0', robot=...)), got {env_id!r}"
+        )
     config, unknown = WaypointConfig.split(kwargs)
     if unknown:
         raise WaypointConfig.unknown_error(list(unknown), env_id)
+    if isinstance(robot, str):
+        robot = load_robot(robot)
     inner_kwargs = dict(env_kwargs or {})
     if render_mode is not None:
         inner_kwargs["render_mode"] = render_mode

@@ -14,6 +14,14 @@ Example:
     >>> wp = make_waypoint_env(spec, seed=0)        # one step = one waypoint, 2 steps/episode
     >>> ll = make_lowlevel_env(spec, seed=0)        # one step = one action, 100 steps/episode
     >>> obs, info = ll.reset(seed=7)                # the same start state as wp.reset(seed=7)
+
+Any registered Gymnasium arm is a ``"generic"`` task: ``env_id`` names it and ``robot`` the
+import path of its robot interface (``waypoint_rl.robots.load_robot``); both views then make
+it with ``gym.make(env_id, **env_kwargs)``, a Dict observation flattened for the agents'
+MLP policies (the waypoint view still reads its context from the Dict)::
+
+    >>> spec = TaskSpec("generic", "toy-arm", num_waypoints=3, steps_per_waypoint=25,
+    ...                 env_id="WaypointToyArm-v0", robot="tests.arm_env:toy_arm_robot")
 """
 
 from __future__ import annotations
@@ -27,9 +35,17 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl.config import WaypointConfig
-from waypoint_rl.envs import SuccessBonus
-from waypoint_rl.registration import SUITES, env_id, suite_tasks
-from waypoint_rl.robots import reset_env
+from waypoint_rl.envs import SuccessBonus, check_episode_budget
+from waypoint_rl.registration import GENERIC_IDS, SUITES, env_id, suite_tasks
+from waypoint_rl.robots import load_robot, reset_env, robot_for
+
+#: The suite of any registered Gymnasium env (``TaskSpec(env_id=…, robot=…)``).
+GENERIC = "generic"
+#: Every ``suite_env`` a TaskSpec takes.
+SUITE_ENVS = (*SUITES, GENERIC)
+#: Fields that only a generic task has, left out of ``to_dict`` when unset (so the specs,
+#: and the config hashes of results, of the other suites stay as they were).
+GENERIC_FIELDS = ("env_id", "robot")
 
 #: The wrapper settings a TaskSpec carries (the others keep WaypointConfig's defaults).
 WAYPOINT_FIELDS = ("num_waypoints", "steps_per_waypoint", "success_bonus", "anchors", "anchor_box")
@@ -41,9 +57,10 @@ class TaskSpec:
     """One benchmark task: which suite and task, and how it is cut into waypoints.
 
     Args:
-        suite_env: the simulator suite: ``"metaworld"`` or ``"robosuite"`` (its tasks:
-            ``waypoint_rl.robots.robosuite.TASKS``, e.g. ``"Lift"``, ``"DoorSimple"``).
-        task: the suite's task name, e.g. ``"push-v3"``.
+        suite_env: the simulator suite: ``"metaworld"``, ``"robosuite"`` (its tasks:
+            ``waypoint_rl.robots.robosuite.TASKS``, e.g. ``"Lift"``, ``"DoorSimple"``) or
+            ``"generic"`` (any registered Gymnasium env: ``env_id`` and ``robot``).
+        task: the suite's task name, e.g. ``"push-v3"`` (generic: a label of your choice).
         num_waypoints: waypoints per episode (T).
         steps_per_waypoint: low-level steps per waypoint; a low-level episode has
             ``num_waypoints * steps_per_waypoint`` steps (:attr:`episode_steps`).
@@ -52,7 +69,11 @@ class TaskSpec:
             ``("object", "goal")``; None = the workspace box. A single string is accepted.
         anchor_box: half-extent in metres of an anchored waypoint's offset box.
         env_kwargs: passed to the suite's env maker (Meta-World: ``metaworld.make_mt_envs``;
-            robosuite: ``robosuite.make``).
+            robosuite: ``robosuite.make``; generic: ``gym.make(env_id, …)``).
+        env_id: generic only: the registered Gymnasium id of the arm (``module:Id`` imports
+            the module that registers it).
+        robot: generic only: the import path of its robot interface or of a factory
+            returning one (``"mypkg.robots:my_arm"``); None: a built-in one (``robot_for``).
 
     Raises ``ValueError`` naming the field for an unknown suite or task or a bad number.
 
@@ -69,12 +90,25 @@ class TaskSpec:
     anchors: tuple[str | None, ...] | None = _DEFAULT.anchors
     anchor_box: float | tuple[float, float, float] = _DEFAULT.anchor_box
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    env_id: str | None = None
+    robot: str | None = None
 
     def __post_init__(self) -> None:
-        if self.suite_env not in SUITES:
-            raise ValueError(f"suite_env: expected one of {list(SUITES)}, got {self.suite_env!r}")
-        tasks = suite_tasks(self.suite_env)
-        if self.task not in tasks:
+        if self.suite_env not in SUITE_ENVS:
+            raise ValueError(
+                f"suite_env: expected one of {list(SUITE_ENVS)}, got {self.suite_env!r}"
+            )
+        if self.suite_env == GENERIC:
+            self._check_generic()
+        else:
+            for name in GENERIC_FIELDS:
+                if getattr(self, name) is not None:
+                    raise ValueError(
+                        f"{name}: only a {GENERIC!r} task takes one ({self.suite_env} tasks "
+                        f"are named by task), got {getattr(self, name)!r}"
+                    )
+        tasks = () if self.suite_env == GENERIC else suite_tasks(self.suite_env)
+        if self.suite_env != GENERIC and self.task not in tasks:
             import difflib
 
             close = difflib.get_close_matches(str(self.task), tasks, n=3)
@@ -86,6 +120,22 @@ class TaskSpec:
         if not isinstance(self.env_kwargs, Mapping):
             raise ValueError(f"env_kwargs: expected a dict, got {self.env_kwargs!r}")
         object.__setattr__(self, "env_kwargs", dict(self.env_kwargs))
+
+    def _check_generic(self) -> None:
+        if not isinstance(self.task, str) or not self.task:
+            raise ValueError(f"task: expected a label for the generic task, got {self.task!r}")
+        if not isinstance(self.env_id, str) or not self.env_id:
+            raise ValueError(
+                f"env_id: a generic task needs the registered Gymnasium id of its env, got "
+                f"{self.env_id!r}"
+            )
+        if self.env_id in GENERIC_IDS:
+            raise ValueError(f"env_id: expected the arm's own id, not {self.env_id!r}")
+        if self.robot is not None and (not isinstance(self.robot, str) or ":" not in self.robot):
+            raise ValueError(
+                "robot: expected the import path 'module:attr' of a RobotInterface or a "
+                f"factory returning one (or None: a built-in interface), got {self.robot!r}"
+            )
 
     @property
     def waypoint_config(self) -> WaypointConfig:
@@ -108,6 +158,9 @@ class TaskSpec:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict; ``TaskSpec(**spec.to_dict())`` rebuilds the spec."""
         d = dataclasses.asdict(self)
+        for k in GENERIC_FIELDS:
+            if d[k] is None:
+                del d[k]
         for k in ("anchors", "anchor_box"):
             if isinstance(d[k], tuple):
                 d[k] = list(d[k])
@@ -151,6 +204,15 @@ def make_waypoint_env(spec: TaskSpec, seed: int) -> gym.Env:
     import waypoint_rl  # noqa: F401  (registers the ids)
 
     _check_spec(spec)
+    if spec.suite_env == GENERIC:
+        env = gym.make(
+            GENERIC_IDS[0],
+            env_id=spec.env_id,
+            robot=spec.robot,
+            env_kwargs=dict(spec.env_kwargs),
+            **{k: getattr(spec, k) for k in WAYPOINT_FIELDS},
+        )
+        return _flat(env)
     extra: dict[str, Any] = {}
     if spec.suite_env == "robosuite":
         extra["gym_wrapper"] = True  # flat observations, as the SB3 / rsl-rl MLP policies need
@@ -171,6 +233,8 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
     :class:`SuccessBonus`. With the same ``seed`` and reset seed it starts where
     :func:`make_waypoint_env`'s env starts."""
     _check_spec(spec)
+    if spec.suite_env == GENERIC:
+        return _generic_lowlevel(spec)
     if spec.suite_env == "robosuite":
         # robosuite's horizon ends the episode as truncated (our adapter); its flat
         # GymWrapper observation suits the MLP policies; reset(seed=…) seeds it.
@@ -195,6 +259,42 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
     env: gym.Env = _SeededLowLevel(inner, _observation_space(inner), _seed)
     env = gym.wrappers.TimeLimit(env, max_episode_steps=spec.episode_steps)
     return SuccessBonus(env, spec.success_bonus, success_key="success")
+
+
+def _flat(env: gym.Env) -> gym.Env:
+    """``env`` with a Dict observation flattened into one Box (the MLP policies need one)."""
+    if isinstance(env.observation_space, gym.spaces.Dict):
+        return gym.wrappers.FlattenObservation(env)
+    return env
+
+
+def _generic_lowlevel(spec: TaskSpec) -> gym.Env:
+    """The low-level view of a generic task: ``gym.make(env_id, **env_kwargs)`` (the robot's
+    module imported first), observation flattened, seeded through the robot's ``seed_fn``,
+    cut to ``episode_steps`` (refused above the env's own ``TimeLimit``), success from the
+    robot's ``success_key``."""
+    import waypoint_rl  # noqa: F401  (registers the ids)
+
+    robot = None if spec.robot is None else load_robot(spec.robot)
+    inner = gym.make(spec.env_id, **spec.env_kwargs)
+    try:
+        check_episode_budget(inner, spec.waypoint_config)
+        if robot is None:
+            robot = robot_for(inner)
+    except (TypeError, ValueError):
+        inner.close()
+        raise
+    space = (
+        inner.observation_space
+        if robot.observation_space_fn is None
+        else robot.observation_space_fn(inner)
+    )
+    if isinstance(space, gym.spaces.Dict):
+        inner = gym.wrappers.FlattenObservation(inner)
+        space = inner.observation_space
+    env: gym.Env = _SeededLowLevel(inner, space, robot.seed_fn)
+    env = gym.wrappers.TimeLimit(env, max_episode_steps=spec.episode_steps)
+    return SuccessBonus(env, spec.success_bonus, success_key=robot.success_key)
 
 
 def _check_spec(spec: Any) -> None:

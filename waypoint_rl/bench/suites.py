@@ -144,9 +144,15 @@ def _parse_task(where: str, raw: Any, defaults: dict[str, Any]) -> dict[str, Any
         raise _fail(where, f"unknown key(s) {unknown}; a task takes {sorted(_TASK_KEYS)}")
     values = {k: copy.deepcopy(v) for k, v in defaults.items() if k in TASK_FIELDS}
     values.update({k: copy.deepcopy(v) for k, v in raw.items() if k in TASK_FIELDS})
+    if values.get("suite_env") == "generic" and "task" not in raw:
+        values["task"] = values.get("env_id")  # a generic task is named by its env by default
     for key in ("suite_env", "task", "num_waypoints"):
         if key not in values:
-            raise _fail(where, f"{key}: missing (a task needs suite_env, task and num_waypoints)")
+            raise _fail(
+                where,
+                f"{key}: missing (a task needs suite_env, task and num_waypoints; a generic "
+                "one env_id and robot, its task defaulting to env_id)",
+            )
     try:
         return TaskSpec(**values).to_dict()
     except (TypeError, ValueError) as e:

@@ -107,6 +107,20 @@ class _FlatReward(gym.Wrapper):
         return obs, r, terminated, truncated, info
 
 
+def close_tasks(name: str) -> list[str]:
+    """The Meta-World v3 tasks closest to ``name`` (e.g. ``faucet-open`` -> ``faucet-open-v3``
+    first), at most three."""
+    import difflib
+
+    return difflib.get_close_matches(str(name), TASKS, n=3)
+
+
+def task_hint(name: str) -> str:
+    """``"; did you mean [...]?"`` for an unknown task name, or ``""``."""
+    close = close_tasks(name)
+    return f"; did you mean {close}?" if close else ""
+
+
 def make_env(
     task: str, seed: int | None = None, reward: str | None = None, **kwargs: Any
 ) -> gym.Env:
@@ -125,11 +139,7 @@ def make_env(
     if reward is not None and reward not in REWARDS:
         raise ValueError(f"reward: expected one of {list(REWARDS)} or None, got {reward!r}")
     if task not in TASKS:
-        import difflib
-
-        close = difflib.get_close_matches(task, TASKS, n=3)
-        hint = f"; did you mean {close}?" if close else ""
-        raise ValueError(f"task: {task!r} is not a Meta-World v3 task{hint}")
+        raise ValueError(f"task: {task!r} is not a Meta-World v3 task{task_hint(task)}")
     import metaworld
 
     env = metaworld.make_mt_envs(task, seed=0 if seed is None else int(seed), **kwargs)
