@@ -68,7 +68,11 @@ def load_robot(path: Any) -> RobotInterface:
     obj: Any = module
     for name in attr.split("."):
         if not hasattr(obj, name):
-            public = [n for n in dir(obj) if not n.startswith("_")]
+            public = [
+                n
+                for n in dir(obj)
+                if not n.startswith("_") and not inspect.ismodule(getattr(obj, n, None))
+            ]
             close = difflib.get_close_matches(name, public, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ValueError(f"robot: {module_name!r} has no attribute {attr!r}{hint}")
