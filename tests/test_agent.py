@@ -99,6 +99,46 @@ def test_an_observe_that_fails_moves_no_counter():
     with pytest.raises(KeyboardInterrupt):
         agent.learn(total_episodes=1, reset_num_timesteps=False)
     assert (agent.num_timesteps, agent.num_low_level_steps, agent.num_episodes) == before
+    # The episode log holds exactly the observed episodes (a checkpoint at an interrupt
+    # writes the metrics rows from it).
+    assert [r["episode"] for r in agent.episode_log] == [0, 1]
+
+
+def test_an_episode_interrupted_before_observe_leaves_the_learner_as_it_was():
+    """Ctrl-C while the env runs an episode: the plan had drawn from the learner's random
+    stream, so without a restore the episode replayed after a checkpoint differed from the
+    uninterrupted run's (a resumed `waypoint-rl train` diverged)."""
+
+    class InterruptOnce(gym.Wrapper):
+        def __init__(self, env, at):
+            super().__init__(env)
+            self.calls, self.at = 0, at
+
+        def step(self, action):
+            self.calls += 1
+            if self.calls == self.at:
+                raise KeyboardInterrupt
+            return self.env.step(action)
+
+    def make(at):
+        env = gym.make(
+            "waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
+        )
+        return ThompsonEnsemble(
+            InterruptOnce(env, at), seed=4, **small(episodes_per_waypoint=[6, 6])
+        )
+
+    straight, interrupted = make(at=-1), make(at=8)  # step 8: inside episode 7 (waypoint 2)
+    straight.learn(total_episodes=10)
+    with pytest.raises(KeyboardInterrupt):
+        interrupted.learn(total_episodes=10)
+    assert interrupted.num_episodes == 6
+    interrupted.learn(total_episodes=4, reset_num_timesteps=False)
+    key = ("episode", "return", "phase", "seed")
+    assert [[r[k] for k in key] for r in interrupted.episode_log] == [
+        [r[k] for k in key] for r in straight.episode_log
+    ]
+    assert interrupted.bandit.to_bytes() == straight.bandit.to_bytes()
 
 
 def test_evaluate_policy_runs_the_agent_unchanged(reach_agent):

@@ -325,7 +325,23 @@ class ThompsonEnsemble:
         """Plan from the reset context, execute, and (if ``explore``) observe the return.
         Returns the episode's metrics. Only exploring (training) episodes move the training
         counters (``num_timesteps``, ``num_low_level_steps``): an evaluation episode
-        (``explore=False``) is not training, as with SB3's ``evaluate_policy``."""
+        (``explore=False``) is not training, as with SB3's ``evaluate_policy``.
+
+        An exploring episode that does not reach ``observe`` (Ctrl-C or an env error while it
+        runs) leaves the learner as it was before it, its random stream included: the plan
+        drew from that stream, and a checkpoint written then must replay the episode exactly
+        as an uninterrupted run plays it."""
+        if not explore:
+            return self._run_episode(explore, seed)
+        before, observed = self.bandit.to_bytes(), self.bandit.total_episodes
+        try:
+            return self._run_episode(explore, seed)
+        except BaseException:
+            if self.bandit.total_episodes == observed:
+                self.bandit = SequentialBandit.from_bytes(before)
+            raise
+
+    def _run_episode(self, explore: bool, seed: int | None) -> dict[str, Any]:
         env = self.env
         if env is None:
             raise RuntimeError("env: the agent has no env; call set_env(env) first")
@@ -369,12 +385,6 @@ class ThompsonEnsemble:
                 if term or trunc:
                     break
             steps, success = info["total_low_level_steps"], bool(info["success"])
-        if explore:
-            # The counters move once the learner has the episode: an observe that fails or
-            # is interrupted (Ctrl-C) leaves the learner as it was, and them too.
-            self.bandit.observe(context, trajectory, float(ret))
-            self.num_timesteps += timesteps
-            self.num_low_level_steps += int(steps)
         row = {
             "episode": episode,
             "waypoint": phase_index + 1 if explore else self.spec["num_waypoints"],
@@ -383,10 +393,24 @@ class ThompsonEnsemble:
             "return": float(ret),
             "success": bool(success),
             "low_level_steps": int(steps),
-            "total_low_level_steps": self.num_low_level_steps,
+            "total_low_level_steps": self.num_low_level_steps + (int(steps) if explore else 0),
             "waypoints_executed": executed,
             "seed": int(seed),
         }
+        if explore:
+            # The episode is logged before the learner gets it and unlogged if that fails, so
+            # whenever an interrupt (Ctrl-C) lands, every observed episode is in
+            # `episode_log` (a caller that checkpoints at the interrupt writes its row from
+            # there). The counters move once the learner has it: an observe that fails or
+            # is interrupted leaves the learner as it was, and them too.
+            self.episode_log.append(row)
+            try:
+                self.bandit.observe(context, trajectory, float(ret))
+            except BaseException:
+                self.episode_log.pop()
+                raise
+            self.num_timesteps += timesteps
+            self.num_low_level_steps += int(steps)
         row["_steps"] = yield_info
         return row
 
@@ -457,7 +481,6 @@ class ThompsonEnsemble:
                         keep_going = False  # as in SB3: no further step is reported
                         break
                 cb.on_rollout_end()
-                self.episode_log.append(row)
                 recent_success.append(row["success"])
                 recent_return.append(row["return"])
                 if on_episode is not None:

@@ -275,8 +275,21 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         # Ctrl-C: the learner holds every episode it observed (an interrupted observe
-        # changes nothing), so checkpoint it where --resume looks and say how to go on.
+        # changes nothing), so checkpoint it where --resume looks and say how to go on. The
+        # interrupt may have come between an episode and its metrics row (or in the middle of
+        # writing it): the rows are rewritten whole, one per observed episode, the missing
+        # ones from the agent's episode log.
         f.close()
+        n = agent.num_episodes
+        written = {
+            int(r["episode"]): r
+            for r in read_metrics(metrics_path)
+            if (r.get("episode") or "").isdigit() and r.get("wall_time_s")  # a whole line
+        }
+        for r in agent.episode_log:
+            if r["episode"] not in written:
+                written[r["episode"]] = {"wall_time_s": round(time.perf_counter() - t0, 3), **r}
+        write_metrics(metrics_path, [written[e] for e in sorted(written) if e < n])
         agent.save(ckpt_dir / "latest.zip")
         print(
             f"\ninterrupted at episode {agent.num_episodes} of {agent.total_episodes_planned}; "
