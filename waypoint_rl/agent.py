@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl._core import SequentialBandit
-from waypoint_rl.config import real_array
+from waypoint_rl.config import is_count, real_array
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
 
@@ -188,7 +188,7 @@ class ThompsonEnsemble:
         self.settings = {**defaults, **settings}
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0]) & 0x7FFFFFFF
-        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+        if not is_count(seed):
             raise ValueError(f"seed: expected a non-negative integer or None, got {seed!r}")
         self.seed = int(seed)
         self.verbose = verbose
@@ -274,7 +274,7 @@ class ThompsonEnsemble:
 
     def set_random_seed(self, seed: int) -> None:
         """Reseed the learner, the per-episode env seeds and stochastic ``predict``."""
-        if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+        if not is_count(seed):
             raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
         self.seed = int(seed)
         self.bandit.reseed(self.seed)

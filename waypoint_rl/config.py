@@ -125,6 +125,15 @@ def _anchor_box(value: Any) -> float | tuple[float, float, float]:
     return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
 
 
+def is_count(value: Any) -> bool:
+    """Whether ``value`` is an integer >= 0 (Python's or numpy's; a bool is not one)."""
+    return (
+        isinstance(value, int | np.integer)
+        and not isinstance(value, bool | np.bool_)
+        and value >= 0
+    )
+
+
 def real_array(name: str, value: Any) -> np.ndarray:
     """``value`` as a float64 array, refusing what a cast would silently change: complex
     numbers (their imaginary part), strings and objects. ``TypeError`` names ``name``."""

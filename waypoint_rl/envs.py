@@ -27,7 +27,7 @@ import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
 from waypoint_rl._core import WaypointController
-from waypoint_rl.config import WaypointConfig, check_bonus, real_array
+from waypoint_rl.config import WaypointConfig, check_bonus, is_count, real_array
 from waypoint_rl.robots import ObsPart, RobotInterface, load_robot, reset_env, robot_for
 
 #: Gripper commands that switch open/closed yet leave ``robot.gripper_obs`` unchanged before
@@ -39,9 +39,7 @@ def check_reset_args(seed: Any, options: Any) -> None:
     """``reset``'s arguments as Gymnasium defines them: ``seed`` None or an integer >= 0,
     ``options`` None or a dict. (Gymnasium's own check takes ``1.5`` and ``True`` as seeds;
     a string as options would be ignored or fail deep inside.)"""
-    if seed is not None and (
-        isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0
-    ):
+    if seed is not None and not is_count(seed):
         raise ValueError(f"seed: expected None or an integer >= 0, got {seed!r}")
     if options is not None and not isinstance(options, Mapping):
         raise TypeError(f"options: expected None or a dict, got {type(options).__name__}")

@@ -33,8 +33,8 @@ pub enum ArrayIn<'py> {
     Refused(String),
 }
 
-/// Why an array is not real numbers, if it is not.
-fn not_real(a: &Bound<'_, PyUntypedArray>) -> PyResult<Option<String>> {
+/// Why an array is not real numbers, if it is not (shared with `obs.rs`).
+pub fn not_real(a: &Bound<'_, PyUntypedArray>) -> PyResult<Option<String>> {
     let dtype = a.dtype();
     if matches!(dtype.kind(), b'b' | b'i' | b'u' | b'f') {
         return Ok(None);

@@ -2,7 +2,9 @@
 //! end-effector pose and Python's `waypoint_rl.robots.ObsPart.read` (through
 //! `_core.read_obs_part`).
 
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+
+use super::convert::not_real;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyMapping, PyString};
@@ -60,14 +62,11 @@ impl ObsPart {
             Ok(a) => a,
             Err(_) => {
                 let np = py.import("numpy")?;
-                let raw = np.call_method1("asarray", (part,))?;
-                let kind: String = raw.getattr("dtype")?.getattr("kind")?.extract()?;
-                if !matches!(kind.as_str(), "b" | "i" | "u" | "f") {
-                    return Err(PyTypeError::new_err(format!(
-                        "{name}: expected real numbers (bool, int or float) in the \
-                         observation, got dtype {}",
-                        raw.getattr("dtype")?.str()?
-                    )));
+                let raw = np
+                    .call_method1("asarray", (part,))?
+                    .cast_into::<PyUntypedArray>()?;
+                if let Some(why) = not_real(&raw)? {
+                    return Err(PyTypeError::new_err(format!("{name}: {why}")));
                 }
                 let kwargs = PyDict::new(py);
                 kwargs.set_item("dtype", np.getattr("float64")?)?;
