@@ -43,6 +43,7 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 TASKS = ("reach-v3", "button-press-topdown-v3", "push-v3", "drawer-open-v3", "pick-place-v3")
@@ -97,13 +98,59 @@ def versions() -> dict[str, str]:
     }
 
 
-def _env(task: str) -> Any:
+def _env(task: str, reward: str = "dense") -> Any:
     import gymnasium as gym
 
     import waypoint_rl  # noqa: F401  (registers the ids)
     from waypoint_rl.robots.metaworld import preset
 
-    return gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
+    kwargs = {} if reward == "dense" else {"env_kwargs": {"reward": reward}}
+    return gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task), **kwargs)
+
+
+def offsets(env: Any, context: np.ndarray, waypoints: list[np.ndarray]) -> np.ndarray:
+    """The executed waypoints' positions relative to their anchors at reset (metres; the
+    workspace position itself for a workspace-frame waypoint)."""
+    robot = env.get_wrapper_attr("robot")
+    names = env.get_wrapper_attr("config").anchors
+    out = []
+    for k, w in enumerate(waypoints):
+        name = None if names is None else names[min(k, len(names) - 1)]
+        w = np.asarray(w[:3], dtype=np.float64)
+        if name is None:
+            out.append(w)
+        else:
+            i = robot.anchors[name]
+            out.append(w - context[i : i + 3])
+    return np.array(out)
+
+
+class _Record(gym.Wrapper):
+    """The training env, keeping the last episode's context and executed waypoints."""
+
+    def reset(self, **kwargs: Any) -> Any:
+        obs, info = self.env.reset(**kwargs)
+        self.context, self.waypoints = np.asarray(info["context"]), []
+        return obs, info
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self.waypoints.append(np.asarray(out[4]["waypoint"]))
+        return out
+
+
+def choice_spread(run: dict[str, Any], waypoint: int, half: int) -> float:
+    """How spread the executed positions of ``waypoint`` (1-based) were over the first
+    (``half`` 0) or second (1) half of its Thompson-sampling episodes: the mean over x, y,
+    z of their standard deviation, as a fraction of a uniform draw's over the waypoint's box
+    (``box / sqrt(3)``). About 1: the exploring plans are as spread as uniform random ones;
+    near 0: the learner has settled."""
+    eps = [s for s in run["series"] if s["waypoint"] == waypoint and s["phase"] == "thompson"]
+    eps = eps[: len(eps) // 2] if half == 0 else eps[len(eps) // 2 :]
+    if len(eps) < 2:
+        return float("nan")
+    o = np.array([s["executed_offsets"][waypoint - 1] for s in eps])
+    return float(np.mean(o.std(axis=0) / (np.asarray(run["box"]) / np.sqrt(3.0))))
 
 
 def _box(env: Any) -> np.ndarray:
@@ -159,6 +206,7 @@ def run_one(
     eval_episodes: int,
     settings: dict[str, Any] | None = None,
     method: str = "paper",
+    reward: str = "dense",
 ) -> dict:
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
     warnings.filterwarnings("ignore")
@@ -167,7 +215,7 @@ def run_one(
     from waypoint_rl.cli import evaluate
 
     t0 = time.perf_counter()
-    env = _env(task)
+    env = _Record(_env(task, reward))
     agent = ThompsonEnsemble(
         env,
         seed=seed,
@@ -175,7 +223,7 @@ def run_one(
         **{**scaled_schedule(episodes, method), **(settings or {})},
     )
     box = _box(env)
-    probe_env = _env(task)
+    probe_env = _env(task, reward)
     contexts = [probe_env.reset(seed=PROBE_SEED + j)[1]["context"] for j in range(probes)]
     probe_env.close()
     oracles = [oracle_actions(task, c, box) for c in contexts]
@@ -197,6 +245,7 @@ def run_one(
             spread.append(float(np.std(p_plan)))
             spread_oracle.append(float(np.std(p_oracle)))
             gap.append(float(np.mean(p_plan) - np.mean(p_oracle)))
+        executed = offsets(env, env.context, env.waypoints)
         series.append(
             {
                 "episode": row["episode"],
@@ -208,6 +257,7 @@ def run_one(
                 "spread": float(np.mean(spread)),
                 "spread_at_oracle": float(np.mean(spread_oracle)),
                 "belief_gap": float(np.mean(gap)),
+                "executed_offsets": executed.tolist(),
             }
         )
 
@@ -219,6 +269,8 @@ def run_one(
         "task": task,
         "seed": seed,
         "num_waypoints": t_max,
+        "reward": reward,
+        "box": np.broadcast_to(box, (3,)).tolist(),
         "episodes_per_waypoint": episodes,
         "train_seconds": train_s,
         "eval_success": result["success_rate"],
@@ -254,6 +306,7 @@ def summarise(run: dict[str, Any], tolerance: float) -> list[dict[str, Any]]:
                 "min_distance": float(d.min()),
                 "final_spread": eps[-1]["spread"],
                 "final_belief_gap": eps[-1]["belief_gap"],
+                "thompson_spread": [choice_spread(run, w, 0), choice_spread(run, w, 1)],
             }
         )
     return rows
@@ -266,7 +319,7 @@ def plot(task: str, runs: list[dict[str, Any]], tolerance: float, path: Path) ->
     import matplotlib.pyplot as plt
 
     t_max = runs[0]["num_waypoints"]
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
     colors = {"random": "0.92", "thompson": "#dbe9f6", "mean+noise": "#fdebd3", "mean": "white"}
     first = runs[0]["series"]
     start = 0
@@ -281,16 +334,24 @@ def plot(task: str, runs: list[dict[str, Any]], tolerance: float, path: Path) ->
         d = [r["distance"][r["waypoint"] - 1] for r in s]
         line = axes[0].plot(x, d, lw=1.2, label=f"seed {run['seed']} ({run['eval_success']:.0%})")
         axes[1].plot(x, [r["spread"] for r in s], lw=1, color=line[0].get_color())
+        o = np.array([r["executed_offsets"][r["waypoint"] - 1] for r in s])
+        uniform = np.asarray(run["box"]) / np.sqrt(3.0)
+        w = 25
+        roll = [np.mean(o[k - w : k].std(axis=0) / uniform) for k in range(w, len(o) + 1)]
+        axes[2].plot(x[w - 1 :], roll, lw=1, color=line[0].get_color())
     axes[0].axhline(tolerance, color="k", ls=":", lw=1)
     axes[0].set_ylabel("greedy waypoint to scripted (m)")
     axes[0].set_title(
-        f"{task}, T = {t_max}: the waypoint being learned\n(shading: random, Thompson, "
+        f"{task} ({runs[0].get('reward', 'dense')} reward), T = {t_max}: the waypoint being "
+        "learned\n(shading: random, Thompson, "
         "mean+noise, mean)",
         fontsize=10,
     )
     axes[0].legend(fontsize=8, title="seed (eval success)", title_fontsize=8)
     axes[1].set_ylabel("ensemble spread at greedy plan")
-    axes[1].set_xlabel("training episode")
+    axes[2].axhline(1.0, color="k", ls=":", lw=1)
+    axes[2].set_ylabel("spread of executed\nwaypoint (of uniform, 25 ep.)")
+    axes[2].set_xlabel("training episode")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -327,6 +388,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="a learner setting over the scaled schedule (an ablation), e.g. random_starts=10",
     )
+    p.add_argument(
+        "--reward",
+        default="dense",
+        choices=("dense", "object-goal", "success"),
+        help="the tasks' reward (waypoint_rl.robots.metaworld.REWARDS; dense: Meta-World's)",
+    )
     p.add_argument("--out", default="benchmarks/results/diagnosis")
     args = p.parse_args(argv)
     from waypoint_rl.cli import parse_settings
@@ -355,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.eval_episodes,
                 settings,
                 args.method,
+                args.reward,
             )
             for t in tasks
             for s in seeds
@@ -368,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         "git": git,
         "episodes_per_waypoint": args.episodes,
         "method": args.method,
+        "reward": args.reward,
         "settings": settings,
         "probes": args.probes,
         "probe_seed": PROBE_SEED,
@@ -384,12 +453,17 @@ def main(argv: list[str] | None = None) -> int:
         f"Command: `{command}`  ",
         f"Budget: {args.episodes} episodes per waypoint, method {args.method!r} with its "
         "schedule scaled" + (f", with {json.dumps(settings)}" if settings else "") + "; the "
-        "tasks' presets (object frames, success bonus 500). Probes: the greedy plan on "
+        f"tasks' presets (object frames, success bonus 500), reward {args.reward!r}. "
+        "Probes: the greedy plan on "
         f"{args.probes} fixed contexts (reset seeds {PROBE_SEED}…) after every training "
         f"episode. 'Found': the greedy waypoint within {args.tolerance * 100:.0f} cm of the "
         "scripted one (mean over probes). Spread: standard deviation of the members' "
         "predicted returns at the greedy plan (return units); belief gap: mean prediction at "
-        "the greedy plan minus at the scripted waypoint (> 0: the learner prefers its own).  ",
+        "the greedy plan minus at the scripted waypoint (> 0: the learner prefers its own). "
+        "Thompson's choices spread: the standard deviation of the executed positions of the "
+        "waypoint being learned (relative to its anchor), over the first and the second half "
+        "of its Thompson-sampling episodes, as a fraction of a uniform draw's over its box "
+        "(1: as spread as random plans).  ",
         f"Wall time {wall / 60:.1f} min, {args.workers} workers. Git: "
         f"{json.dumps(meta['git'])}. Versions: {json.dumps(meta['versions'])}.",
         "",
@@ -399,8 +473,9 @@ def main(argv: list[str] | None = None) -> int:
         + ".",
         "",
         "| task | seed | eval success | waypoint | found at (phase) | lost at (phase) | "
-        "near at end | final dist (m) | min dist (m) | final spread | belief gap |",
-        "|---|---:|---:|---:|---|---|---|---:|---:|---:|---:|",
+        "near at end | final dist (m) | min dist (m) | final spread | belief gap | "
+        "Thompson's choices spread (1st / 2nd half, of uniform) |",
+        "|---|---:|---:|---:|---|---|---|---:|---:|---:|---:|---:|",
     ]
     for run in runs:
         for r in summarise(run, args.tolerance):
@@ -410,7 +485,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {r['task']} | {r['seed']} | {100 * r['eval_success']:.0f} % | "
                 f"{r['waypoint']} | {found} | {lost} | {'yes' if r['near_at_end'] else 'no'} | "
                 f"{_cell(r['final_distance'])} | {_cell(r['min_distance'])} | "
-                f"{r['final_spread']:.2f} | {r['final_belief_gap']:.2f} |"
+                f"{r['final_spread']:.2f} | {r['final_belief_gap']:.2f} | "
+                f"{_cell(r['thompson_spread'][0])} / {_cell(r['thompson_spread'][1])} |"
             )
     lines.append("")
     for t in tasks:

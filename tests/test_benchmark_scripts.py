@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,6 +70,27 @@ def test_diagnose_and_ablation_write_their_tables(tmp_path):
     text = run("ablation.py", f"a={diag}", f"b={diag}", "--out", str(abl))
     assert "| b |" in text and "0.50 [" in text
     assert (abl / "ablation.md").read_text() == text.rstrip("\n") + "\n"
+
+
+def test_diagnose_records_the_executed_waypoints_under_a_flat_reward(tmp_path):
+    diag = tmp_path / "diag"
+    run(
+        "diagnose.py",
+        *("--tasks", "push-v3", "--seeds", "0", "--episodes", "8", "--probes", "1"),
+        *("--eval-episodes", "1", "--scripted-episodes", "1", "--workers", "1"),
+        *("--method", "default", "--reward", "success", "--out", str(diag)),
+    )
+    data = json.loads((diag / "diagnosis.json").read_text())
+    assert data["meta"]["reward"] == "success"
+    (r,) = data["runs"]
+    assert r["reward"] == "success" and len(r["series"]) == 16
+    for e in r["series"]:
+        # While waypoint i is learned, i of them run; each within its anchor's box.
+        o = np.asarray(e["executed_offsets"])
+        assert o.shape == (e["waypoint"], 3)
+        assert np.all(np.abs(o) <= np.asarray(r["box"]) + 1e-6)
+    md = (diag / "diagnosis.md").read_text()
+    assert "reward 'success'" in md and "Thompson's choices spread" in md
 
 
 def test_myopia_probe_writes_its_table(tmp_path):
