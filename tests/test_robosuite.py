@@ -59,7 +59,7 @@ def test_importing_waypoint_rl_does_not_import_robosuite():
 
 def test_making_an_id_without_robosuite_names_the_install_command(monkeypatch):
     monkeypatch.setitem(sys.modules, "robosuite", None)
-    with pytest.raises(ImportError, match=r"pip install waypoint_rl\[robosuite\]"):
+    with pytest.raises(ImportError, match=r'pip install "waypoint_rl\[robosuite\]"'):
         gym.make("waypoint_rl/Robosuite-Lift")
 
 

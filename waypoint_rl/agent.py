@@ -11,11 +11,18 @@ Example:
     >>> from waypoint_rl import ThompsonEnsemble
     >>> env = gym.make("waypoint_rl/MetaWorld-reach-v3", num_waypoints=1)
     >>> agent = ThompsonEnsemble(env, episodes_per_waypoint=100, random_episodes=20, seed=0)
-    >>> agent.learn(total_episodes=100)
-    >>> from stable_baselines3.common.evaluation import evaluate_policy
-    >>> mean_return, std_return = evaluate_policy(agent, env, n_eval_episodes=10)
+    >>> agent.learn(total_episodes=100, callback=lambda local, glob: True)
     >>> agent.save("reach_agent.zip")
     >>> agent = ThompsonEnsemble.load("reach_agent.zip", env=env)
+    >>> # with the "sb3" extra (pip install "waypoint_rl[sb3]"): SB3's tools take it too
+    >>> from stable_baselines3.common.evaluation import evaluate_policy
+    >>> mean_return, std_return = evaluate_policy(agent, env, n_eval_episodes=10)
+
+Stable-Baselines3 is optional. Without it, ``learn``, ``predict``, ``save``, ``load`` and
+plain-function callbacks work as with it, and the logger is a small built-in one (``record``,
+``dump``; printed with ``verbose``); SB3 callback objects, ``get_env`` (a ``DummyVecEnv``)
+and ``tensorboard_log`` need the ``sb3`` extra and say so when it is missing. With SB3
+installed, callbacks, the logger and ``evaluate_policy`` are SB3's own.
 
 Saved file format (``save``/``load``): a zip archive (each member CRC-checked) holding
 ``agent.json`` — format name and version, settings, the env's shape (waypoints, context
@@ -30,6 +37,7 @@ import contextlib
 import io
 import json
 import os
+import sys
 import tempfile
 import time
 import zipfile
@@ -44,6 +52,7 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl._core import SequentialBandit
+from waypoint_rl._extras import available, install_hint, require
 from waypoint_rl.config import is_count, real_array
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
@@ -204,11 +213,10 @@ class ThompsonEnsemble:
     # ------------------------------------------------------------------ construction
     @staticmethod
     def _check_env_type(env: Any) -> None:
-        try:
-            from stable_baselines3.common.vec_env import VecEnv
-        except ImportError:  # pragma: no cover - SB3 is a dependency
-            VecEnv = ()  # noqa: N806
-        if isinstance(env, VecEnv):
+        # A VecEnv exists only once SB3 is imported: checked without importing SB3 (and
+        # torch) for every agent.
+        vec_env = sys.modules.get("stable_baselines3.common.vec_env")
+        if vec_env is not None and isinstance(env, vec_env.VecEnv):
             raise TypeError(
                 "env: ThompsonEnsemble drives one Gymnasium env (a WaypointEnv or BanditEnv), "
                 "not a VecEnv; pass the env itself"
@@ -241,10 +249,11 @@ class ThompsonEnsemble:
         if self.env is None:
             return None
         if self._vec_env is None:
-            from stable_baselines3.common.vec_env import DummyVecEnv
-
+            vec_env = require(
+                "stable_baselines3.common.vec_env", "sb3", "ThompsonEnsemble.get_env (a VecEnv)"
+            )
             env = self.env
-            self._vec_env = DummyVecEnv([lambda: env])
+            self._vec_env = vec_env.DummyVecEnv([lambda: env])
         return self._vec_env
 
     def set_env(self, env: gym.Env | str) -> None:
@@ -284,11 +293,9 @@ class ThompsonEnsemble:
     def logger(self) -> Any:
         """An SB3 ``Logger`` (stdout with ``verbose``; CSV + TensorBoard under
         ``tensorboard_log``), configured at the first ``learn`` unless ``set_logger`` was
-        called."""
+        called; without SB3 installed, a :class:`PlainLogger` (stdout with ``verbose``)."""
         if self._logger is None:
-            from stable_baselines3.common.logger import configure
-
-            self._logger = configure(None, ["stdout"] if self.verbose else [])
+            self._logger = _make_logger(None, self.verbose)
         return self._logger
 
     def set_logger(self, logger: Any) -> None:
@@ -430,7 +437,9 @@ class ThompsonEnsemble:
         waypoint on a WaypointEnv, one per trajectory on a BanditEnv), or — with neither —
         until every waypoint is learned. ``callback``: an SB3 callback, a list of them, or a
         function ``f(locals, globals) -> bool``; it is called after every env step and can
-        stop training by returning False. ``on_episode(row)`` sees each episode's metrics.
+        stop training by returning False (or anything falsy: SB3 reads a function's result
+        so). Without SB3 installed, ``callback`` is a function, a list of functions or None.
+        ``on_episode(row)`` sees each episode's metrics.
         """
         if self.env is None:
             raise RuntimeError("env: the agent has no env; call set_env(env) first")
@@ -514,19 +523,19 @@ class ThompsonEnsemble:
     def _setup_logger(self, tb_log_name: str, reset_num_timesteps: bool) -> None:
         if self._logger is not None and not (self.tensorboard_log and reset_num_timesteps):
             return
-        from stable_baselines3.common.logger import configure
-
-        formats = ["stdout"] if self.verbose else []
         folder = None
         if self.tensorboard_log:
+            require("stable_baselines3", "sb3", "ThompsonEnsemble(tensorboard_log=...)")
+            require("tensorboard", "sb3", "ThompsonEnsemble(tensorboard_log=...)")
             base = Path(self.tensorboard_log)
             base.mkdir(parents=True, exist_ok=True)
             n = 1 + sum(1 for p in base.glob(f"{tb_log_name}_*") if p.is_dir())
             folder = str(base / f"{tb_log_name}_{n}")
-            formats += ["csv", "tensorboard"]
-        self._logger = configure(folder, formats)
+        self._logger = _make_logger(folder, self.verbose)
 
     def _init_callback(self, callback: Any) -> Any:
+        if not available("stable_baselines3"):
+            return _FunctionCallbacks.of(callback, self)
         from stable_baselines3.common.callbacks import (
             BaseCallback,
             CallbackList,
@@ -536,7 +545,10 @@ class ThompsonEnsemble:
         if callback is None:
             callback = CallbackList([])
         elif isinstance(callback, list):
-            callback = CallbackList(callback)
+            _FunctionCallbacks.check([c for c in callback if not isinstance(c, BaseCallback)])
+            callback = CallbackList(
+                [c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in callback]
+            )
         elif not isinstance(callback, BaseCallback):
             if not callable(callback):
                 raise TypeError(
@@ -779,6 +791,111 @@ MAX_AGENT_JSON_BYTES = 16 << 20
 #: engine refuses configurations above 4 GiB of memory). A larger state loads through
 #: ``SequentialBandit.from_bytes`` directly.
 MAX_BANDIT_BIN_BYTES = 1 << 30
+
+
+def _make_logger(folder: str | None, verbose: int) -> Any:
+    """SB3's logger where SB3 is installed (stdout with ``verbose``; CSV and TensorBoard in
+    ``folder``), else a :class:`PlainLogger` (``folder`` needs SB3: refused before here)."""
+    formats = ["stdout"] if verbose else []
+    if not available("stable_baselines3"):
+        return PlainLogger(verbose)
+    from stable_baselines3.common.logger import configure
+
+    if folder is not None:
+        formats += ["csv", "tensorboard"]
+    return configure(folder, formats)
+
+
+class PlainLogger:
+    """The agent's logger without Stable-Baselines3: ``record(key, value)`` keeps the last
+    value of each key, ``dump(step)`` prints them (with ``verbose``) and clears them, as
+    SB3's ``Logger`` does for its stdout format.
+
+    Example:
+        >>> log = PlainLogger(verbose=1)
+        >>> log.record("rollout/success_rate", 0.5)
+        >>> log.dump(step=10)   # prints "rollout/success_rate  0.5  (step 10)"
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        self.verbose = verbose
+        self.name_to_value: dict[str, Any] = {}
+
+    def record(self, key: str, value: Any, exclude: Any = None) -> None:
+        self.name_to_value[key] = value
+
+    def get_log_dict(self) -> dict[str, Any]:
+        return dict(self.name_to_value)
+
+    def dump(self, step: int = 0) -> None:
+        if self.verbose and self.name_to_value:
+            width = max(len(k) for k in self.name_to_value)
+            lines = [f"{k:<{width}}  {_format_value(v)}" for k, v in self.name_to_value.items()]
+            print("\n".join([*lines, f"{'(step)':<{width}}  {step}"]), flush=True)
+        self.name_to_value.clear()
+
+    def close(self) -> None:
+        pass
+
+
+def _format_value(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+class _FunctionCallbacks:
+    """Plain-function callbacks run as SB3 runs them (``f(locals, globals)`` after every env
+    step, with ``rewards``, ``dones``, ``infos`` and ``episode_row`` in ``locals``; a falsy
+    result stops training, every function still called for that step), without SB3."""
+
+    def __init__(self, functions: list[Any], model: Any) -> None:
+        self.functions = functions
+        self.model = model
+        self.locals: dict[str, Any] = {}
+        self.globals: dict[str, Any] = {}
+        self.n_calls = 0
+
+    @classmethod
+    def of(cls, callback: Any, model: Any) -> _FunctionCallbacks:
+        functions = [] if callback is None else callback
+        if not isinstance(functions, list):
+            functions = [functions]
+        cls.check(functions)
+        return cls(functions, model)
+
+    @staticmethod
+    def check(functions: list[Any]) -> None:
+        """A TypeError naming ``callback`` for anything in ``functions`` not callable."""
+        for f in functions:
+            if not callable(f):
+                sb3 = available("stable_baselines3")
+                raise TypeError(
+                    f"callback: expected a function f(locals, globals) -> bool, "
+                    f"{'an SB3 callback, ' if sb3 else ''}a list of them or None, got "
+                    f"{type(f).__name__}"
+                    + ("" if sb3 else f" (SB3 callbacks need the sb3 extra: {install_hint('sb3')})")
+                )
+
+    def on_training_start(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        self.locals, self.globals = locals_, globals_
+
+    def on_rollout_start(self) -> None:
+        pass
+
+    def update_locals(self, locals_: dict[str, Any]) -> None:
+        self.locals.update(locals_)
+
+    def on_step(self) -> bool:
+        self.n_calls += 1
+        keep = True
+        for f in self.functions:
+            keep = bool(f(self.locals, self.globals)) and keep
+        return keep
+
+    def on_rollout_end(self) -> None:
+        pass
+
+    def on_training_end(self) -> None:
+        pass
 
 
 class _LoadError(Exception):

@@ -12,14 +12,14 @@
 then the goal's; ``waypoint_rl.robots.metaworld.PRESETS``) and the authors' schedule (200
 episodes per waypoint). The run folder gets ``config.json``,
 ``metrics.csv`` (one row per episode), TensorBoard events and SB3's ``progress.csv`` under
-``tb/``, checkpoints under ``checkpoints/``, the final ``agent.zip`` and
-``learning_curve.png``. ``--env`` also takes any registered Gymnasium id (``module:Id``
-imports the module that registers it first) with ``--robot``, the import path of its
-:class:`~waypoint_rl.robots.RobotInterface` (or of a factory returning one); ``config.json``
-records both, so ``--resume`` and ``waypoint-rl eval`` rebuild the env. ``--resume``
-continues an interrupted run from its last checkpoint: training episodes are seeded by
-(seed, episode index), so the episodes after the checkpoint are replayed exactly and nothing
-is lost.
+``tb/`` (with the ``sb3`` extra), checkpoints under ``checkpoints/``, the final ``agent.zip``
+and ``learning_curve.png`` (with matplotlib: the ``bench`` extra). ``--env`` also takes any
+registered Gymnasium id (``module:Id`` imports the module that registers it first) with
+``--robot``, the import path of its :class:`~waypoint_rl.robots.RobotInterface` (or of a
+factory returning one); ``config.json`` records both, so ``--resume`` and ``waypoint-rl eval``
+rebuild the env. ``--resume`` continues an interrupted run from its last checkpoint: training
+episodes are seeded by (seed, episode index), so the episodes after the checkpoint are
+replayed exactly and nothing is lost.
 """
 
 from __future__ import annotations
@@ -244,7 +244,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         write_metrics(run / "metrics.csv", rows)
         for stale in (run / "checkpoints").glob("*.zip") if (run / "checkpoints").exists() else []:
             stale.unlink()
-    agent.tensorboard_log = str(run / "tb")
+    from waypoint_rl._extras import available, install_hint
+
+    if available("stable_baselines3") and available("tensorboard"):
+        agent.tensorboard_log = str(run / "tb")
+    else:
+        print(
+            f"note: no TensorBoard events in {run / 'tb'} (they need the sb3 extra: "
+            f"{install_hint('sb3')}); metrics.csv has every episode",
+            file=sys.stderr,
+        )
     metrics_path = run / "metrics.csv"
     ckpt_dir = run / "checkpoints"
     t0 = time.perf_counter()
@@ -302,9 +311,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         f.close()
     agent.save(run / "agent.zip")
     agent.save(ckpt_dir / "latest.zip")
-    plot_learning_curve(
-        rows, run / "learning_curve.png", f"{config['env_id']} (seed {config['seed']})"
-    )
+    if available("matplotlib"):
+        plot_learning_curve(
+            rows, run / "learning_curve.png", f"{config['env_id']} (seed {config['seed']})"
+        )
+    else:
+        print(
+            f"note: no learning_curve.png (matplotlib comes with the bench extra: "
+            f"{install_hint('bench')})",
+            file=sys.stderr,
+        )
     result = (
         evaluate(agent, args.eval_episodes, seed=args.eval_seed) if args.eval_episodes else None
     )

@@ -1,8 +1,9 @@
 """Run folders of ``waypoint-rl train``: the per-episode metrics CSV and the learning curve.
 
 A run folder holds ``config.json``, ``metrics.csv`` (:data:`METRIC_FIELDS`, one row per
-episode, rewritten atomically on resume), TensorBoard events under ``tb/``, checkpoints under
-``checkpoints/``, the final ``agent.zip``, ``eval.json`` and ``learning_curve.png``.
+episode, rewritten atomically on resume), TensorBoard events under ``tb/`` (with the ``sb3``
+extra), checkpoints under ``checkpoints/``, the final ``agent.zip``, ``eval.json`` and
+``learning_curve.png`` (with matplotlib, the ``bench`` extra).
 
 Example:
     >>> from pathlib import Path
@@ -36,8 +37,11 @@ METRIC_FIELDS = [
 
 
 def plot_learning_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
-    """Return and success rate per episode (rolling means), a line where each waypoint began."""
-    import matplotlib
+    """Return and success rate per episode (rolling means), a line where each waypoint began.
+    Needs matplotlib (the ``bench`` extra)."""
+    from waypoint_rl._extras import require
+
+    matplotlib = require("matplotlib", "bench", "the learning curve (learning_curve.png)")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -2,7 +2,10 @@
 
 The agent modules (``ours``, and ``sb3`` / ``rsl`` with torch, Stable-Baselines3 and
 rsl-rl-lib) are imported when an agent of theirs is first made, so importing the registry
-(the benchmark runner does, to check agent names) imports no learning library.
+(the benchmark runner does, to check agent names) imports no learning library. ``ours``
+needs only the core install; the library baselines need the ``baselines`` extra (``pip
+install "waypoint_rl[baselines]"``), and making one without it raises an ``ImportError``
+that says so.
 
 Example:
     >>> from waypoint_rl.baselines import AGENTS, TaskSpec, make_agent
@@ -61,10 +64,16 @@ def make_agent(
 
         method = "paper" if name == "ours-paper" else "default"
         return OursAgent(task, seed, overrides, budget=budget, method=method)
+    from waypoint_rl._extras import require
+
+    what = f"the {name!r} agent"
+    require("torch", "baselines", what)
     if name.startswith("rsl-"):
+        require("rsl_rl", "baselines", what)
         from waypoint_rl.baselines.rsl import RslPPOAgent
 
         return RslPPOAgent(name, task, seed, overrides)
+    require("stable_baselines3", "baselines", what)
     from waypoint_rl.baselines.sb3 import SB3Agent
 
     return SB3Agent(name, task, seed, overrides)

@@ -28,8 +28,15 @@ from typing import Any
 
 import numpy as np
 
+from waypoint_rl._extras import require
 from waypoint_rl.bench.results import canonical_json, read_records, run_key
 from waypoint_rl.stats import mean_of, mean_se, standard_error, t_interval
+
+
+def _rliable(what: str) -> tuple[Any, Any]:
+    """rliable's ``library`` and ``metrics`` modules (the ``bench`` extra)."""
+    return require("rliable.library", "bench", what), require("rliable.metrics", "bench", what)
+
 
 #: The agent the probability of improvement is computed for, against every other one.
 REFERENCE_AGENT = "ours"
@@ -528,8 +535,7 @@ def leaderboard(results: Results, *, reps: int = 10_000, seed: int = 0) -> list[
     """Every label ranked by the IQM of evaluation success over tasks × seeds (then by the
     mean, then by name), with 95 % stratified-bootstrap CIs of both; labels without runs on
     every task come after those with, ranked the same way among themselves."""
-    from rliable import library as rly
-    from rliable import metrics
+    rly, metrics = _rliable("the leaderboard (rliable's IQM and bootstrap CIs)")
 
     def both(scores: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores)])
@@ -594,8 +600,7 @@ def probability_of_improvement(
     """rliable's probability of improvement of every label of ``reference_agent`` over
     every label of another agent, on their common tasks (stratified independent bootstrap
     CIs). Empty when the reference agent has no runs."""
-    from rliable import library as rly
-    from rliable import metrics
+    rly, metrics = _rliable("the probability of improvement (rliable)")
 
     refs = [lb for lb in results.labels if results.of(lb)[0]["agent"] == reference_agent]
     others = [lb for lb in results.labels if lb not in refs]

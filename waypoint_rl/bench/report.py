@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from waypoint_rl._extras import require
 from waypoint_rl.bench.aggregate import (
     REFERENCE_AGENT,
     Curve,
@@ -394,6 +395,7 @@ def write_report(
     for name, v in (("--reps", reps), ("--poi-reps", poi_reps)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+    _report_libraries()
     results = load_results(paths)
     if not results.runs:
         raise ValueError(
@@ -424,6 +426,12 @@ def write_report(
     return ReportPaths(md, page, [out / f for f in images])
 
 
+def _report_libraries() -> Any:
+    """matplotlib (returned) and rliable, or the error naming the ``bench`` extra."""
+    require("rliable", "bench", "waypoint-rl report (its interval estimates)")
+    return require("matplotlib", "bench", "waypoint-rl report (its figures)")
+
+
 def _write_text(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
@@ -446,9 +454,7 @@ def build_report(
     """The report's blocks, and its PNGs (written into ``out``) by file name: its sections
     in order. One leaderboard per budget group (:attr:`Results.budget_groups`) unless
     ``one_leaderboard``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    _report_libraries().use("Agg")
 
     prov = provenance(results)
     groups = [None] if one_leaderboard else results.budget_groups

@@ -598,13 +598,9 @@ class _RayBackend:
         context: Mapping[str, Any],
         factory: AgentFactory | None,
     ) -> None:
-        try:
-            import ray
-        except ImportError:
-            raise ImportError(
-                "--backend ray: the ray package is not installed; install it (pip install ray) "
-                "or use --backend process"
-            ) from None
+        from waypoint_rl._extras import require
+
+        ray = require("ray", "ray", "--backend ray (or use --backend process)")
         self._ray = ray
         self._owner = not ray.is_initialized()
         if self._owner:

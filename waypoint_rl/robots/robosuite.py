@@ -32,8 +32,6 @@ import numpy as np
 
 from waypoint_rl.robots.base import ObsPart, RobotInterface
 
-INSTALL_HINT = "pip install waypoint_rl[robosuite]"
-
 #: The registered tasks: id suffix -> (robosuite env name, its fixed kwargs).
 TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "Lift": ("Lift", {}),
@@ -93,12 +91,9 @@ PAPER_DEFAULTS: dict[str, Any] = {
 
 
 def _import_robosuite() -> Any:
-    try:
-        import robosuite
-    except ImportError as exc:
-        raise ImportError(
-            f"the waypoint_rl/Robosuite-* envs need robosuite 1.5: {INSTALL_HINT}"
-        ) from exc
+    from waypoint_rl._extras import require
+
+    robosuite = require("robosuite", "robosuite", "the waypoint_rl/Robosuite-* envs")
     from robosuite.utils.log_utils import ROBOSUITE_DEFAULT_LOGGER
 
     # robosuite logs every controller config it loads at INFO and warns about unused macro
