@@ -46,6 +46,7 @@ import statistics
 import sys
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -412,6 +413,17 @@ def fmt_x(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.3g}x"
 
 
+def interpreter() -> str:
+    """The Python that runs this, as the command line records it: relative to the working
+    directory when it lives under it (``.venv/bin/python`` from the repository, as ``make``
+    runs it), else its name (no machine's absolute paths in committed results)."""
+    exe = Path(sys.executable)
+    try:
+        return str(exe.relative_to(Path.cwd()))
+    except ValueError:
+        return exe.name
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="30,300,1000", help="waypoint-2 dataset sizes")
@@ -487,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     vers = versions()
     print("# waypoint_rl agent speed: one interaction (plan + observe), learning waypoint 2 of 2")
-    print(f"command: {' '.join([sys.executable, *sys.argv])}")
+    print(f"command: {' '.join([interpreter(), *sys.argv])}")
     print("config: " + json.dumps(config))
     print("versions: " + json.dumps(vers))
     sys.stdout.flush()

@@ -33,6 +33,7 @@ import statistics
 import sys
 import time
 from importlib.metadata import version
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -189,6 +190,17 @@ def bench_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def interpreter() -> str:
+    """The Python that runs this, as the command line records it: relative to the working
+    directory when it lives under it (``.venv/bin/python`` from the repository, as ``make``
+    runs it), else its name (no machine's absolute paths in committed results)."""
+    exe = Path(sys.executable)
+    try:
+        return str(exe.relative_to(Path.cwd()))
+    except ValueError:
+        return exe.name
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", default="reach-v3,pick-place-v3")
@@ -212,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_model": cpu_model(),
     }
     print("# waypoint_rl wrapper overhead: WaypointEnv vs a plain Python loop vs replay")
-    print("command:", " ".join([sys.executable, *sys.argv]))
+    print("command:", " ".join([interpreter(), *sys.argv]))
     print("config:", json.dumps(config))
     print("versions:", json.dumps(versions))
     rows = [bench_task(t.strip(), args) for t in args.tasks.split(",") if t.strip()]

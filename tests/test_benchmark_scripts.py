@@ -97,6 +97,9 @@ def test_wrapper_overhead_keeps_every_episode(tmp_path):
     )
     assert row["total_ratio"]["wrapper/python"] == pytest.approx(total, rel=1e-12)
     assert "in total time" in text and "observations identical: True" in text
+    # The recorded command names no machine's absolute paths (committed results carry it).
+    command = next(line for line in text.splitlines() if line.startswith("command:"))
+    assert not command.split()[1].startswith("/"), command
 
 
 def test_agent_speed_quick_records_what_ran(tmp_path):

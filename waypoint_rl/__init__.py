@@ -2,8 +2,11 @@
 
 Each waypoint is a continuous contextual bandit (context: the start state; arm: where the
 waypoint goes; reward: the return of the executed trajectory), solved by Thompson sampling
-over an ensemble of reward models (Algorithm 1 of the paper). The numerics and the
-low-level control loop live in the Rust extension ``waypoint_rl._core``.
+over an ensemble of reward models: Algorithm 1 of S. A. Mehta, S. Habibian and D. P. Losey,
+"Waypoint-Based Reinforcement Learning for Robot Manipulation Tasks", 2024 ("the paper" in
+these docstrings; the repository's ``docs/`` restates it, with the authors' settings and
+where this package departs from them). The numerics and the low-level control loop live in
+the Rust extension ``waypoint_rl._core``.
 
 Importing the package registers its Gymnasium ids (Gymnasium 1.x loads no plugins)::
 

@@ -1,4 +1,6 @@
-"""The Thompson-ensemble agent (the paper's method) with the Stable-Baselines3 surface.
+"""The Thompson-ensemble agent with the Stable-Baselines3 surface: the method of Mehta,
+Habibian and Losey, "Waypoint-Based Reinforcement Learning for Robot Manipulation Tasks"
+(2024), Algorithm 1 (``docs/method.md``).
 
 ``ThompsonEnsemble`` wraps the Rust learner (:class:`waypoint_rl.SequentialBandit`) and
 drives a :class:`~waypoint_rl.envs.WaypointEnv` or :class:`~waypoint_rl.envs.BanditEnv`:

@@ -1,5 +1,7 @@
-//! The sequential bandit: Algorithm 1 of the paper ("Learning Waypoints via Posterior
-//! Sampling"), one waypoint at a time.
+//! The sequential bandit: Algorithm 1 ("Learning Waypoints via Posterior Sampling") of
+//! S. A. Mehta, S. Habibian and D. P. Losey, "Waypoint-Based Reinforcement Learning for
+//! Robot Manipulation Tasks", 2024 ("the paper"), one waypoint at a time; `docs/method.md`
+//! restates it.
 //!
 //! ```text
 //!  1  for i in 1..=T:                                  # waypoint i is the MAB B_i
