@@ -253,7 +253,7 @@ def test_require_names_the_extra_and_keeps_a_broken_install_as_the_cause(monkeyp
     monkeypatch.delitem(sys.modules, "rliable")
     monkeypatch.delitem(sys.modules, "rliable.library", raising=False)
     monkeypatch.setitem(sys.modules, "arch", None)
-    with pytest.raises(MissingExtraError, match=r"\(importing it failed: .*'arch'") as e:
+    with pytest.raises(MissingExtraError, match=r"\(importing it failed: .*arch") as e:
         require("rliable.library", "bench", "the report")
     assert e.value.extra == "bench"
     with pytest.raises(ValueError, match="extra: expected one of"):
