@@ -431,8 +431,11 @@ def test_resume_after_a_kill_or_ctrl_c_loses_no_episode(tmp_path, sig):
         "reach-v3",
         "--num-waypoints",
         "2",
+        # 40 per waypoint: the signal lands at episode 18 or later, and the 62 episodes
+        # left keep the run alive well past it on a loaded machine (with 15, a poll that
+        # came late could find the run finished).
         "--episodes",
-        "15",
+        "40",
         "--steps-per-waypoint",
         "20",
         "--set",
@@ -494,7 +497,7 @@ def test_resume_after_a_kill_or_ctrl_c_loses_no_episode(tmp_path, sig):
 
     straight_run = tmp_path / "a" / "r"
     a, b = load(straight_run), load(run)
-    assert [int(r["episode"]) for r in b] == list(range(30))  # every episode exactly once
+    assert [int(r["episode"]) for r in b] == list(range(80))  # every episode exactly once
     assert a == b  # and the same episodes as the uninterrupted run
     ea = json.loads((straight_run / "eval.json").read_text())
     eb = json.loads((run / "eval.json").read_text())
@@ -524,7 +527,7 @@ def test_resume_after_a_kill_or_ctrl_c_loses_no_episode(tmp_path, sig):
         meta, learner = saved(run / name)
         assert (meta, learner) == saved(straight_run / name), name
     meta, learner = saved(run / "agent.zip")
-    assert meta["num_episodes"] == 30 and learner == saved(run / "checkpoints/latest.zip")[1]
+    assert meta["num_episodes"] == 80 and learner == saved(run / "checkpoints/latest.zip")[1]
 
 
 def test_eval_prints_success_and_return_with_confidence_intervals(tmp_path):
