@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot
+from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot, yaw_of
 
 import waypoint_rl  # noqa: F401  (registers the ids)
 from waypoint_rl import WaypointEnv
@@ -217,6 +217,63 @@ def test_success_final_with_terminate_on_success_ends_at_a_successful_segment():
     env = arm(num_waypoints=4, steps_per_waypoint=20, success="final", terminate_on_success=True)
     infos = episode(env, 0)
     assert len(infos) == 3 and infos[-1]["success_final"]
+
+
+def lowlevel_episode(env, down_again):
+    """The low-level view of the arm driven by a proportional script: to the cube turned to
+    its yaw, close, lift it (success from about step 30 on); with ``down_again`` it is put
+    back down while held and let go (no success at the end). Returns each step's
+    (reward, info)."""
+    env.reset(seed=0)
+    arm = env.unwrapped
+    cube, yaw = arm.cube.copy(), arm.cube_yaw
+    out = []
+    for t in range(75):
+        if t < 30:
+            target, grip = cube, 1.0 if t >= 20 else -1.0
+        elif t < 50 or not down_again:
+            target, grip = cube + np.array([0, 0, 0.2]), 1.0
+        else:
+            target, grip = cube, 1.0 if t < 60 else -1.0
+        turn = np.clip((yaw - yaw_of(arm.quat)) / 0.5, -1, 1)
+        move = np.clip((target - arm.pos) / 0.05, -1, 1)
+        _, r, _, _, info = env.step(np.r_[move, 0, 0, turn, grip].astype(np.float32))
+        out.append((r, info))
+    return out
+
+
+def test_the_low_level_view_counts_success_by_the_tasks_rule_and_pays_the_bonus_by_it():
+    from waypoint_rl.baselines import TaskSpec, make_lowlevel_env
+
+    def view(rule, bonus=0.0):
+        spec = TaskSpec(
+            "generic",
+            "toy",
+            num_waypoints=3,
+            steps_per_waypoint=25,
+            env_id=TOY_ARM_ID,
+            robot=ROBOT_PATH,
+            success=rule,
+            success_bonus=bonus,
+        )
+        return make_lowlevel_env(spec, seed=0)
+
+    for down_again in (False, True):
+        steps = {rule: lowlevel_episode(view(rule), down_again) for rule in ("any", "final")}
+        flags = [i["step_success"] for _, i in steps["any"]]
+        first = flags.index(True)
+        assert flags[-1] is not down_again and any(flags)  # lifted; put down again or not
+        assert [i["success"] for _, i in steps["any"]] == [t >= first for t in range(75)]
+        assert [i["success"] for _, i in steps["final"]] == flags  # the step's own flag
+        for rule in ("any", "final"):
+            gained = np.subtract(
+                [r for r, _ in lowlevel_episode(view(rule, bonus=10.0), down_again)],
+                [r for r, _ in steps[rule]],
+            )
+            at = {"any": first, "final": None if down_again else 74}[rule]
+            assert gained.tolist() == pytest.approx([10.0 * (t == at) for t in range(75)])
+    with pytest.raises(ValueError, match=r"success: expected one of \['any', 'final'\]"):
+        view("last")
 
 
 def test_a_bad_success_rule_is_a_clear_error():
@@ -424,6 +481,64 @@ def test_cli_bench_and_report_on_a_generic_suite(tmp_path):
     assert TOY_ARM_ID in md and "toy-arm-sparse" in md and "toy-generic" in md
     assert "| ours |" in md and "| sac-wp |" in md
     assert (report / "report.html").exists()
+
+
+FINAL_SUITE = f"""
+[toy-final]
+description = "the registered toy arm, success counted at the last step"
+suite_env = "generic"
+robot = "{ROBOT_PATH}"
+env_id = "{TOY_ARM_ID}"
+num_waypoints = 3
+steps_per_waypoint = 25
+success = "final"
+episodes = 3
+eval_episodes = 2
+seeds = 1
+agents = ["ours", "sac"]
+
+[[toy-final.tasks]]
+task = "toy"
+"""
+
+
+def test_cli_bench_evaluates_by_the_suites_success_rule_and_the_report_shows_it(tmp_path, capsys):
+    from waypoint_rl.cli import main
+
+    suites = tmp_path / "suites.toml"
+    suites.write_text(FINAL_SUITE)
+    out = tmp_path / "toy.jsonl"
+    common = ["--suites-file", str(suites), "--suite", "toy-final", "--out", str(out)]
+    common += ["--workers", "0", "--no-progress", "--set", "ours.n_members=2"]
+    common += ["--set", "ours.hidden=[16]", "--set", "sac.learning_starts=150"]
+    assert main(["bench", "--suites-file", str(suites), "--list"]) == 0
+    assert "success final" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as bad:
+        main(["bench", *common, "--success", "last"])
+    assert bad.value.code == 2 and "--success: invalid choice: 'last'" in capsys.readouterr().err
+    final = cli("bench", *common, cwd=tmp_path)
+    assert final.returncode == 0, final.stderr + final.stdout
+    # The same suite under the other rule: a set-up of its own (another config hash).
+    again = cli("bench", *common, "--success", "any", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr + again.stdout
+    assert "2 runs: 0 already done, 2 ran now" in again.stdout
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(records) == 4 and all(r["status"] == "ok" for r in records), records
+    by_rule = {}
+    for r in records:
+        rule = r["eval"]["success_rule"]
+        assert r["config"]["task"].get("success", "any") == rule
+        by_rule.setdefault(rule, set()).add((r["agent"], r["config_hash"]))
+    assert {a for a, _ in by_rule["final"]} == {a for a, _ in by_rule["any"]} == {"ours", "sac"}
+    assert not {h for _, h in by_rule["final"]} & {h for _, h in by_rule["any"]}
+    report = tmp_path / "report"
+    made = cli(
+        "report", str(out), "--out", str(report), "--reps", "50", "--poi-reps", "20", cwd=tmp_path
+    )
+    assert made.returncode == 0, made.stderr
+    md = (report / "report.md").read_text()
+    assert "toy [success=final]" in md and "toy [success=any]" in md
+    assert "success counted at the last step" in md and "success counted at any step" in md
 
 
 # ---------------------------------------------------------------- generic tasks in Python

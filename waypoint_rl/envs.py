@@ -27,7 +27,7 @@ import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
 from waypoint_rl._core import WaypointController
-from waypoint_rl.config import WaypointConfig, check_bonus, is_count, real_array
+from waypoint_rl.config import SUCCESS_RULES, WaypointConfig, check_bonus, is_count, real_array
 from waypoint_rl.robots import ObsPart, RobotInterface, load_robot, reset_env, robot_for
 
 #: Gripper commands that switch open/closed yet leave ``robot.gripper_obs`` unchanged before
@@ -127,21 +127,32 @@ class FirstSuccess:
 
 
 class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
-    """Adds ``bonus`` to the reward of the first step at which ``info[success_key]`` is true,
-    once per episode, and makes ``info["success"]`` sticky ("succeeded at any step so far",
-    as :class:`WaypointEnv` reports it); the step's own flag stays in
-    ``info["step_success"]``. The low-level counterpart of ``WaypointEnv(success_bonus=…)``.
+    """Success by a rule, and a bonus for it, on a low-level env: the counterpart of
+    ``WaypointEnv(success=…, success_bonus=…)``.
+
+    ``success="any"`` (the default): ``info["success"]`` is sticky ("succeeded at any step
+    so far") and ``bonus`` is added to the reward of the first step at which
+    ``info[success_key]`` is true, once per episode. ``success="final"``:
+    ``info["success"]`` is this step's flag, so at the step that ends the episode
+    (terminated or truncated) it says whether the episode ended in success, and ``bonus`` is
+    added to that step's reward if it did. Either way the step's own flag stays in
+    ``info["step_success"]``.
 
     Example:
         >>> from waypoint_rl.robots.metaworld import make_env
         >>> env = SuccessBonus(make_env("reach-v3", seed=0), bonus=100.0)
     """
 
-    def __init__(self, env: gym.Env, bonus: float, success_key: str = "success") -> None:
-        RecordConstructorArgs.__init__(self, bonus=bonus, success_key=success_key)
+    def __init__(
+        self, env: gym.Env, bonus: float, success_key: str = "success", success: str = "any"
+    ) -> None:
+        RecordConstructorArgs.__init__(self, bonus=bonus, success_key=success_key, success=success)
         super().__init__(env)
-        self._success = FirstSuccess(bonus)
-        self.bonus = self._success.bonus
+        if not isinstance(success, str) or success not in SUCCESS_RULES:
+            raise ValueError(f"success: expected one of {list(SUCCESS_RULES)}, got {success!r}")
+        self.rule = success
+        self._success = FirstSuccess(bonus if success == "any" else 0.0)
+        self.bonus = check_bonus("bonus", bonus)
         self.success_key = success_key
         self._key_checked = False
 
@@ -167,8 +178,10 @@ class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
                 )
         now = bool(info.get(self.success_key, False))
         reward = self._success.reward(reward, now)
+        if self.rule == "final" and now and (terminated or truncated):
+            reward = float(reward) + self.bonus
         info["step_success"] = now
-        info["success"] = self._success.seen
+        info["success"] = self._success.seen if self.rule == "any" else now
         return obs, reward, terminated, truncated, info
 
 

@@ -5,8 +5,10 @@ A waypoint episode executes ``num_waypoints`` waypoints of ``steps_per_waypoint`
 steps each; the low-level view of the same task is the raw suite env cut to exactly
 ``num_waypoints * steps_per_waypoint`` steps (a time limit, reported as ``truncated``), so a
 budget in episodes is the same budget in simulator steps for both kinds of agent. Both views
-add the same ``success_bonus`` once, at the first success, and report ``info["success"]`` as
-"succeeded at any step so far".
+count success by the same rule (``success``: ``"any"``, the default, "succeeded at any step
+so far"; ``"final"``, "succeeded at the episode's last step") in ``info["success"]``, and add
+the same ``success_bonus`` once (at the first success; under ``"final"`` at the last step,
+if the episode ends in success).
 
 Example:
     >>> from waypoint_rl.baselines import TaskSpec, make_lowlevel_env, make_waypoint_env
@@ -48,8 +50,18 @@ SUITE_ENVS = (*SUITES, GENERIC)
 GENERIC_FIELDS = ("env_id", "robot")
 
 #: The wrapper settings a TaskSpec carries (the others keep WaypointConfig's defaults).
-WAYPOINT_FIELDS = ("num_waypoints", "steps_per_waypoint", "success_bonus", "anchors", "anchor_box")
+WAYPOINT_FIELDS = (
+    "num_waypoints",
+    "steps_per_waypoint",
+    "success_bonus",
+    "success",
+    "anchors",
+    "anchor_box",
+)
 _DEFAULT = WaypointConfig()
+#: Fields left out of ``to_dict`` at their default (added after results were committed: a
+#: spec that does not use them hashes as it did before they existed).
+OPTIONAL_FIELDS = {"success": _DEFAULT.success}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +76,8 @@ class TaskSpec:
         num_waypoints: waypoints per episode (T).
         steps_per_waypoint: low-level steps per waypoint; a low-level episode has
             ``num_waypoints * steps_per_waypoint`` steps (:attr:`episode_steps`).
-        success_bonus: added once to the reward when the task first succeeds (both views).
+        success_bonus: added once to the reward when the task first succeeds (both views;
+            under ``success="final"``: at the last step, if the episode ends in success).
         anchors: waypoint frames for the waypoint view (see ``WaypointEnv``), e.g.
             ``("object", "goal")``; None = the workspace box. A single string is accepted.
         anchor_box: half-extent in metres of an anchored waypoint's offset box.
@@ -74,6 +87,9 @@ class TaskSpec:
             the module that registers it).
         robot: generic only: the import path of its robot interface or of a factory
             returning one (``"mypkg.robots:my_arm"``); None: a built-in one (``robot_for``).
+        success: when an episode counts as a success, in both views, in training records
+            and in the evaluation: ``"any"`` (at any low-level step, as Meta-World scores
+            it) or ``"final"`` (at its last low-level step).
 
     Raises ``ValueError`` naming the field for an unknown suite or task or a bad number.
 
@@ -92,6 +108,7 @@ class TaskSpec:
     env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
     env_id: str | None = None
     robot: str | None = None
+    success: str = _DEFAULT.success
 
     def __post_init__(self) -> None:
         if self.suite_env not in SUITE_ENVS:
@@ -160,6 +177,9 @@ class TaskSpec:
         d = dataclasses.asdict(self)
         for k in GENERIC_FIELDS:
             if d[k] is None:
+                del d[k]
+        for k, default in OPTIONAL_FIELDS.items():
+            if d[k] == default:
                 del d[k]
         for k in ("anchors", "anchor_box"):
             if isinstance(d[k], tuple):
@@ -243,7 +263,9 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
         kwargs = dict(spec.env_kwargs)
         kwargs.setdefault("horizon", spec.episode_steps)
         inner_rs = rs.make_env(spec.task, seed=int(seed), gym_wrapper=True, **kwargs)
-        return SuccessBonus(inner_rs, spec.success_bonus, success_key="success")
+        return SuccessBonus(
+            inner_rs, spec.success_bonus, success_key="success", success=spec.success
+        )
     from waypoint_rl.robots.metaworld import _observation_space, _seed, make_env
 
     inner = make_env(spec.task, seed=int(seed), **spec.env_kwargs)
@@ -258,7 +280,7 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
         )
     env: gym.Env = _SeededLowLevel(inner, _observation_space(inner), _seed)
     env = gym.wrappers.TimeLimit(env, max_episode_steps=spec.episode_steps)
-    return SuccessBonus(env, spec.success_bonus, success_key="success")
+    return SuccessBonus(env, spec.success_bonus, success_key="success", success=spec.success)
 
 
 def _flat(env: gym.Env) -> gym.Env:
@@ -294,7 +316,9 @@ def _generic_lowlevel(spec: TaskSpec) -> gym.Env:
         space = inner.observation_space
     env: gym.Env = _SeededLowLevel(inner, space, robot.seed_fn)
     env = gym.wrappers.TimeLimit(env, max_episode_steps=spec.episode_steps)
-    return SuccessBonus(env, spec.success_bonus, success_key=robot.success_key)
+    return SuccessBonus(
+        env, spec.success_bonus, success_key=robot.success_key, success=spec.success
+    )
 
 
 def _check_spec(spec: Any) -> None:

@@ -229,8 +229,8 @@ def check_task_names_poolable(results: Results, option: str = "--pool-task-names
 
 def task_setup(r: dict[str, Any]) -> dict[str, Any]:
     """The set-up that identifies a run's task: the task part of its config (suite_env,
-    task, num_waypoints, anchors, anchor_box, steps_per_waypoint, success_bonus, and each
-    ``env_kwargs`` entry as ``env_kwargs.<key>``) and its evaluation protocol
+    task, num_waypoints, anchors, anchor_box, steps_per_waypoint, success_bonus, success,
+    and each ``env_kwargs`` entry as ``env_kwargs.<key>``) and its evaluation protocol
     (``eval_episodes``, ``eval_seed``)."""
     spec = (r.get("config") or {}).get("task") or {}
     out: dict[str, Any] = {"task": r["task"]}
@@ -239,6 +239,9 @@ def task_setup(r: dict[str, Any]) -> dict[str, Any]:
             out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
         else:
             out[k] = v
+    # TaskSpec leaves the default success rule out of its config: spell it out, so that a
+    # suite run under both rules labels its set-ups "success=any" and "success=final".
+    out.setdefault("success", "any")
     out["eval_episodes"] = r.get("eval_episodes")
     out["eval_seed"] = r.get("eval_seed")
     return out
@@ -907,6 +910,8 @@ def provenance(results: Results) -> Provenance:
                 "anchors": spec.get("anchors"),
                 "steps_per_waypoint": spec.get("steps_per_waypoint"),
                 "success_bonus": spec.get("success_bonus"),
+                # the rule the evaluation counted (TaskSpec leaves the default "any" out)
+                "success": spec.get("success", "any"),
                 "episodes": sorted({int(r["episodes"]) for r in task_runs}),
                 "eval_episodes": sorted({int(r["eval_episodes"]) for r in task_runs}),
                 "eval_seed": sorted({int(r.get("eval_seed", 0)) for r in task_runs}),

@@ -3,7 +3,7 @@
     waypoint-rl bench --suite metaworld-learning --agents ours,sac,ppo --seeds 3 \\
         --workers 2 --out results.jsonl [--episodes K | --episodes-per-waypoint K] \\
         [--eval-episodes E] [--tasks reach-v3,push-v3] [--set ours.n_members=5] \\
-        [--backend process|ray] [--address ADDR]
+        [--success any|final] [--backend process|ray] [--address ADDR]
     waypoint-rl bench --list
     waypoint-rl bench merge a.jsonl b.jsonl --out all.jsonl [--agents ours-paper,sac-wp]
     waypoint-rl report results.jsonl [more.jsonl ...] --out report/ [--one-leaderboard] \\
@@ -63,6 +63,14 @@ def add_parsers(sub: Any) -> None:
         help="training episodes per waypoint (a task gets num_waypoints x this)",
     )
     p.add_argument("--eval-episodes", type=int, help="evaluation episodes per run")
+    p.add_argument(
+        "--success",
+        choices=("any", "final"),
+        help="when an episode counts as a success, for every task: any (at any low-level "
+        "step, as Meta-World scores it) or final (at its last step); default: the suites "
+        "file's success (a task or suite key), else any. Part of each run's config, so runs "
+        "under the two rules are kept apart",
+    )
     p.add_argument(
         "--workers",
         type=int,
@@ -179,9 +187,10 @@ def cmd_list(suites_file: str | None) -> int:
         )
         for t in s.tasks:
             anchors = ",".join(str(a) for a in t["anchors"]) if t["anchors"] else "workspace"
+            rule = f"  success {t['success']}" if "success" in t else ""
             print(
                 f"  {t['task']:<28} T={t['num_waypoints']}  anchors {anchors:<22} "
-                f"episodes {s.episodes_for(t)}"
+                f"episodes {s.episodes_for(t)}{rule}"
             )
     return 0
 
@@ -234,6 +243,7 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
             eval_episodes=args.eval_episodes,
             tasks=_split(args.tasks),
             overrides=overrides,
+            success=args.success,
         )
         done = done_keys(read_records(args.out))
         for r in runs:
@@ -255,6 +265,7 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         eval_episodes=args.eval_episodes,
         tasks=_split(args.tasks),
         overrides=overrides,
+        success=args.success,
         workers=workers,
         backend=args.backend,
         address=args.address,
@@ -287,7 +298,14 @@ def cmd_merge(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         parser.error("--out: required (the results file to merge into)")
     ignored = [
         f"--{name.replace('_', '-')}"
-        for name in ("suite", "seeds", "episodes", "episodes_per_waypoint", "eval_episodes")
+        for name in (
+            "suite",
+            "seeds",
+            "episodes",
+            "episodes_per_waypoint",
+            "eval_episodes",
+            "success",
+        )
         if getattr(args, name) is not None
     ]
     if ignored or args.set:

@@ -45,6 +45,15 @@ from waypoint_rl.bench.aggregate import (
 from waypoint_rl.bench.results import EVAL_SEED
 
 DASH = "—"
+#: How a task's success rule (``TaskSpec.success``) reads in the report: only where some task
+#: of the report counts success at the last step (the rule is "any" otherwise, and reports
+#: of such results read as they did before the rule was recorded).
+SUCCESS_TEXT = {"any": "at any step", "final": "at the last step"}
+
+
+def _rules_shown(prov: Provenance) -> bool:
+    """Whether the report names each task's success rule: some task counts it at the end."""
+    return any(b.get("success", "any") != "any" for b in prov.budgets)
 
 
 # ---------------------------------------------------------------------------- blocks
@@ -781,6 +790,7 @@ def _tasks_section(results: Results, prov: Provenance) -> Section:
         ),
     ]
     budgets = {b["task"]: b for b in prov.budgets}
+    rules = _rules_shown(prov)
     for task in results.tasks:
         b = budgets[task]
         anchors = ", ".join(str(a) for a in b["anchors"]) if b["anchors"] else "workspace"
@@ -790,7 +800,9 @@ def _tasks_section(results: Results, prov: Provenance) -> Section:
                 "p",
                 f"T = {_text(b['num_waypoints'])} waypoints (anchors: {anchors}), "
                 f"{_text(b['steps_per_waypoint'])} low-level steps per waypoint, success bonus "
-                f"{_f(b['success_bonus'], 0)}; training episodes "
+                f"{_f(b['success_bonus'], 0)}"
+                + (f", success counted {SUCCESS_TEXT[b['success']]}" if rules else "")
+                + "; training episodes "
                 f"{'/'.join(map(str, b['episodes']))}, evaluation episodes "
                 f"{'/'.join(map(str, b['eval_episodes']))}.",
             )
@@ -997,6 +1009,7 @@ def _provenance_section(results: Results, prov: Provenance, command: str | None)
         )
     )
     blocks.append(("h3", "Budgets and seeds"))
+    rules = _rules_shown(prov)
     blocks.append(
         (
             "table",
@@ -1008,6 +1021,7 @@ def _provenance_section(results: Results, prov: Provenance, command: str | None)
                     "Anchors",
                     "Steps / waypoint",
                     "Success bonus",
+                    *(["Success counted"] if rules else []),
                     "Training episodes",
                     "Eval episodes (seeds)",
                     "Seeds per agent",
@@ -1020,6 +1034,7 @@ def _provenance_section(results: Results, prov: Provenance, command: str | None)
                         ", ".join(str(a) for a in b["anchors"]) if b["anchors"] else "workspace",
                         _text(b["steps_per_waypoint"]),
                         _f(b["success_bonus"], 0),
+                        *([SUCCESS_TEXT[b["success"]]] if rules else []),
                         "/".join(map(str, b["episodes"])),
                         "/".join(
                             f"{e} ({s:_}..{s + e - 1:_})"

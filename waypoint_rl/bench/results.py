@@ -17,13 +17,16 @@ A record (``schema`` 1; keys sorted in the file)::
     config_hash       16 hex digits of SHA-256 over the canonical JSON of the requested
                       config: {task, overrides, episodes, eval_episodes, eval_seed}
     config            {"agent": the agent's resolved hyperparameters (its ``config``; null
-                      if it was never made), "task": TaskSpec fields, "overrides": --set
-                      values, "episodes", "eval_episodes", "eval_seed"}
+                      if it was never made), "task": TaskSpec fields (``success`` only
+                      where it is "final"), "overrides": --set values, "episodes",
+                      "eval_episodes", "eval_seed"}
     eval_episodes, eval_seed                evaluation episode i is reset with eval_seed + i
     train             {"returns": [...], "successes": [...], "low_level_steps": [...] (one
                       entry per training episode), "episodes", "total_low_level_steps"}
     eval              {"success_rate", "mean_return", "successes": [...], "returns": [...],
-                      "low_level_steps", "episodes", "seeds": [first, last]} or null
+                      "low_level_steps", "episodes", "seeds": [first, last],
+                      "success_rule": "any" | "final", the rule the successes counted
+                      (absent from records made before it was recorded: "any")} or null
     train_s, eval_s, wall_s                 seconds: training, evaluation, the whole run
     started_at, finished_at                 UTC, ISO 8601
     command           the sweep's command line

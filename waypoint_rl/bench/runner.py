@@ -51,6 +51,7 @@ from waypoint_rl.bench.results import (
     to_jsonable,
 )
 from waypoint_rl.bench.suites import Suite, get_suite, task_spec
+from waypoint_rl.config import SUCCESS_RULES
 
 #: A callable with ``waypoint_rl.baselines.make_agent``'s signature,
 #: ``factory(name, task, seed, overrides, budget=episodes) -> BenchAgent``. It must be
@@ -305,6 +306,7 @@ def execute_run(
             raise ValueError(f"{spec.agent}.evaluate() returned no {missing} (got {result!r})")
         record["eval"] = {
             **to_jsonable(result),
+            "success_rule": task.success,  # what the successes above counted
             "episodes": spec.eval_episodes,
             "seeds": [spec.eval_seed, spec.eval_seed + spec.eval_episodes - 1],
         }
@@ -445,9 +447,14 @@ def plan_runs(
     eval_episodes: int | None = None,
     tasks: Sequence[str] | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    success: str | None = None,
 ) -> list[RunSpec]:
     """Every run of a sweep, seed-major (all tasks and agents of seed 0 first, so a partial
-    sweep already compares every agent). Budgets default to the suite's."""
+    sweep already compares every agent). Budgets default to the suite's; ``success``
+    (``"any"`` or ``"final"``) replaces every task's success rule (a task setting, so it is
+    part of the run's config and its hash)."""
+    if success is not None and (not isinstance(success, str) or success not in SUCCESS_RULES):
+        raise ValueError(f"--success: expected one of {list(SUCCESS_RULES)}, got {success!r}")
     if episodes is not None and episodes_per_waypoint is not None:
         raise ValueError("--episodes and --episodes-per-waypoint: give one or the other")
     for name, v in (
@@ -466,6 +473,8 @@ def plan_runs(
             )
         selected = [t for t in suite.tasks if t["task"] in set(tasks)]
     overrides = overrides or {}
+    if success is not None:
+        selected = [task_spec({**t, "success": success}).to_dict() for t in selected]
     runs = []
     for seed in seeds:
         for t in selected:
@@ -668,6 +677,7 @@ def run_sweep(
     eval_episodes: int | None = None,
     tasks: Sequence[str] | None = None,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    success: str | None = None,
     workers: int = 1,
     backend: str = "process",
     address: str | None = None,
@@ -692,6 +702,8 @@ def run_sweep(
         eval_episodes: evaluation episodes per run (default: the suite's).
         tasks: a subset of the suite's tasks.
         overrides: per-agent settings, ``{"ours": {"n_members": 5}}``.
+        success: ``"any"`` or ``"final"``: when an episode counts as a success, for every
+            task (default: each task's own ``success``, ``"any"`` unless its suite says).
         workers: parallel runs; 0 runs them in this process one after another.
         backend: ``"process"`` or ``"ray"``; ``address`` is the Ray cluster (None or
             ``"local"`` starts a local one with ``workers`` CPUs, ``"auto"`` joins a running one).
@@ -739,6 +751,7 @@ def run_sweep(
         eval_episodes=eval_episodes,
         tasks=tasks,
         overrides=overrides,
+        success=success,
     )
     out = Path(out)
     git = git_commit()
