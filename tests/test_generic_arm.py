@@ -349,6 +349,13 @@ def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
     evaluated = cli("eval", str(run), "--episodes", "2", cwd=tmp_path)
     assert evaluated.returncode == 0, evaluated.stderr
     assert "over 2 seeded episodes" in evaluated.stdout
+    # The agent file alone (no config.json beside it) records the inner env and the robot.
+    alone = tmp_path / "elsewhere" / "agent.zip"
+    alone.parent.mkdir()
+    alone.write_bytes((run / "agent.zip").read_bytes())
+    from_file = cli("eval", str(alone), "--episodes", "2", cwd=tmp_path)
+    assert from_file.returncode == 0, from_file.stderr
+    assert from_file.stdout == evaluated.stdout  # the same env, the same seeded episodes
     # waypoint_rl/Waypoint-v0 itself, the inner id as an --env-arg.
     generic = cli(
         "train",
@@ -371,6 +378,27 @@ def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
     )
     assert generic.returncode == 0, generic.stderr
     assert (tmp_path / "runs" / "g" / "agent.zip").exists()
+
+
+def test_cli_eval_of_an_agent_file_names_what_it_cannot_rebuild(tmp_path, capsys):
+    from waypoint_rl import ThompsonEnsemble
+    from waypoint_rl.cli import main
+
+    # A robot given as an object (not an import path) cannot be stored in the file.
+    env = gym.make(
+        "waypoint_rl/Waypoint-v0", env_id=TOY_ARM_ID, robot=toy_arm_robot(), num_waypoints=3,
+        steps_per_waypoint=25,
+    )  # fmt: skip
+    path = ThompsonEnsemble(env, seed=0, n_members=2, hidden=[16]).save(tmp_path / "a.zip")
+    with pytest.raises(SystemExit, match=r"made with \['robot'\] given as Python objects"):
+        main(["eval", str(path), "--episodes", "1"])
+    # By import path it is recorded (the CLI test above evaluates such a file).
+    env = arm()
+    path = ThompsonEnsemble(env, seed=0, n_members=2, hidden=[16]).save(tmp_path / "b.zip")
+    assert ThompsonEnsemble.load(path).spec["make_kwargs"] == {
+        "env_id": TOY_ARM_ID,
+        "robot": ROBOT_PATH,
+    }
 
 
 def test_cli_train_names_what_is_wrong_with_a_new_arm(tmp_path):

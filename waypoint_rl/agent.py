@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl._core import SequentialBandit
-from waypoint_rl.config import is_count, real_array
+from waypoint_rl.config import WaypointConfig, is_count, real_array
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
 
@@ -144,7 +144,27 @@ def _env_spec(env: gym.Env) -> dict[str, Any]:
         "context_low": list(robot.context_low),
         "context_high": list(robot.context_high),
         "env_id": None if env.spec is None else env.spec.id,
+        **_make_kwargs(env),
     }
+
+
+def _make_kwargs(env: gym.Env) -> dict[str, Any]:
+    """``make_kwargs``: the kwargs of ``gym.make`` that built ``env`` beside the wrapper
+    settings (those are ``wrapper_kwargs``) — e.g. ``env_id`` and ``robot`` (an import path)
+    of ``waypoint_rl/Waypoint-v0``, ``env_kwargs`` and ``seed`` of a suite's id — so that
+    the env can be rebuilt from the agent file alone; ``unstored_make_kwargs``: the names of
+    those that cannot be stored (a ``robot`` given as an object)."""
+    stored: dict[str, Any] = {}
+    unstored: list[str] = []
+    settings = set(WaypointConfig.names()) | {"render_mode"}
+    for k, v in ((env.spec.kwargs or {}) if env.spec is not None else {}).items():
+        if k in settings:
+            continue
+        if _json_able(v):
+            stored[k] = v
+        else:
+            unstored.append(k)
+    return {"make_kwargs": stored, "unstored_make_kwargs": unstored}
 
 
 class ThompsonEnsemble:
@@ -265,7 +285,13 @@ class ThompsonEnsemble:
                 f"{self.spec['anchor_box']}"
             )
         self.env = env
-        self.spec = {**self.spec, "mode": spec["mode"], "env_id": spec["env_id"]}
+        self.spec = {
+            **self.spec,
+            "mode": spec["mode"],
+            "env_id": spec["env_id"],
+            "make_kwargs": spec["make_kwargs"],
+            "unstored_make_kwargs": spec["unstored_make_kwargs"],
+        }
         self._vec_env = None
 
     def get_vec_normalize_env(self) -> None:
@@ -906,6 +932,12 @@ def _check_metadata(meta: dict[str, Any], bandit: SequentialBandit) -> dict[str,
         raise _LoadError("agent.json: spec.env_id must be a string or None")
     if not (spec["wrapper_kwargs"] is None or isinstance(spec["wrapper_kwargs"], dict)):
         raise _LoadError("agent.json: spec.wrapper_kwargs must be a dict or None")
+    # Files written before these were recorded lack them.
+    if not isinstance(spec.get("make_kwargs", {}), dict):
+        raise _LoadError("agent.json: spec.make_kwargs must be a dict")
+    unstored = spec.get("unstored_make_kwargs", [])
+    if not (isinstance(unstored, list) and all(isinstance(k, str) for k in unstored)):
+        raise _LoadError("agent.json: spec.unstored_make_kwargs must be a list of names")
     out["spec"] = spec
     if not isinstance(meta.get("predict_rng"), dict):
         raise _LoadError("agent.json: predict_rng must be a dict (a PCG64 state)")

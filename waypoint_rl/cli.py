@@ -373,6 +373,34 @@ def print_eval(r: dict[str, Any]) -> None:
     )
 
 
+def agent_make_kwargs(agent: Any, target: Path) -> dict[str, Any]:
+    """The kwargs of ``gym.make`` that rebuild an agent file's env: the ones it recorded
+    (``make_kwargs``: e.g. the inner ``env_id`` and the ``robot`` import path of
+    ``waypoint_rl/Waypoint-v0``), then its wrapper settings. Exits naming what is missing
+    where the file cannot rebuild it (a robot passed as an object; a file written before
+    ``make_kwargs`` were recorded, of a generic id)."""
+    from waypoint_rl.registration import GENERIC_IDS
+
+    spec = agent.spec
+    unstored = spec.get("unstored_make_kwargs") or []
+    if unstored:
+        raise SystemExit(
+            f"{target}: the agent's env was made with {unstored} given as Python objects, "
+            "which an agent file cannot record; give the robot as an import path "
+            "('mypkg.robots:my_arm') when training, evaluate the run folder, or load it in "
+            "Python: ThompsonEnsemble.load(path, env=gym.make(...))"
+        )
+    kwargs = dict(spec.get("make_kwargs") or {})
+    if spec.get("env_id") in GENERIC_IDS and "env_id" not in kwargs:
+        raise SystemExit(
+            f"{target}: the agent was trained on {spec['env_id']}, but the file does not "
+            "record which env it wrapped (written before waypoint_rl recorded it); evaluate "
+            "its run folder (its config.json records the env)"
+        )
+    kwargs.update(spec.get("wrapper_kwargs") or {"num_waypoints": spec["num_waypoints"]})
+    return kwargs
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -395,8 +423,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             raise SystemExit(
                 f"{target}: the agent does not record its env id; evaluate its run folder"
             )
-        kwargs = agent.spec.get("wrapper_kwargs") or {"num_waypoints": agent.spec["num_waypoints"]}
-        env = gym.make(env_id, **kwargs)
+        env = make_env_or_exit(env_id, agent_make_kwargs(agent, target), env_id)
         agent.set_env(env)
     result = evaluate(agent, args.episodes, seed=args.seed)
     print_eval(result)
