@@ -171,6 +171,17 @@ def test_a_gripper_action_without_effect_warns_once():
         warnings.simplefilter("error")
         for seed in range(4):
             episode(env, seed)
+    # A change must exceed the interface's gripper_obs_change to count: the toy gripper
+    # travels 1 per close, so a threshold above that takes every close for no effect.
+    insensitive = WaypointEnv(
+        ToyArmEnv(), robot(gripper_obs_change=1.5), num_waypoints=3, steps_per_waypoint=25,
+        grip_steps=5,
+    )  # fmt: skip
+    with pytest.warns(UserWarning, match="gripper_action: 3 gripper commands"):
+        for seed in range(3):
+            episode(insensitive, seed)
+    with pytest.raises(ValueError, match="gripper_obs_change: expected a positive finite change"):
+        robot(gripper_obs_change=0.0)
 
 
 def test_the_gripper_steps_count_inside_steps_per_waypoint():

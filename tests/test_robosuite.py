@@ -171,6 +171,35 @@ def test_context_and_anchors_name_the_object_positions(lift):
     np.testing.assert_array_equal(r.read_context(obs), np.r_[obs["handle_pos"], obs["door_pos"]])
 
 
+def test_a_gripper_action_without_effect_warns_on_robosuite_too():
+    """The interface names the fingers' joints (``gripper_obs``), so a wrong gripper index
+    (here the rotation about z, unused by Lift's position waypoints) is caught; the right
+    one never warns."""
+
+    def episodes(**overrides):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            env = gym.make("waypoint_rl/Robosuite-Lift", seed=0, **SMALL, **overrides)
+            robot = waypoint_env(env).robot
+            for seed in range(3):  # one switch to closed and one to open per episode
+                _, info = env.reset(seed=seed)
+                x, y, z = info["context"]
+                for w in ([x, y, z + 0.05, 1.0], [x, y, z + 0.1, -1.0]):
+                    env.step(env.get_wrapper_attr("to_action")(np.array(w)))
+        env.close()
+        return robot, [str(w.message) for w in caught if "gripper_action" in str(w.message)]
+
+    robot, warned = episodes()
+    assert robot.gripper_obs.key == "robot0_gripper_qpos" and robot.gripper_obs.size == 2
+    assert robot.gripper_obs_change > 1e-4  # above the fingers' drift while the arm moves
+    assert warned == []
+    _, warned = episodes(robot_overrides={"gripper_action": 5})
+    assert len(warned) == 1 and "action 5 seems to have no effect" in warned[0]
+    # The flat observation of robosuite's GymWrapper (the benchmark's view): a slice of it.
+    flat, warned = episodes(gym_wrapper=True)
+    assert flat.gripper_obs.key is None and flat.gripper_obs.size == 2 and warned == []
+
+
 # ---------------------------------------------------------------- scripted oracles
 
 

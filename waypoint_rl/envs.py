@@ -417,7 +417,8 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
 
     def _check_gripper(self, before: Any, after: Any, waypoint: np.ndarray, start: int) -> None:
         """Counts gripper commands that switched open/closed, ran their whole grip phase
-        after the open steps, and left ``robot.gripper_obs`` unchanged; warns once at
+        after the open steps, and left ``robot.gripper_obs`` unchanged (by no more than
+        ``robot.gripper_obs_change`` over their segment); warns once at
         :data:`GRIPPER_IDLE_SWITCHES` of them unless one ever changed it."""
         closing = bool(waypoint[-1] > 0)
         switched = closing != self._gripper_closed
@@ -428,7 +429,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             return
         part = self.robot.gripper_obs
         change = float(np.max(np.abs(part.read(after, "gripper_obs") - part.read(before))))
-        if change > 1e-6:
+        if change > self.robot.gripper_obs_change:
             self._gripper_verdict = "works"
             return
         self._gripper_idle += 1

@@ -121,6 +121,10 @@ class RobotInterface:
             observation, if anywhere; with it ``WaypointEnv`` warns once when gripper
             commands that switch between open and closed leave it unchanged (a wrong
             ``gripper_action`` or a blocked gripper). None: not checked.
+        gripper_obs_change: the least change of ``gripper_obs`` (its largest entry, over
+            the segment of a switching command) that counts as the gripper acting; above
+            the drift of a still gripper (robosuite's fingers drift by up to a millimetre
+            while the arm moves).
     """
 
     name: str
@@ -150,6 +154,7 @@ class RobotInterface:
     observation_space_fn: Callable[[gym.Env], gym.Space] | None = field(default=None, compare=False)
     anchors: dict[str, int] = field(default_factory=dict)
     gripper_obs: ObsPart | None = None
+    gripper_obs_change: float = 1e-6
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "context", tuple(self.context))
@@ -210,10 +215,11 @@ class RobotInterface:
                     )
             if np.any(np.array(self.context_low) > np.array(self.context_high)):
                 raise ValueError("context_high: expected context_low <= context_high")
-        for name in ("pos_scale", "rot_scale", "kp", "kp_rot"):
+        for name in ("pos_scale", "rot_scale", "kp", "kp_rot", "gripper_obs_change"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: expected a positive finite scale, got {v}")
+                what = "change" if name == "gripper_obs_change" else "scale"
+                raise ValueError(f"{name}: expected a positive finite {what}, got {v}")
         if not isinstance(self.anchors, dict):
             raise TypeError(f"anchors: expected a dict name -> context index, got {self.anchors!r}")
         object.__setattr__(self, "anchors", dict(self.anchors))

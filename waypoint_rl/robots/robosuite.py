@@ -71,6 +71,10 @@ PICKPLACE_WORKSPACE_HIGH = (0.35, 0.55, 1.3)
 #: Known bounds of any object position in the context (beyond the table's extent).
 CONTEXT_LOW = (-1.0, -1.0, 0.0)
 CONTEXT_HIGH = (1.0, 1.0, 2.0)
+#: The least change (metres) of a finger joint over a segment that counts as the gripper
+#: acting: a Panda finger travels about 2 cm between open and closed, and drifts by up to
+#: 1 mm while the arm moves with the gripper action unchanged (measured on Lift).
+GRIPPER_QPOS_CHANGE = 2e-3
 #: Half-width (radians) of the rotation box around the hand's orientation at reset.
 ROTATION_HALF_WIDTH = 1.0
 
@@ -324,7 +328,11 @@ def robosuite_robot(env: gym.Env, orientation: bool | None = None) -> RobotInter
     hand's orientation at reset when ``orientation`` (default: True for Door, as in the
     paper); gripper > 0 closes. Tracking as in the paper: ``action = 10 * (target - eef)``,
     i.e. ``kp = 0.5`` of the error per step at 5 cm per unit (OSC clips to ±1). Context: the
-    task's object positions (``CONTEXT_KEYS``), named as anchors.
+    task's object positions (``CONTEXT_KEYS``), named as anchors. ``gripper_obs``: the
+    fingers' joint positions (``robot0_gripper_qpos``), so that ``WaypointEnv`` warns when
+    gripper commands leave them unchanged (a wrong ``gripper_action`` or
+    ``gripper_open``/``gripper_close``); a ``GymWrapper`` built with ``keys`` that leave them
+    out has no such check.
     """
     u = env.unwrapped
     if not isinstance(u, RobosuiteGymEnv):
@@ -362,6 +370,10 @@ def robosuite_robot(env: gym.Env, orientation: bool | None = None) -> RobotInter
     if objects:
         anchors["object"] = 0
     out_max = np.asarray(controller.output_max, dtype=np.float64).reshape(-1)
+    try:  # the fingers' joint positions: what the wrapper's gripper check watches
+        gripper_obs = u.obs_part("robot0_gripper_qpos")
+    except ValueError:  # a GymWrapper given keys without them: no check
+        gripper_obs = None
     return RobotInterface(
         name=f"robosuite:{u.task}",
         ee_pos=u.obs_part("robot0_eef_pos"),
@@ -384,6 +396,8 @@ def robosuite_robot(env: gym.Env, orientation: bool | None = None) -> RobotInter
         kp_rot=0.5,
         success_key="success",
         anchors=anchors,
+        gripper_obs=gripper_obs,
+        gripper_obs_change=GRIPPER_QPOS_CHANGE,
     )
 
 
