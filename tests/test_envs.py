@@ -331,14 +331,15 @@ def test_anchored_waypoints_are_offsets_from_the_named_context_position():
     )
 
 
-def test_presets_make_every_listed_task_and_name_known_anchors():
-    from waypoint_rl.robots.metaworld import PRESETS, SUCCESS_BONUS, preset
+def test_a_preset_is_its_waypoints_frames_and_the_success_bonus():
+    """(Every task's preset builds its env: tests/test_presets.py.)"""
+    from waypoint_rl.robots.metaworld import preset
 
-    for task in PRESETS:
-        env = gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task))
-        assert env.get_wrapper_attr("success_bonus") == SUCCESS_BONUS
-        assert len(env.get_wrapper_attr("anchors")) == env.get_wrapper_attr("num_waypoints")
-    assert preset("hammer-v3") == {"num_waypoints": 2, "anchors": None, "success_bonus": 500.0}
+    assert preset("hammer-v3") == {
+        "num_waypoints": 2,
+        "anchors": ("object", "workspace"),
+        "success_bonus": 500.0,
+    }
     with pytest.raises(ValueError, match="task"):
         preset("door-open-v9")
 

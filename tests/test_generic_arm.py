@@ -433,27 +433,30 @@ def test_cli_train_names_what_is_wrong_with_a_new_arm(tmp_path):
     assert close.returncode == 1 and "did you mean ['faucet-open-v3'" in close.stderr
 
 
-def test_cli_train_notes_the_workspace_fallback_of_a_task_without_preset(tmp_path):
+def test_cli_train_uses_every_tasks_preset_and_notes_a_weak_one(tmp_path):
+    from waypoint_rl.robots.metaworld import PRESETS, WEAK_PRESETS
+
     args = ["--episodes", "1", "--steps-per-waypoint", "10", "--grip-steps", "2", *TINY]
     args += ["--eval-episodes", "0", "--no-progress"]
-    fallback = cli("train", "--env", "faucet-open-v3", *args, cwd=tmp_path)
-    assert fallback.returncode == 0, fallback.stderr
-    assert "note: faucet-open-v3 has no waypoint preset" in fallback.stderr
-    assert "--anchors object,goal" in fallback.stderr
-    framed = cli(
-        "train",
-        "--env",
-        "faucet-open-v3",
-        "--anchors",
-        "object",
-        *args,
-        "--run-name",
-        "framed",
-        cwd=tmp_path,
+    # A preset from the scripted experts (no -v3 suggestion needed: the id is exact).
+    faucet = cli("train", "--env", "faucet-open-v3", *args, cwd=tmp_path)
+    assert faucet.returncode == 0 and "note:" not in faucet.stderr, faucet.stderr
+    config = json.loads(
+        (tmp_path / "runs" / "MetaWorld-faucet-open-v3-T3-seed0/config.json").read_text()
     )
+    assert config["env_kwargs"]["num_waypoints"] == PRESETS["faucet-open-v3"]["num_waypoints"]
+    assert config["env_kwargs"]["anchors"] == list(PRESETS["faucet-open-v3"]["anchors"])
+    # A weak one says so, and how to set others; given frames, it does not.
+    assert "soccer-v3" in WEAK_PRESETS
+    weak = cli("train", "--env", "soccer-v3", *args, cwd=tmp_path)
+    assert weak.returncode == 0, weak.stderr
+    assert "note: the preset of soccer-v3 (3 waypoints: object, goal, goal) is weak" in weak.stderr
+    assert "--num-waypoints and --anchors" in weak.stderr
+    framed = cli(
+        "train", "--env", "soccer-v3", "--anchors", "object", *args, "--run-name", "framed",
+        cwd=tmp_path,
+    )  # fmt: skip
     assert framed.returncode == 0 and "note:" not in framed.stderr
-    preset = cli("train", "--env", "reach-v3", *args, cwd=tmp_path)
-    assert preset.returncode == 0 and "note:" not in preset.stderr
 
 
 SUITES = f"""

@@ -100,20 +100,22 @@ def env_id_of(name: str, make_kwargs: dict[str, Any] | None = None) -> tuple[str
     )
 
 
-def fallback_note(env_id: str, given: dict[str, Any]) -> str | None:
-    """The note for a Meta-World task without a preset run without frames: it falls back to
-    workspace-box waypoints (None for any other case)."""
-    from waypoint_rl.robots.metaworld import PRESETS, TASKS
+def preset_note(env_id: str, given: dict[str, Any]) -> str | None:
+    """The note for a Meta-World task run with a weak preset
+    (:data:`waypoint_rl.robots.metaworld.WEAK_PRESETS`: its scripted waypoints solve fewer
+    than 8 of 10 resets), unless waypoints or frames were given; None otherwise."""
+    from waypoint_rl.robots.metaworld import PRESETS, WEAK_PRESETS
 
     task = env_id.removeprefix("waypoint_rl/MetaWorld-")
-    if task not in TASKS or task in PRESETS or given.get("anchors") is not None:
+    if task not in WEAK_PRESETS or {"num_waypoints", "anchors"} & set(given):
         return None
-    t = given.get("num_waypoints", 2)
+    p = PRESETS[task]
+    frames = ", ".join(a or "workspace" for a in p["anchors"])
     return (
-        f"note: {task} has no waypoint preset (waypoint_rl.robots.metaworld.PRESETS), so its "
-        f"{t} waypoints are learned in the workspace box; object frames usually learn far "
-        f"faster: e.g. --num-waypoints 2 --anchors object,goal (frames: object, object2, "
-        "goal, workspace)"
+        f"note: the preset of {task} ({p['num_waypoints']} waypoints: {frames}) is weak: "
+        f"{WEAK_PRESETS[task]} (benchmarks/presets.py cut Meta-World's scripted expert into "
+        "straight segments), so learning may fail too; --num-waypoints and --anchors (frames: "
+        "object, object2, goal, workspace) set others"
     )
 
 
@@ -526,7 +528,7 @@ def _check_train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> N
         name, _, message = str(e).partition(": ")
         parser.error(f"--{name.replace('_', '-')}: {message}")
     given = {k: getattr(args, k) for k in WaypointConfig.names() if getattr(args, k) is not None}
-    note = fallback_note(args.env_id, given)
+    note = preset_note(args.env_id, given)
     if note:
         print(note, file=sys.stderr)
     from waypoint_rl.agent import METHODS, default_settings

@@ -39,12 +39,19 @@ TASKS: tuple[str, ...] = (
 #: successful trajectory above every failed one (Meta-World's dense rewards alone do not).
 SUCCESS_BONUS = 500.0
 
-#: Waypoint set-ups for tasks that were worked out here (the ten MT10 tasks): the fewest
-#: straight-line segments that solve the task (checked with scripted waypoints, in the tests
-#: and ``benchmarks/diagnose.py``) and the frame of each waypoint at reset ("object": the
-#: task's first object, e.g. the puck, the peg, or the drawer's, door's or window's handle;
-#: "goal"). Any kwarg of ``gym.make`` overrides them; tasks not listed default to 2
-#: workspace-frame waypoints.
+#: The waypoint set-up of every task: how many waypoints, the frame of each at reset
+#: ("object": the task's first object, ``obs[4:7]``, e.g. the puck, the peg, or the drawer's,
+#: door's or window's handle; "object2": the second, ``obs[11:14]``; "goal": ``obs[36:39]``;
+#: "workspace": the plain workspace box) and, where it is not ±0.2 m, the box of their
+#: offsets. The ten MT10 tasks were worked out by hand first (the fewest straight-line
+#: segments that solve the task with scripted waypoints, checked in the tests and
+#: ``benchmarks/diagnose.py``; committed benchmarks use them, so they stay as they are). The
+#: other forty come from Meta-World's scripted experts (``benchmarks/presets.py``; its table,
+#: ``benchmarks/results/presets.md``, has every one's scripted offsets and checks): each
+#: expert's hand path cut into the fewest straight segments whose median offsets, executed
+#: as scripted waypoints, solve 8 of 10 fresh resets, each waypoint in the frame its key
+#: point varies least in. "(weak)": no cut of 1 to 6 segments did (:data:`WEAK_PRESETS`).
+#: Any kwarg of ``gym.make`` overrides them.
 PRESETS: dict[str, dict[str, Any]] = {
     "reach-v3": {"num_waypoints": 1, "anchors": ("goal",)},
     "button-press-topdown-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
@@ -67,6 +74,163 @@ PRESETS: dict[str, dict[str, Any]] = {
     # where the closed window has it (the first step's reads it 0.2 m further +x), so the
     # first offset is x ≈ +0.19, near the box's edge, and the second about 0.
     "window-close-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
+    # -- From the scripted experts (benchmarks/presets.py). "closing at i": the gripper closes
+    # at the end of waypoint i; "scripted n/10": the median offsets solve n of 10 resets.
+    # Expert's path in 4 segments, closing at 1: scripted 10/10.
+    "assembly-v3": {"num_waypoints": 4, "anchors": ("object", "workspace", "goal", "goal")},
+    # Expert's path in 4 segments, closing at 2: scripted 9/10. Box z ±0.4 m.
+    "basketball-v3": {
+        "num_waypoints": 4,
+        "anchors": ("object", "object", "object", "goal"),
+        "anchor_box": (0.2, 0.2, 0.4),
+    },
+    # Expert's path in 5 segments, closing at 2: scripted 8/10. Box z ±0.3 m.
+    "bin-picking-v3": {
+        "num_waypoints": 5,
+        "anchors": ("object", "object", "object", "goal", "goal"),
+        "anchor_box": (0.2, 0.2, 0.3),
+    },
+    # Expert's path in 6 segments, closing at 1: scripted 5/10 (weak). Box x ±0.1 m.
+    "box-close-v3": {
+        "num_waypoints": 6,
+        "anchors": ("object", "object", "object", "workspace", "goal", "goal"),
+        "anchor_box": (0.1, 0.2, 0.2),
+    },
+    # Expert's path in 3 segments, gripper open: scripted 10/10. Box y ±0.3 m.
+    "button-press-topdown-wall-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "object", "object"),
+        "anchor_box": (0.2, 0.3, 0.2),
+    },
+    # Expert's path in 1 segment, gripper open: scripted 10/10.
+    "button-press-v3": {"num_waypoints": 1, "anchors": ("object",)},
+    # Expert's path in 3 segments, closing at 1, opening at 2: scripted 10/10. Box z ±0.3 m.
+    "button-press-wall-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "goal", "goal"),
+        "anchor_box": (0.2, 0.2, 0.3),
+    },
+    # Expert's path in 1 segment, gripper open: scripted 10/10.
+    "coffee-button-v3": {"num_waypoints": 1, "anchors": ("object",)},
+    # Expert's path in 3 segments, closing at 2: scripted 10/10. Box z ±0.3 m.
+    "coffee-pull-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "object", "goal"),
+        "anchor_box": (0.2, 0.2, 0.3),
+    },
+    # Expert's path in 3 segments, closing at 2: scripted 10/10. Box z ±0.3 m.
+    "coffee-push-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "object", "workspace"),
+        "anchor_box": (0.2, 0.2, 0.3),
+    },
+    # Expert's path in 3 segments, closing at 1: scripted 10/10.
+    "dial-turn-v3": {"num_waypoints": 3, "anchors": ("goal", "object", "object")},
+    # Expert's path in 3 segments, closing at 2: scripted 9/10.
+    "disassemble-v3": {"num_waypoints": 3, "anchors": ("workspace", "object", "goal")},
+    # Expert's path in 2 segments, closing at 1: scripted 10/10. Box x ±0.4 m.
+    "door-close-v3": {
+        "num_waypoints": 2,
+        "anchors": ("goal", "goal"),
+        "anchor_box": (0.4, 0.2, 0.2),
+    },
+    # Expert's path in 2 segments, gripper open: scripted 10/10. Box z ±0.3 m.
+    "door-lock-v3": {
+        "num_waypoints": 2,
+        "anchors": ("object", "object"),
+        "anchor_box": (0.2, 0.2, 0.3),
+    },
+    # Expert's path in 3 segments, closing at 1: scripted 10/10.
+    "door-unlock-v3": {"num_waypoints": 3, "anchors": ("workspace", "object", "goal")},
+    # Expert's path in 2 segments, closing at 1: scripted 10/10.
+    "faucet-close-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    # Expert's path in 3 segments, closing at 1: scripted 10/10.
+    "faucet-open-v3": {"num_waypoints": 3, "anchors": ("object", "object", "object")},
+    # Expert's path in 2 segments, closing at 1: scripted 10/10.
+    "hammer-v3": {"num_waypoints": 2, "anchors": ("object", "workspace")},
+    # Expert's path in 3 segments, closing at 1: scripted 9/10.
+    "hand-insert-v3": {"num_waypoints": 3, "anchors": ("object", "goal", "goal")},
+    # Expert's path in 2 segments, closing at 1: scripted 10/10.
+    "handle-press-side-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
+    # Expert's path in 1 segment, gripper open: scripted 10/10.
+    "handle-press-v3": {"num_waypoints": 1, "anchors": ("object",)},
+    # Expert's path in 2 segments, closing at 1: scripted 0/10 (weak).
+    "handle-pull-side-v3": {"num_waypoints": 2, "anchors": ("goal", "object")},
+    # Expert's path in 5 segments, closing at 1: scripted 0/10 (weak).
+    "handle-pull-v3": {
+        "num_waypoints": 5,
+        "anchors": ("object", "object", "object", "object", "object"),
+    },
+    # Expert's path in 2 segments, closing at 1: scripted 10/10.
+    "lever-pull-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
+    # Expert's path in 6 segments, closing at 2: scripted 7/10 (weak). Box x ±0.1, y ±0.1 m.
+    "peg-unplug-side-v3": {
+        "num_waypoints": 6,
+        "anchors": ("object", "object", "object", "object", "object", "object"),
+        "anchor_box": (0.1, 0.1, 0.2),
+    },
+    # Expert's path in 4 segments, closing at 1: scripted 0/10 (weak). Box ±(0.1, 0.1, 0.3) m.
+    "pick-out-of-hole-v3": {
+        "num_waypoints": 4,
+        "anchors": ("object", "object", "object", "goal"),
+        "anchor_box": (0.1, 0.1, 0.3),
+    },
+    # Expert's path in 2 segments, closing at 1: scripted 8/10.
+    "pick-place-wall-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    # Expert's path in 3 segments, closing at 1: scripted 10/10.
+    "plate-slide-back-side-v3": {"num_waypoints": 3, "anchors": ("object", "object", "goal")},
+    # Expert's path in 2 segments, gripper open: scripted 10/10.
+    "plate-slide-back-v3": {"num_waypoints": 2, "anchors": ("workspace", "goal")},
+    # Expert's path in 2 segments, closing at 1: scripted 7/10 (weak).
+    "plate-slide-side-v3": {"num_waypoints": 2, "anchors": ("object", "object")},
+    # Expert's path in 3 segments, gripper open: scripted 10/10.
+    "plate-slide-v3": {"num_waypoints": 3, "anchors": ("workspace", "object", "goal")},
+    # Expert's path in 3 segments, closing at 2: scripted 10/10. Box z ±0.4 m.
+    "push-back-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "object", "goal"),
+        "anchor_box": (0.2, 0.2, 0.4),
+    },
+    # Expert's path in 3 segments, closing at 1: scripted 10/10.
+    "push-wall-v3": {"num_waypoints": 3, "anchors": ("object", "workspace", "goal")},
+    # Expert's path in 1 segment, gripper open: scripted 9/10.
+    "reach-wall-v3": {"num_waypoints": 1, "anchors": ("goal",)},
+    # Expert's path in 3 segments, closing at 1: scripted 10/10. Box y ±0.4 m.
+    "shelf-place-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "goal", "goal"),
+        "anchor_box": (0.2, 0.4, 0.2),
+    },
+    # Expert's path in 3 segments, closing at 1: scripted 1/10 (weak). Box y ±0.3 m.
+    "soccer-v3": {
+        "num_waypoints": 3,
+        "anchors": ("object", "goal", "goal"),
+        "anchor_box": (0.2, 0.3, 0.2),
+    },
+    # Expert's path in 4 segments, closing at 1: scripted 8/10.
+    "stick-pull-v3": {"num_waypoints": 4, "anchors": ("object", "workspace", "object2", "goal")},
+    # Expert's path in 2 segments, closing at 1: scripted 10/10.
+    "stick-push-v3": {"num_waypoints": 2, "anchors": ("object", "workspace")},
+    # Expert's path in 2 segments, closing at 1: scripted 9/10.
+    "sweep-into-v3": {"num_waypoints": 2, "anchors": ("object", "goal")},
+    # Expert's path in 3 segments, closing at 1, opening at 2: scripted 4/10 (weak).
+    "sweep-v3": {"num_waypoints": 3, "anchors": ("object", "goal", "goal")},
+}
+
+#: Presets whose scripted waypoints solve fewer than 8 of 10 resets
+#: (``benchmarks/results/presets.md``): task -> what they solved. The expert's own key points
+#: lie in their boxes, but straight segments between them do not do what the expert does
+#: (e.g. handle-pull: its hand works under the handle and lifts it in small jerks);
+#: ``waypoint-rl train`` says so.
+WEAK_PRESETS: dict[str, str] = {
+    "box-close-v3": "its scripted waypoints solved 5 of 10 resets",
+    "handle-pull-side-v3": "its scripted waypoints solved 0 of 10 resets",
+    "handle-pull-v3": "its scripted waypoints solved 0 of 10 resets",
+    "peg-unplug-side-v3": "its scripted waypoints solved 7 of 10 resets",
+    "pick-out-of-hole-v3": "its scripted waypoints solved 0 of 10 resets",
+    "plate-slide-side-v3": "its scripted waypoints solved 7 of 10 resets",
+    "soccer-v3": "its scripted waypoints solved 1 of 10 resets",
+    "sweep-v3": "its scripted waypoints solved 4 of 10 resets",
 }
 
 
@@ -75,8 +239,7 @@ def preset(task: str) -> dict[str, Any]:
     ``gym.make("waypoint_rl/MetaWorld-<task>", **preset(task))``."""
     if task not in TASKS:
         raise ValueError(f"task: expected a Meta-World v3 task (e.g. reach-v3), got {task!r}")
-    p = PRESETS.get(task, {"num_waypoints": 2, "anchors": None})
-    return {**p, "success_bonus": SUCCESS_BONUS}
+    return {**PRESETS[task], "success_bonus": SUCCESS_BONUS}
 
 
 #: Rewards a Meta-World env can be built with (``reward=`` of :func:`make_env`, and
