@@ -105,3 +105,21 @@ def test_agent_speed_quick_records_what_ran(tmp_path):
     data = json.loads(out.read_text())
     v = data["versions"]
     assert v["torch_device"] == "cpu" and v["torch_threads"] == 1 and "cpu_model" in v
+
+
+def test_presets_writes_its_table_with_the_command_and_each_tasks_check(tmp_path):
+    out = tmp_path / "presets"
+    run(
+        "presets.py",
+        *("--tasks", "reach-v3,coffee-button-v3", "--expert-seeds", "0..2"),
+        *("--eval-seeds", "100..101", "--max-waypoints", "2", "--out", str(out)),
+    )
+    md = out.with_suffix(".md").read_text()
+    assert "Made by `benchmarks/presets.py --tasks reach-v3,coffee-button-v3" in md
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in md.splitlines() if " | " in line}
+    assert "(by hand: " in rows["reach-v3 (existing)"]  # the hand-made ten keep theirs
+    data = json.loads(out.with_suffix(".json").read_text())
+    coffee = next(t for t in data["tasks"] if t["task"] == "coffee-button-v3")
+    chosen = coffee["candidates"][coffee["chosen"]]
+    assert len(chosen["scripted"]["successes"]) == 2 and coffee["derive_used"] == 3
+    assert chosen["preset"]["num_waypoints"] <= 2 and set(data["git"]) >= {"commit", "dirty"}
