@@ -44,7 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from waypoint_rl._core import SequentialBandit
-from waypoint_rl.config import WaypointConfig, is_count, real_array
+from waypoint_rl.config import is_count, real_array
 from waypoint_rl.envs import BanditEnv, WaypointEnv
 from waypoint_rl.robots import ObsPart
 
@@ -154,6 +154,8 @@ def _make_kwargs(env: gym.Env) -> dict[str, Any]:
     of ``waypoint_rl/Waypoint-v0``, ``env_kwargs`` and ``seed`` of a suite's id — so that
     the env can be rebuilt from the agent file alone; ``unstored_make_kwargs``: the names of
     those that cannot be stored (a ``robot`` given as an object)."""
+    from waypoint_rl.config import WaypointConfig
+
     stored: dict[str, Any] = {}
     unstored: list[str] = []
     settings = set(WaypointConfig.names()) | {"render_mode"}

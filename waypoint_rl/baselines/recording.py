@@ -37,7 +37,8 @@ class EpisodeRecorder(gym.Wrapper):
 
     A record holds the episode index (0-based, counted by this recorder), the return (the
     sum of this env's rewards, so the success bonus is included), ``success`` (``info
-    ["success"]`` at the last step: sticky in our envs) and the low-level steps executed
+    ["success"]`` at the last step: in our envs the task's rule, sticky under ``"any"``, the
+    last step's under ``"final"``) and the low-level steps executed
     (``info["low_level_steps"]`` summed over steps, 1 per step when absent). Put it outside
     any reward scaling meant for the learner only.
 

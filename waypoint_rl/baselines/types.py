@@ -11,7 +11,8 @@ class EpisodeRecord(TypedDict):
 
     ``episode``: 0-based index among the agent's training episodes; ``ret``: the sum of the
     env's rewards over the episode (success bonus included; the learner's reward scaling
-    excluded); ``success``: the task succeeded at some step of the episode;
+    excluded); ``success``: the episode succeeded by the task's rule (``TaskSpec.success``: at
+    some step, the default, or at its last step);
     ``low_level_steps``: simulator steps this episode executed (``num_waypoints *
     steps_per_waypoint`` for low-level agents; fewer for ``ours`` while it learns the first
     waypoints, since it executes only the waypoints learned so far plus the current one).
