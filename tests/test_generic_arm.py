@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot
+from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot, yaw_of
 
 import waypoint_rl  # noqa: F401  (registers the ids)
 from waypoint_rl import WaypointEnv
@@ -171,6 +171,17 @@ def test_a_gripper_action_without_effect_warns_once():
         warnings.simplefilter("error")
         for seed in range(4):
             episode(env, seed)
+    # A change must exceed the interface's gripper_obs_change to count: the toy gripper
+    # travels 1 per close, so a threshold above that takes every close for no effect.
+    insensitive = WaypointEnv(
+        ToyArmEnv(), robot(gripper_obs_change=1.5), num_waypoints=3, steps_per_waypoint=25,
+        grip_steps=5,
+    )  # fmt: skip
+    with pytest.warns(UserWarning, match="gripper_action: 3 gripper commands"):
+        for seed in range(3):
+            episode(insensitive, seed)
+    with pytest.raises(ValueError, match="gripper_obs_change: expected a positive finite change"):
+        robot(gripper_obs_change=0.0)
 
 
 def test_the_gripper_steps_count_inside_steps_per_waypoint():
@@ -217,6 +228,63 @@ def test_success_final_with_terminate_on_success_ends_at_a_successful_segment():
     env = arm(num_waypoints=4, steps_per_waypoint=20, success="final", terminate_on_success=True)
     infos = episode(env, 0)
     assert len(infos) == 3 and infos[-1]["success_final"]
+
+
+def lowlevel_episode(env, down_again):
+    """The low-level view of the arm driven by a proportional script: to the cube turned to
+    its yaw, close, lift it (success from about step 30 on); with ``down_again`` it is put
+    back down while held and let go (no success at the end). Returns each step's
+    (reward, info)."""
+    env.reset(seed=0)
+    arm = env.unwrapped
+    cube, yaw = arm.cube.copy(), arm.cube_yaw
+    out = []
+    for t in range(75):
+        if t < 30:
+            target, grip = cube, 1.0 if t >= 20 else -1.0
+        elif t < 50 or not down_again:
+            target, grip = cube + np.array([0, 0, 0.2]), 1.0
+        else:
+            target, grip = cube, 1.0 if t < 60 else -1.0
+        turn = np.clip((yaw - yaw_of(arm.quat)) / 0.5, -1, 1)
+        move = np.clip((target - arm.pos) / 0.05, -1, 1)
+        _, r, _, _, info = env.step(np.r_[move, 0, 0, turn, grip].astype(np.float32))
+        out.append((r, info))
+    return out
+
+
+def test_the_low_level_view_counts_success_by_the_tasks_rule_and_pays_the_bonus_by_it():
+    from waypoint_rl.baselines import TaskSpec, make_lowlevel_env
+
+    def view(rule, bonus=0.0):
+        spec = TaskSpec(
+            "generic",
+            "toy",
+            num_waypoints=3,
+            steps_per_waypoint=25,
+            env_id=TOY_ARM_ID,
+            robot=ROBOT_PATH,
+            success=rule,
+            success_bonus=bonus,
+        )
+        return make_lowlevel_env(spec, seed=0)
+
+    for down_again in (False, True):
+        steps = {rule: lowlevel_episode(view(rule), down_again) for rule in ("any", "final")}
+        flags = [i["step_success"] for _, i in steps["any"]]
+        first = flags.index(True)
+        assert flags[-1] is not down_again and any(flags)  # lifted; put down again or not
+        assert [i["success"] for _, i in steps["any"]] == [t >= first for t in range(75)]
+        assert [i["success"] for _, i in steps["final"]] == flags  # the step's own flag
+        for rule in ("any", "final"):
+            gained = np.subtract(
+                [r for r, _ in lowlevel_episode(view(rule, bonus=10.0), down_again)],
+                [r for r, _ in steps[rule]],
+            )
+            at = {"any": first, "final": None if down_again else 74}[rule]
+            assert gained.tolist() == pytest.approx([10.0 * (t == at) for t in range(75)])
+    with pytest.raises(ValueError, match=r"success: expected one of \['any', 'final'\]"):
+        view("last")
 
 
 def test_a_bad_success_rule_is_a_clear_error():
@@ -292,6 +360,13 @@ def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
     evaluated = cli("eval", str(run), "--episodes", "2", cwd=tmp_path)
     assert evaluated.returncode == 0, evaluated.stderr
     assert "over 2 seeded episodes" in evaluated.stdout
+    # The agent file alone (no config.json beside it) records the inner env and the robot.
+    alone = tmp_path / "elsewhere" / "agent.zip"
+    alone.parent.mkdir()
+    alone.write_bytes((run / "agent.zip").read_bytes())
+    from_file = cli("eval", str(alone), "--episodes", "2", cwd=tmp_path)
+    assert from_file.returncode == 0, from_file.stderr
+    assert from_file.stdout == evaluated.stdout  # the same env, the same seeded episodes
     # waypoint_rl/Waypoint-v0 itself, the inner id as an --env-arg.
     generic = cli(
         "train",
@@ -316,6 +391,27 @@ def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
     assert (tmp_path / "runs" / "g" / "agent.zip").exists()
 
 
+def test_cli_eval_of_an_agent_file_names_what_it_cannot_rebuild(tmp_path, capsys):
+    from waypoint_rl import ThompsonEnsemble
+    from waypoint_rl.cli import main
+
+    # A robot given as an object (not an import path) cannot be stored in the file.
+    env = gym.make(
+        "waypoint_rl/Waypoint-v0", env_id=TOY_ARM_ID, robot=toy_arm_robot(), num_waypoints=3,
+        steps_per_waypoint=25,
+    )  # fmt: skip
+    path = ThompsonEnsemble(env, seed=0, n_members=2, hidden=[16]).save(tmp_path / "a.zip")
+    with pytest.raises(SystemExit, match=r"made with \['robot'\] given as Python objects"):
+        main(["eval", str(path), "--episodes", "1"])
+    # By import path it is recorded (the CLI test above evaluates such a file).
+    env = arm()
+    path = ThompsonEnsemble(env, seed=0, n_members=2, hidden=[16]).save(tmp_path / "b.zip")
+    assert ThompsonEnsemble.load(path).spec["make_kwargs"] == {
+        "env_id": TOY_ARM_ID,
+        "robot": ROBOT_PATH,
+    }
+
+
 def test_cli_train_names_what_is_wrong_with_a_new_arm(tmp_path):
     bad_path = cli("train", "--env", TOY_ARM_ID, "--robot", "tests.arm_env:toy_arm", cwd=tmp_path)
     assert bad_path.returncode == 2
@@ -337,27 +433,30 @@ def test_cli_train_names_what_is_wrong_with_a_new_arm(tmp_path):
     assert close.returncode == 1 and "did you mean ['faucet-open-v3'" in close.stderr
 
 
-def test_cli_train_notes_the_workspace_fallback_of_a_task_without_preset(tmp_path):
+def test_cli_train_uses_every_tasks_preset_and_notes_a_weak_one(tmp_path):
+    from waypoint_rl.robots.metaworld import PRESETS, WEAK_PRESETS
+
     args = ["--episodes", "1", "--steps-per-waypoint", "10", "--grip-steps", "2", *TINY]
     args += ["--eval-episodes", "0", "--no-progress"]
-    fallback = cli("train", "--env", "faucet-open-v3", *args, cwd=tmp_path)
-    assert fallback.returncode == 0, fallback.stderr
-    assert "note: faucet-open-v3 has no waypoint preset" in fallback.stderr
-    assert "--anchors object,goal" in fallback.stderr
-    framed = cli(
-        "train",
-        "--env",
-        "faucet-open-v3",
-        "--anchors",
-        "object",
-        *args,
-        "--run-name",
-        "framed",
-        cwd=tmp_path,
+    # A preset from the scripted experts (no -v3 suggestion needed: the id is exact).
+    faucet = cli("train", "--env", "faucet-open-v3", *args, cwd=tmp_path)
+    assert faucet.returncode == 0 and "note:" not in faucet.stderr, faucet.stderr
+    config = json.loads(
+        (tmp_path / "runs" / "MetaWorld-faucet-open-v3-T3-seed0/config.json").read_text()
     )
+    assert config["env_kwargs"]["num_waypoints"] == PRESETS["faucet-open-v3"]["num_waypoints"]
+    assert config["env_kwargs"]["anchors"] == list(PRESETS["faucet-open-v3"]["anchors"])
+    # A weak one says so, and how to set others; given frames, it does not.
+    assert "soccer-v3" in WEAK_PRESETS
+    weak = cli("train", "--env", "soccer-v3", *args, cwd=tmp_path)
+    assert weak.returncode == 0, weak.stderr
+    assert "note: the preset of soccer-v3 (3 waypoints: object, goal, goal) is weak" in weak.stderr
+    assert "--num-waypoints and --anchors" in weak.stderr
+    framed = cli(
+        "train", "--env", "soccer-v3", "--anchors", "object", *args, "--run-name", "framed",
+        cwd=tmp_path,
+    )  # fmt: skip
     assert framed.returncode == 0 and "note:" not in framed.stderr
-    preset = cli("train", "--env", "reach-v3", *args, cwd=tmp_path)
-    assert preset.returncode == 0 and "note:" not in preset.stderr
 
 
 SUITES = f"""
@@ -424,6 +523,64 @@ def test_cli_bench_and_report_on_a_generic_suite(tmp_path):
     assert TOY_ARM_ID in md and "toy-arm-sparse" in md and "toy-generic" in md
     assert "| ours |" in md and "| sac-wp |" in md
     assert (report / "report.html").exists()
+
+
+FINAL_SUITE = f"""
+[toy-final]
+description = "the registered toy arm, success counted at the last step"
+suite_env = "generic"
+robot = "{ROBOT_PATH}"
+env_id = "{TOY_ARM_ID}"
+num_waypoints = 3
+steps_per_waypoint = 25
+success = "final"
+episodes = 3
+eval_episodes = 2
+seeds = 1
+agents = ["ours", "sac"]
+
+[[toy-final.tasks]]
+task = "toy"
+"""
+
+
+def test_cli_bench_evaluates_by_the_suites_success_rule_and_the_report_shows_it(tmp_path, capsys):
+    from waypoint_rl.cli import main
+
+    suites = tmp_path / "suites.toml"
+    suites.write_text(FINAL_SUITE)
+    out = tmp_path / "toy.jsonl"
+    common = ["--suites-file", str(suites), "--suite", "toy-final", "--out", str(out)]
+    common += ["--workers", "0", "--no-progress", "--set", "ours.n_members=2"]
+    common += ["--set", "ours.hidden=[16]", "--set", "sac.learning_starts=150"]
+    assert main(["bench", "--suites-file", str(suites), "--list"]) == 0
+    assert "success final" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as bad:
+        main(["bench", *common, "--success", "last"])
+    assert bad.value.code == 2 and "--success: invalid choice: 'last'" in capsys.readouterr().err
+    final = cli("bench", *common, cwd=tmp_path)
+    assert final.returncode == 0, final.stderr + final.stdout
+    # The same suite under the other rule: a set-up of its own (another config hash).
+    again = cli("bench", *common, "--success", "any", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr + again.stdout
+    assert "2 runs: 0 already done, 2 ran now" in again.stdout
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(records) == 4 and all(r["status"] == "ok" for r in records), records
+    by_rule = {}
+    for r in records:
+        rule = r["eval"]["success_rule"]
+        assert r["config"]["task"].get("success", "any") == rule
+        by_rule.setdefault(rule, set()).add((r["agent"], r["config_hash"]))
+    assert {a for a, _ in by_rule["final"]} == {a for a, _ in by_rule["any"]} == {"ours", "sac"}
+    assert not {h for _, h in by_rule["final"]} & {h for _, h in by_rule["any"]}
+    report = tmp_path / "report"
+    made = cli(
+        "report", str(out), "--out", str(report), "--reps", "50", "--poi-reps", "20", cwd=tmp_path
+    )
+    assert made.returncode == 0, made.stderr
+    md = (report / "report.md").read_text()
+    assert "toy [success=final]" in md and "toy [success=any]" in md
+    assert "success counted at the last step" in md and "success counted at any step" in md
 
 
 # ---------------------------------------------------------------- generic tasks in Python

@@ -100,20 +100,22 @@ def env_id_of(name: str, make_kwargs: dict[str, Any] | None = None) -> tuple[str
     )
 
 
-def fallback_note(env_id: str, given: dict[str, Any]) -> str | None:
-    """The note for a Meta-World task without a preset run without frames: it falls back to
-    workspace-box waypoints (None for any other case)."""
-    from waypoint_rl.robots.metaworld import PRESETS, TASKS
+def preset_note(env_id: str, given: dict[str, Any]) -> str | None:
+    """The note for a Meta-World task run with a weak preset
+    (:data:`waypoint_rl.robots.metaworld.WEAK_PRESETS`: its scripted waypoints solve fewer
+    than 8 of 10 resets), unless waypoints or frames were given; None otherwise."""
+    from waypoint_rl.robots.metaworld import PRESETS, WEAK_PRESETS
 
     task = env_id.removeprefix("waypoint_rl/MetaWorld-")
-    if task not in TASKS or task in PRESETS or given.get("anchors") is not None:
+    if task not in WEAK_PRESETS or {"num_waypoints", "anchors"} & set(given):
         return None
-    t = given.get("num_waypoints", 2)
+    p = PRESETS[task]
+    frames = ", ".join(a or "workspace" for a in p["anchors"])
     return (
-        f"note: {task} has no waypoint preset (waypoint_rl.robots.metaworld.PRESETS), so its "
-        f"{t} waypoints are learned in the workspace box; object frames usually learn far "
-        f"faster: e.g. --num-waypoints 2 --anchors object,goal (frames: object, object2, "
-        "goal, workspace)"
+        f"note: the preset of {task} ({p['num_waypoints']} waypoints: {frames}) is weak: "
+        f"{WEAK_PRESETS[task]} (benchmarks/presets.py cut Meta-World's scripted expert into "
+        "straight segments), so learning may fail too; --num-waypoints and --anchors (frames: "
+        "object, object2, goal, workspace) set others"
     )
 
 
@@ -389,6 +391,34 @@ def print_eval(r: dict[str, Any]) -> None:
     )
 
 
+def agent_make_kwargs(agent: Any, target: Path) -> dict[str, Any]:
+    """The kwargs of ``gym.make`` that rebuild an agent file's env: the ones it recorded
+    (``make_kwargs``: e.g. the inner ``env_id`` and the ``robot`` import path of
+    ``waypoint_rl/Waypoint-v0``), then its wrapper settings. Exits naming what is missing
+    where the file cannot rebuild it (a robot passed as an object; a file written before
+    ``make_kwargs`` were recorded, of a generic id)."""
+    from waypoint_rl.registration import GENERIC_IDS
+
+    spec = agent.spec
+    unstored = spec.get("unstored_make_kwargs") or []
+    if unstored:
+        raise SystemExit(
+            f"{target}: the agent's env was made with {unstored} given as Python objects, "
+            "which an agent file cannot record; give the robot as an import path "
+            "('mypkg.robots:my_arm') when training, evaluate the run folder, or load it in "
+            "Python: ThompsonEnsemble.load(path, env=gym.make(...))"
+        )
+    kwargs = dict(spec.get("make_kwargs") or {})
+    if spec.get("env_id") in GENERIC_IDS and "env_id" not in kwargs:
+        raise SystemExit(
+            f"{target}: the agent was trained on {spec['env_id']}, but the file does not "
+            "record which env it wrapped (written before waypoint_rl recorded it); evaluate "
+            "its run folder (its config.json records the env)"
+        )
+    kwargs.update(spec.get("wrapper_kwargs") or {"num_waypoints": spec["num_waypoints"]})
+    return kwargs
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -411,8 +441,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             raise SystemExit(
                 f"{target}: the agent does not record its env id; evaluate its run folder"
             )
-        kwargs = agent.spec.get("wrapper_kwargs") or {"num_waypoints": agent.spec["num_waypoints"]}
-        env = gym.make(env_id, **kwargs)
+        env = make_env_or_exit(env_id, agent_make_kwargs(agent, target), env_id)
         agent.set_env(env)
     result = evaluate(agent, args.episodes, seed=args.seed)
     print_eval(result)
@@ -515,7 +544,7 @@ def _check_train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> N
         name, _, message = str(e).partition(": ")
         parser.error(f"--{name.replace('_', '-')}: {message}")
     given = {k: getattr(args, k) for k in WaypointConfig.names() if getattr(args, k) is not None}
-    note = fallback_note(args.env_id, given)
+    note = preset_note(args.env_id, given)
     if note:
         print(note, file=sys.stderr)
     from waypoint_rl.agent import METHODS, default_settings
