@@ -30,7 +30,8 @@ system:
 $(VENV)/.base: constraints.txt pyproject.toml | system
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) maturin numpy pytest ruff gymnasium metaworld mujoco scipy matplotlib tqdm rich \
-		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium robosuite h5py
+		tensorboard torch stable-baselines3 rsl-rl-lib rliable pandas ray selenium robosuite h5py \
+		imageio imageio-ffmpeg pillow
 	touch $@
 
 venv: $(VENV)/.base

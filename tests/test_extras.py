@@ -258,7 +258,7 @@ def test_require_names_the_extra_and_keeps_a_broken_install_as_the_cause(monkeyp
     assert e.value.extra == "bench"
     with pytest.raises(ValueError, match="extra: expected one of"):
         install_hint("videos")
-    assert set(EXTRAS) == {"sb3", "baselines", "bench", "robosuite", "ray"}
+    assert set(EXTRAS) == {"sb3", "baselines", "bench", "robosuite", "ray", "video"}
 
 
 def test_pyproject_extras_are_the_ones_the_errors_name():

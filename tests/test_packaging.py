@@ -70,7 +70,7 @@ def test_the_wheel_is_abi3_for_cpython_311_and_up(wheel):
     ]
     names_only = sorted(re.split(r"[<>=\[ ]", c, maxsplit=1)[0] for c in core)
     assert names_only == ["gymnasium", "metaworld", "mujoco", "numpy", "scipy", "tqdm"]
-    for extra in ("sb3", "baselines", "bench", "robosuite", "ray", "all"):
+    for extra in ("sb3", "baselines", "bench", "robosuite", "ray", "video", "all"):
         assert f"Provides-Extra: {extra}" in meta, extra
 
 

@@ -24,12 +24,15 @@ EXTRAS: dict[str, str] = {
     "bench": "rliable, pandas and matplotlib",
     "robosuite": "robosuite and h5py",
     "ray": "ray",
+    "video": "imageio, imageio-ffmpeg and Pillow",
 }
 
 #: import name -> the distribution pip knows it by.
 _DISTRIBUTIONS = {
     "stable_baselines3": "stable-baselines3",
     "rsl_rl": "rsl-rl-lib",
+    "imageio_ffmpeg": "imageio-ffmpeg",
+    "PIL": "Pillow",
 }
 
 

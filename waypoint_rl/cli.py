@@ -4,6 +4,7 @@
     waypoint-rl train --env MyArm-v0 --robot mypkg.robots:my_arm [--num-waypoints 3 ...]
     waypoint-rl train --resume runs/MetaWorld-push-v3-T2-seed0
     waypoint-rl eval RUN_OR_CHECKPOINT [--episodes 100]
+    waypoint-rl eval RUN --video [--episodes 3]
     waypoint-rl bench --suite metaworld-learning --agents ours,sac,ppo --seeds 3 --out r.jsonl
     waypoint-rl report r.jsonl --out report/
     waypoint-rl demo
@@ -17,9 +18,11 @@ and ``learning_curve.png`` (with matplotlib: the ``bench`` extra). ``--env`` als
 registered Gymnasium id (``module:Id`` imports the module that registers it first) with
 ``--robot``, the import path of its :class:`~waypoint_rl.robots.RobotInterface` (or of a
 factory returning one); ``config.json`` records both, so ``--resume`` and ``waypoint-rl eval``
-rebuild the env. ``--resume`` continues an interrupted run from its last checkpoint: training
-episodes are seeded by (seed, episode index), so the episodes after the checkpoint are
-replayed exactly and nothing is lost.
+rebuild the env. ``eval RUN --video`` writes ``rollouts.mp4`` and ``rollouts.gif`` of the
+greedy plan on the first ``--episodes`` (default 3) evaluation episodes into the run folder
+(:func:`waypoint_rl.record_rollouts`; the ``video`` extra). ``--resume`` continues an
+interrupted run from its last checkpoint: training episodes are seeded by (seed, episode
+index), so the episodes after the checkpoint are replayed exactly and nothing is lost.
 """
 
 from __future__ import annotations
@@ -414,10 +417,36 @@ def cmd_eval(args: argparse.Namespace) -> int:
         kwargs = agent.spec.get("wrapper_kwargs") or {"num_waypoints": agent.spec["num_waypoints"]}
         env = gym.make(env_id, **kwargs)
         agent.set_env(env)
-    result = evaluate(agent, args.episodes, seed=args.seed)
+    if args.video:
+        return write_video(agent, target, args)
+    result = evaluate(agent, args.episodes or 100, seed=args.seed)
     print_eval(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def write_video(agent: Any, target: Path, args: argparse.Namespace) -> int:
+    """``eval --video``: ``rollouts.mp4`` and ``rollouts.gif`` of ``--episodes`` (default 3)
+    greedy episodes from ``--seed`` in the run folder (for an agent file: beside it, named
+    after it); prints each episode's result."""
+    from waypoint_rl._extras import MissingExtraError
+    from waypoint_rl.video import record_rollouts
+
+    folder, stem = (target, "rollouts") if target.is_dir() else (target.parent, target.stem)
+    path = folder / f"{stem}.mp4"
+    try:
+        out = record_rollouts(
+            agent, agent.env, path, episodes=args.episodes or 3, seed=args.seed, gif=True
+        )
+    except (MissingExtraError, RuntimeError, TypeError, ValueError) as e:
+        raise SystemExit(f"--video: {e}") from None
+    for ep in out["episodes"]:
+        print(
+            f"seed {ep['seed']}: {'success' if ep['success'] else 'failure'}, "
+            f"return {ep['return']:.1f}, {ep['low_level_steps']} low-level steps"
+        )
+    print(f"video: {out['path']} ({out['frames']} frames); gif: {out['gif']}")
     return 0
 
 
@@ -474,9 +503,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a run folder or an agent file")
     p.add_argument("target", metavar="RUN_OR_CHECKPOINT")
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument(
+        "--episodes", type=int, help="episodes to evaluate (default 100; with --video: 3)"
+    )
     p.add_argument("--seed", type=int, default=1_000_000, help="seed of the first episode")
     p.add_argument("--json", help="also write the result here")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="write rollouts.mp4 and rollouts.gif of the greedy plan (waypoints drawn) into "
+        "the run folder instead of evaluating (needs the video extra)",
+    )
 
     p = sub.add_parser("demo", help="the engine alone on a synthetic two-waypoint task")
     p.add_argument("--episodes", type=int, default=150, help="interactions per waypoint")
@@ -542,8 +579,10 @@ def main(argv: list[str] | None = None) -> int:
         _check_train(args, parser)
         return cmd_train(args)
     if args.command == "eval":
-        if args.episodes < 1:
+        if args.episodes is not None and args.episodes < 1:
             parser.error("--episodes: expected an integer >= 1")
+        if args.video and args.json:
+            parser.error("--json: not with --video (the video's episodes are printed)")
         return cmd_eval(args)
     if args.episodes < 2:
         parser.error("--episodes: expected an integer >= 2")

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import difflib
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -172,6 +172,20 @@ class SuccessBonus(gym.Wrapper, RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
 
+class _HookedSteps:
+    """The inner env as the controller steps it when a step hook is set: ``step`` steps
+    ``env`` and then calls ``hook`` with the step's ``(obs, reward, terminated, truncated,
+    info)``."""
+
+    def __init__(self, env: gym.Env, hook: Callable[..., Any]) -> None:
+        self.env, self.hook = env, hook
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self.hook(*out)
+        return out
+
+
 class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     """A manipulation env whose actions are waypoints.
 
@@ -229,6 +243,10 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
     ``terminate_on_success=True``, or when the inner env terminates; ``truncated=True`` when
     the inner env truncates first (e.g. Meta-World's 500-step limit) — the wrapper never
     steps an env past its end.
+
+    ``step_hook`` (default None) is called after every low-level step with that step's
+    ``(obs, reward, terminated, truncated, info)`` of the inner env, inside ``step``: what
+    :func:`waypoint_rl.record_rollouts` renders its frames with.
 
     Example:
         >>> import gymnasium as gym, waypoint_rl
@@ -329,6 +347,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
             self.observation_space = observation_space
         self._obs: Any = None
         self._context: np.ndarray | None = None
+        self.step_hook: Callable[..., Any] | None = None
         self._k = 0
         self._done = True
         # Under "final" the bonus is added at the episode's end instead (see step).
@@ -519,8 +538,9 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         a = self._validate_action(action)
         waypoint = self.to_waypoint(a)
         before, start = self._obs, self._steps
+        inner = self.env if self.step_hook is None else _HookedSteps(self.env, self.step_hook)
         obs, reward, term, trunc, inner_info, steps, success, pos_err, _ = self._controller.execute(
-            self.env, self._obs, waypoint
+            inner, self._obs, waypoint
         )
         self._obs = obs
         self._k += 1
