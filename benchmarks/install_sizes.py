@@ -22,7 +22,7 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
-EXTRAS = ("sb3", "baselines", "bench", "robosuite", "ray", "all")
+EXTRAS = ("sb3", "baselines", "bench", "robosuite", "ray", "video", "all")
 ROOT = Path(__file__).resolve().parents[1]
 
 
