@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import waypoint_rl
-from waypoint_rl import record_rollouts
+from waypoint_rl import record_rollouts, record_strip
 from waypoint_rl._extras import MissingExtraError
 from waypoint_rl.cli import main
 from waypoint_rl.robots.metaworld import make_env
@@ -95,6 +95,23 @@ def test_a_scripted_reach_video_has_every_frame_and_the_arm_moves(gl, tmp_path):
     for w in out["episodes"][0]["waypoints"]:
         assert np.all(np.asarray(w) >= wenv.waypoint_low[:3] - 1e-9)
         assert np.all(np.asarray(w) <= wenv.waypoint_high[:3] + 1e-9)
+    env.close()
+
+
+def test_a_frame_strip_shows_the_start_and_each_waypoint_reached(gl, tmp_path):
+    from PIL import Image
+
+    env = gym.make("waypoint_rl/MetaWorld-reach-v3", **SHORT)
+    out = record_strip(scripted, env, tmp_path / "strip.png", seed=7, width=96, height=96)
+    assert out["panels"] == 3 and out["seed"] == 7
+    strip = np.asarray(Image.open(tmp_path / "strip.png").convert("RGB")).astype(int)
+    assert strip.shape == (96, 3 * 96, 3)
+    panels = [strip[30:, i * 96 : (i + 1) * 96] for i in range(3)]  # below the captions
+    for a, b in ((0, 1), (1, 2)):
+        assert (np.abs(panels[a] - panels[b]).sum(axis=2) > 60).mean() > 0.002, (a, b)
+    assert (out["return"], out["success"]) == pytest.approx(replay(env, [7])[0][:2])
+    with pytest.raises(ValueError, match=r"path: expected a path ending in \.png"):
+        record_strip(scripted, env, tmp_path / "strip.jpg")
     env.close()
 
 
@@ -213,6 +230,10 @@ def test_eval_video_writes_the_rollouts_into_the_run_folder(gl, tmp_path, capsys
     # reach-v3's preset: one waypoint of 10 steps; a frame at reset, the end held 15 frames.
     assert n == 2 * (1 + 10 + 15)
     assert (run / "rollouts.gif").stat().st_size > 0
+    # train left the frame strip: start and reach-v3's one waypoint, 240 x 240 each.
+    from PIL import Image
+
+    assert Image.open(run / "frame_strip.png").size == (2 * 240, 240)
     with pytest.raises(SystemExit) as exc:
         main(["eval", str(run), "--video", "--episodes", "0"])
     assert exc.value.code == 2 and "--episodes" in capsys.readouterr().err

@@ -39,7 +39,7 @@ from waypoint_rl.registration import NAMESPACE, list_env_ids, register_all
 from waypoint_rl.robots import ObsPart, RobotInterface, generic_robot
 from waypoint_rl.robots.metaworld import TASKS as METAWORLD_TASKS
 from waypoint_rl.robots.robosuite import TASKS as _ROBOSUITE_TASKS
-from waypoint_rl.video import record_rollouts
+from waypoint_rl.video import record_rollouts, record_strip
 
 #: The robosuite tasks registered as ``waypoint_rl/Robosuite-<task>`` (robosuite itself is
 #: imported only when one is made).
@@ -67,4 +67,5 @@ __all__ = [
     "generic_robot",
     "list_env_ids",
     "record_rollouts",
+    "record_strip",
 ]

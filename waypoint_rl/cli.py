@@ -14,7 +14,9 @@ then the goal's; ``waypoint_rl.robots.metaworld.PRESETS``) and the authors' sche
 episodes per waypoint). The run folder gets ``config.json``,
 ``metrics.csv`` (one row per episode), TensorBoard events and SB3's ``progress.csv`` under
 ``tb/`` (with the ``sb3`` extra), checkpoints under ``checkpoints/``, the final ``agent.zip``
-and ``learning_curve.png`` (with matplotlib: the ``bench`` extra). ``--env`` also takes any
+and ``learning_curve.png`` (with matplotlib: the ``bench`` extra) and ``frame_strip.png`` (the
+greedy plan on the first evaluation episode: start, each waypoint reached, end; rendered
+offscreen, skipped with a note where that fails). ``--env`` also takes any
 registered Gymnasium id (``module:Id`` imports the module that registers it first) with
 ``--robot``, the import path of its :class:`~waypoint_rl.robots.RobotInterface` (or of a
 factory returning one); ``config.json`` records both, so ``--resume`` and ``waypoint-rl eval``
@@ -330,8 +332,23 @@ def cmd_train(args: argparse.Namespace) -> int:
     if result:
         (run / "eval.json").write_text(json.dumps(result, indent=2))
         print_eval(result)
+    if not args.no_strip:
+        write_strip(agent, run / "frame_strip.png", args.eval_seed)
     print(f"run folder: {run}")
     return 0
+
+
+def write_strip(agent: Any, path: Path, seed: int) -> None:
+    """The run's ``frame_strip.png`` (the greedy plan on the first evaluation episode: start,
+    each waypoint reached, end); where it cannot be rendered (no OpenGL, no Pillow, not a
+    MuJoCo env) a note on stderr says why: the run is saved by then, and a picture that
+    fails does not fail it."""
+    from waypoint_rl.video import record_strip
+
+    try:
+        record_strip(agent, agent.env, path, seed=seed)
+    except Exception as e:
+        print(f"note: no {path.name} ({type(e).__name__}: {e})", file=sys.stderr)
 
 
 def make_env_or_exit(env_id: str, kwargs: dict[str, Any], name: str) -> Any:
@@ -499,6 +516,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--eval-seed", type=int, default=1_000_000)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--no-strip",
+        action="store_true",
+        help="no frame_strip.png (the greedy plan rendered at the start and each waypoint)",
+    )
     add_wrapper_options(p)
 
     p = sub.add_parser("eval", help="evaluate a run folder or an agent file")

@@ -16,10 +16,14 @@ Writing the MP4 needs imageio with its FFmpeg plugin (imageio-ffmpeg) and Pillow
 
 Example:
     >>> import gymnasium as gym, waypoint_rl
-    >>> from waypoint_rl import ThompsonEnsemble, record_rollouts
+    >>> from waypoint_rl import ThompsonEnsemble, record_rollouts, record_strip
     >>> agent = ThompsonEnsemble.load("runs/MetaWorld-push-v3-T2-seed0/agent.zip")
     >>> env = gym.make("waypoint_rl/MetaWorld-push-v3")
     >>> record_rollouts(agent, env, "push.mp4", episodes=3, gif=True)  # doctest: +SKIP
+    >>> record_strip(agent, env, "push-strip.png")  # start, each waypoint reached  # doctest: +SKIP
+
+:func:`record_strip` writes one episode as a frame strip PNG instead (start, each waypoint
+reached, the end): ``waypoint-rl train`` leaves one in the run folder.
 """
 
 from __future__ import annotations
@@ -413,6 +417,66 @@ def record_rollouts(
         "gif": None if gif_path is None else str(gif_path),
         "frames": frames,
         "episodes": results,
+    }
+
+
+def record_strip(
+    agent: Any,
+    env: Any,
+    path: str | os.PathLike,
+    *,
+    seed: int = 1_000_000,
+    camera: str | None = None,
+    width: int = 240,
+    height: int = 240,
+    shadows: bool = False,
+) -> dict[str, Any]:
+    """Writes a frame strip PNG of ``agent``'s greedy plan on the episode seeded ``seed``:
+    the state at reset, then the state as each waypoint's segment ends (the last one is the
+    episode's end), side by side, each with the waypoint markers and a caption; the last
+    says the episode's return and success. ``agent`` and ``env`` as for
+    :func:`record_rollouts`; needs Pillow (the ``video`` extra). Returns ``{"path",
+    "panels", "seed", "return", "success"}``."""
+    path = _suffix_path("path", path, ".png")
+    seed = check_count("seed", seed)
+    plan = _planner(agent)
+    wenv = _waypoint_env(agent, env)
+    pil = require("PIL.Image", "video", "record_strip (the frame strip PNG)")
+    renderer = SceneRenderer(wenv, camera=camera, width=width, height=height, shadows=shadows)
+    try:
+        obs, info = wenv.reset(seed=seed)
+        context = np.asarray(info["context"], dtype=np.float64)
+        trajectory = np.asarray(plan(context), dtype=np.float64)
+        if trajectory.ndim == 1:
+            trajectory = trajectory[None]
+        n = min(len(trajectory), wenv.num_waypoints)
+        targets = [_target(wenv, obs, trajectory[j], j) for j in range(n)]
+        panels = [annotate(renderer.render(targets, 0), [f"start (seed {seed})"])]
+        ret, success = 0.0, False
+        for j in range(n):
+            _, r, term, trunc, info = wenv.step(trajectory[j].astype(np.float32))
+            ret += r
+            success = bool(info["success"])
+            last = j == n - 1 or term or trunc
+            lines = [f"waypoint {j + 1}/{n} reached" if not last else f"end: waypoint {j + 1}/{n}"]
+            if last:
+                lines.append(f"return {ret:.1f}  success {'YES' if success else 'no'}")
+            panels.append(annotate(renderer.render(targets, None if last else j + 1), lines))
+            if term or trunc:
+                break
+    finally:
+        renderer.close()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip = np.concatenate(panels, axis=1)
+    tmp = path.with_name(path.name + ".tmp.png")
+    pil.fromarray(strip).save(tmp)
+    tmp.replace(path)
+    return {
+        "path": str(path),
+        "panels": len(panels),
+        "seed": seed,
+        "return": float(ret),
+        "success": success,
     }
 
 
