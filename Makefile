@@ -15,17 +15,19 @@ export RAYON_NUM_THREADS ?= 2
 # The system packages the set-up and the tests need (Debian 12 names), installed only where
 # one is missing: python3.11-venv (`python3 -m venv` on a system Python), libgl1 and
 # libglib2.0-0 (robosuite imports OpenCV, which loads them), chromium and chromium-driver
-# (the report test opens report.html in a real headless browser).
+# (the report test opens report.html in a real headless browser), libosmesa6 where neither
+# EGL nor OSMesa is there (MuJoCo renders the videos of tests/test_video.py offscreen).
 LDCONFIG := $(shell command -v ldconfig || echo /sbin/ldconfig)
 SYSTEM_CHECKS := $(PYTHON) -c "import ensurepip" 2>/dev/null \
 	&& $(LDCONFIG) -p | grep -q 'libGL.so.1 ' && $(LDCONFIG) -p | grep -q 'libglib-2.0.so.0 ' \
-	&& command -v chromium >/dev/null && command -v chromedriver >/dev/null
+	&& command -v chromium >/dev/null && command -v chromedriver >/dev/null \
+	&& $(LDCONFIG) -p | grep -qE 'libEGL.so.1 |libOSMesa.so'
 system:
 	@$(SYSTEM_CHECKS) || { \
 		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 		$$SUDO apt-get update -qq && \
 		DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
-			python3.11-venv libgl1 libglib2.0-0 chromium chromium-driver; }
+			python3.11-venv libgl1 libglib2.0-0 chromium chromium-driver libosmesa6; }
 
 $(VENV)/.base: constraints.txt pyproject.toml | system
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)

@@ -2,8 +2,10 @@
 
 A run folder holds ``config.json``, ``metrics.csv`` (:data:`METRIC_FIELDS`, one row per
 episode, rewritten atomically on resume), TensorBoard events under ``tb/`` (with the ``sb3``
-extra), checkpoints under ``checkpoints/``, the final ``agent.zip``, ``eval.json`` and
-``learning_curve.png`` (with matplotlib, the ``bench`` extra).
+extra), checkpoints under ``checkpoints/``, the final ``agent.zip``, ``eval.json``,
+``learning_curve.png`` (with matplotlib, the ``bench`` extra), ``frame_strip.png``
+(:func:`waypoint_rl.video.record_strip`) and, after ``waypoint-rl eval RUN --video``,
+``rollouts.mp4`` and ``rollouts.gif``.
 
 Example:
     >>> from pathlib import Path
