@@ -237,3 +237,19 @@ def test_eval_video_writes_the_rollouts_into_the_run_folder(gl, tmp_path, capsys
     with pytest.raises(SystemExit) as exc:
         main(["eval", str(run), "--video", "--episodes", "0"])
     assert exc.value.code == 2 and "--episodes" in capsys.readouterr().err
+
+
+def test_an_agents_video_plays_the_episodes_eval_plays(gl, tmp_path):
+    from waypoint_rl import ThompsonEnsemble
+    from waypoint_rl.cli import evaluate
+
+    env = gym.make("waypoint_rl/MetaWorldBandit-reach-v3", **{**SHORT, "num_waypoints": 1})
+    agent = ThompsonEnsemble(env, seed=0, n_members=2)
+    agent.learn(total_episodes=3)
+    out = record_rollouts(agent, None, tmp_path / "a.mp4", episodes=2, seed=11, width=64, height=64)
+    assert out["frames"] == 2 * (1 + 10 + 15)
+    result = evaluate(agent, 2, seed=11)
+    returns = [e["return"] for e in out["episodes"]]
+    assert np.mean(returns) == pytest.approx(result["mean_return"])
+    assert [e["success"] for e in out["episodes"]].count(True) / 2 == result["success_rate"]
+    env.close()
