@@ -46,7 +46,6 @@ import statistics
 import sys
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -413,17 +412,6 @@ def fmt_x(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.3g}x"
 
 
-def interpreter() -> str:
-    """The Python that runs this, as the command line records it: relative to the working
-    directory when it lives under it (``.venv/bin/python`` from the repository, as ``make``
-    runs it), else its name (no machine's absolute paths in committed results)."""
-    exe = Path(sys.executable)
-    try:
-        return str(exe.relative_to(Path.cwd()))
-    except ValueError:
-        return exe.name
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="30,300,1000", help="waypoint-2 dataset sizes")
@@ -499,6 +487,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     vers = versions()
     print("# waypoint_rl agent speed: one interaction (plan + observe), learning waypoint 2 of 2")
+    from waypoint_rl.bench.runner import interpreter
+
     print(f"command: {' '.join([interpreter(), *sys.argv])}")
     print("config: " + json.dumps(config))
     print("versions: " + json.dumps(vers))

@@ -33,12 +33,11 @@ import statistics
 import sys
 import time
 from importlib.metadata import version
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from waypoint_rl.bench.runner import cpu_model
+from waypoint_rl.bench.runner import cpu_model, interpreter
 from waypoint_rl.envs import WaypointEnv
 from waypoint_rl.robots.metaworld import make_env
 
@@ -188,17 +187,6 @@ def bench_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         "identical_observations": identical,
         "episodes_s": per_episode,
     }
-
-
-def interpreter() -> str:
-    """The Python that runs this, as the command line records it: relative to the working
-    directory when it lives under it (``.venv/bin/python`` from the repository, as ``make``
-    runs it), else its name (no machine's absolute paths in committed results)."""
-    exe = Path(sys.executable)
-    try:
-        return str(exe.relative_to(Path.cwd()))
-    except ValueError:
-        return exe.name
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -173,6 +173,17 @@ def _git(where: str | Path | None, *args: str) -> subprocess.CompletedProcess[st
     return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=30)
 
 
+def interpreter() -> str:
+    """The Python that runs this, as the command line records it: relative to the working
+    directory when it lives under it (``.venv/bin/python`` from the repository, as ``make``
+    runs it), else its name (no machine's absolute paths in committed results)."""
+    exe = Path(sys.executable)
+    try:
+        return str(exe.relative_to(Path.cwd()))
+    except ValueError:
+        return exe.name
+
+
 def git_commit(where: str | Path | None = None) -> dict[str, Any]:
     """``{"commit": HEAD or None, "dirty": bool or None}`` of the git checkout holding
     ``where`` (default: this package's source), None where there is no git or no checkout.
