@@ -41,6 +41,7 @@ pub mod state;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::ensemble::{Ensemble, Head, Scratch};
@@ -297,10 +298,16 @@ impl SequentialBandit {
     /// The phase the next exploring plan of the current waypoint will use (before any
     /// member is sampled).
     pub fn next_phase(&self) -> Phase {
+        self.phase_after(0)
+    }
+
+    /// The phase of the exploring plan `ahead` episodes after the next one, the models as
+    /// they are now (the plans of one batch: [`SequentialBandit::plan_batch`]).
+    fn phase_after(&self, ahead: usize) -> Phase {
         if self.done() {
             return Phase::Done;
         }
-        let e = self.episode;
+        let e = self.episode + ahead;
         let trained = self.ensembles[self.waypoint].train_steps() > 0;
         let c = &self.config;
         // A waypoint whose dataset starts with the last one's episodes (`carry_tail_episodes`)
@@ -479,6 +486,79 @@ impl SequentialBandit {
         self.plan_interruptible(context, explore, Some(seed), Interrupt::NEVER)
     }
 
+    /// Plans for `k` episodes at once, one per context (`contexts` is `k × context_dim`,
+    /// row-major): the plans of a vector env's round. Exploring, plan `j` is the plan of the
+    /// episode `j` after the next one, from the models as they are now: its phase is that
+    /// episode's in the schedule, and in the Thompson phase each plan maximises its own
+    /// sampled member (batch Thompson sampling). A batch never spans two waypoints (the
+    /// next one's models do not exist yet): exploring, `k` may not exceed the episodes left
+    /// of the current waypoint. `k = 1` is exactly [`SequentialBandit::plan`]. For `k > 1`
+    /// the `k` plans run in parallel, each drawing from its own stream seeded from the
+    /// learner's (which moves on by `k` draws), so they do not depend on the thread count.
+    /// Without `explore`, each is [`SequentialBandit::plan_greedy`]'s plan. A failed or
+    /// interrupted batch changes nothing; [`SequentialBandit::last_phase`] becomes the last
+    /// plan's phase.
+    pub fn plan_batch_interruptible(
+        &mut self,
+        contexts: &[f64],
+        k: usize,
+        explore: bool,
+        it: Interrupt<'_>,
+    ) -> Result<Vec<Plan>> {
+        let c = self.config.context_dim();
+        if k == 0 || contexts.len() != k * c {
+            return Err(invalid(
+                "contexts",
+                format!(
+                    "expected shape (k, {c}) with k >= 1, got {} values for k = {k}",
+                    contexts.len()
+                ),
+            ));
+        }
+        if explore && !self.done() {
+            let i = self.waypoint;
+            let left = self.config.episodes_per_waypoint[i] - self.episode;
+            if k > left {
+                return Err(invalid(
+                    "contexts",
+                    format!(
+                        "expected at most {left} contexts (the episodes left of waypoint {}; \
+                         a batch never spans two waypoints), got {k}",
+                        i + 1
+                    ),
+                ));
+            }
+        }
+        if k == 1 {
+            return Ok(vec![self.plan_interruptible(contexts, explore, None, it)?]);
+        }
+        let ctxs = contexts
+            .chunks_exact(c)
+            .map(|x| self.normalized_context(x))
+            .collect::<Result<Vec<_>>>()?;
+        let mut rng = self.rng.clone();
+        let seeds: Vec<u64> = if explore {
+            (0..k).map(|_| rng.random()).collect()
+        } else {
+            vec![self.config.seed ^ GREEDY_SALT; k]
+        };
+        let this = &*self;
+        let plans = (0..k)
+            .into_par_iter()
+            .map(|j| {
+                let mut r = Pcg64::seed_from_u64(seeds[j]);
+                this.plan_ahead(&ctxs[j], explore, j, &mut r, it)
+            })
+            .collect::<Vec<Result<Plan>>>()
+            .into_iter()
+            .collect::<Result<Vec<Plan>>>()?;
+        if explore {
+            self.rng = rng;
+        }
+        self.last_phase = plans[k - 1].phase;
+        Ok(plans)
+    }
+
     /// How the last successful plan ([`SequentialBandit::plan`] or
     /// [`SequentialBandit::plan_seeded`]) chose its last waypoint; [`Phase::Random`] before
     /// the first one (and after loading: it is not saved).
@@ -511,6 +591,19 @@ impl SequentialBandit {
         rng: &mut Pcg64,
         it: Interrupt<'_>,
     ) -> Result<Plan> {
+        self.plan_ahead(ctx, explore, 0, rng, it)
+    }
+
+    /// [`SequentialBandit::plan_with`] for the episode `ahead` episodes after the next one
+    /// (its phase in the schedule; the models as they are now).
+    fn plan_ahead(
+        &self,
+        ctx: &[f32],
+        explore: bool,
+        ahead: usize,
+        rng: &mut Pcg64,
+        it: Interrupt<'_>,
+    ) -> Result<Plan> {
         let c = &self.config;
         let d = c.waypoint_dim();
         let mut prefix = ctx.to_vec();
@@ -520,7 +613,7 @@ impl SequentialBandit {
         let frozen = self.waypoint.min(c.num_waypoints);
         let mut phase = match (self.done(), explore) {
             (true, _) => Phase::Done,
-            (false, true) => self.next_phase(),
+            (false, true) => self.phase_after(ahead),
             (false, false) => Phase::Mean,
         };
         for j in 0..frozen {
@@ -739,6 +832,127 @@ impl SequentialBandit {
         Ok(())
     }
 
+    /// [`SequentialBandit::observe`] for `k` episodes at once (a vector env's round,
+    /// planned by [`SequentialBandit::plan_batch_interruptible`]): `contexts` is
+    /// `k × context_dim`, `trajectories` `k × rows × waypoint_dim` (each episode's executed
+    /// waypoints, `rows >= current_waypoint + 1`), `returns` `k` values. Every sample joins
+    /// the dataset (with the member resets of each interaction), then the ensemble trains
+    /// once, with as many Adam steps as `k` single observations would have made
+    /// (`train_steps` for each one after which the dataset holds more than `min_samples`),
+    /// and the schedule moves on by `k`. `k` may not exceed the episodes left of the
+    /// current waypoint. `k = 1` is exactly [`SequentialBandit::observe`]. Everything is
+    /// checked before anything changes, and a failed or interrupted call restores what it
+    /// changed.
+    pub fn observe_batch_interruptible(
+        &mut self,
+        contexts: &[f64],
+        trajectories: &[f64],
+        returns: &[f64],
+        it: Interrupt<'_>,
+    ) -> Result<()> {
+        let k = returns.len();
+        let c = self.config.context_dim();
+        let d = self.config.waypoint_dim();
+        if k == 0 || contexts.len() != k * c {
+            return Err(invalid(
+                "contexts",
+                format!(
+                    "expected shape (k, {c}) with k = len(returns) = {k} >= 1, got {} values",
+                    contexts.len()
+                ),
+            ));
+        }
+        if trajectories.len() % (k * d) != 0 {
+            return Err(invalid(
+                "trajectories",
+                format!(
+                    "expected shape ({k}, rows, {d}), got {} values",
+                    trajectories.len()
+                ),
+            ));
+        }
+        let per = trajectories.len() / k;
+        if k == 1 {
+            return self.observe_interruptible(contexts, trajectories, returns[0], it);
+        }
+        check_finite("returns", returns)?;
+        if self.done() {
+            for t in trajectories.chunks_exact(per) {
+                self.check_trajectory(t, 1)?;
+            }
+            self.total_episodes += k as u64;
+            return Ok(());
+        }
+        let i = self.waypoint;
+        let left = self.config.episodes_per_waypoint[i] - self.episode;
+        if k > left {
+            return Err(invalid(
+                "returns",
+                format!(
+                    "expected at most {left} episodes (those left of waypoint {}), got {k}",
+                    i + 1
+                ),
+            ));
+        }
+        if self.datasets[i].len().saturating_add(k) > limits::MAX_DATASET_ROWS {
+            return Err(invalid(
+                "trajectories",
+                format!(
+                    "waypoint {i}'s dataset holds {} samples; {k} more would pass the engine's limit of {}",
+                    self.datasets[i].len(),
+                    limits::MAX_DATASET_ROWS
+                ),
+            ));
+        }
+        let mut rows = Vec::with_capacity(k);
+        for j in 0..k {
+            let ctx = self.normalized_context(&contexts[j * c..(j + 1) * c])?;
+            let t = &trajectories[j * per..(j + 1) * per];
+            self.check_trajectory(t, i + 1)?;
+            let target = (returns[j] * self.config.return_scale) as f32;
+            if !target.is_finite() {
+                return Err(invalid(
+                    "returns",
+                    format!(
+                        "return {} × return_scale overflows float32 (at index {j})",
+                        returns[j]
+                    ),
+                ));
+            }
+            rows.push((self.model_input(&ctx, t, i + 1), target));
+        }
+        let backup = (
+            self.datasets[i].clone(),
+            self.ensembles[i].clone(),
+            self.rng.clone(),
+        );
+        let before = self.datasets[i].len();
+        let mut recorded = Ok(());
+        for (j, (x, target)) in rows.iter().enumerate() {
+            recorded = self.record(i, x, *target, j);
+            if recorded.is_err() {
+                break;
+            }
+        }
+        // The Adam steps k single observations make: one round per sample after which the
+        // dataset holds more than `min_samples`.
+        let min = self.config.min_samples;
+        let rounds = (before + 1..=before + k).filter(|&n| n > min).count();
+        let trained = recorded.and_then(|()| {
+            self.train_current_for(self.config.train_steps.saturating_mul(rounds), it)
+        });
+        if let Err(e) = trained {
+            (self.datasets[i], self.ensembles[i], self.rng) = backup;
+            return Err(e);
+        }
+        self.episode += k;
+        self.total_episodes += k as u64;
+        if self.episode >= self.config.episodes_per_waypoint[i] {
+            self.freeze()?;
+        }
+        Ok(())
+    }
+
     /// Lines 11–12 of [`SequentialBandit::observe`] once its arguments are checked.
     fn record_and_train(
         &mut self,
@@ -747,21 +961,33 @@ impl SequentialBandit {
         target: f32,
         it: Interrupt<'_>,
     ) -> Result<()> {
+        self.record(i, x, target, 0)?;
+        self.train_current(it)
+    }
+
+    /// Line 11 for the episode `ahead` episodes after the next one: the sample joins the
+    /// dataset and, early on, now and then one random member is re-initialised (diversity).
+    fn record(&mut self, i: usize, x: &[f32], target: f32, ahead: usize) -> Result<()> {
         self.datasets[i].push(x, target);
-        // Diversity: early on, now and then re-initialise one random member.
-        if self.episode < self.config.reset_until
+        if self.episode + ahead < self.config.reset_until
             && self.config.reset_prob > 0.0
             && self.rng.random_bool(self.config.reset_prob)
         {
             let k = self.rng.random_range(0..self.ensembles[i].n_members());
             self.ensembles[i].reset_member(k, &mut self.rng)?;
         }
-        self.train_current(it)
+        Ok(())
     }
 
     fn train_current(&mut self, it: Interrupt<'_>) -> Result<()> {
+        self.train_current_for(self.config.train_steps, it)
+    }
+
+    /// `steps` Adam steps per member on the current waypoint's dataset, once it holds more
+    /// than `min_samples`.
+    fn train_current_for(&mut self, steps: usize, it: Interrupt<'_>) -> Result<()> {
         let i = self.waypoint;
-        if self.datasets[i].len() <= self.config.min_samples {
+        if self.datasets[i].len() <= self.config.min_samples || steps == 0 {
             return Ok(());
         }
         let y = if self.config.normalize_returns {
@@ -770,13 +996,7 @@ impl SequentialBandit {
             self.datasets[i].y.clone()
         };
         let ds = &self.datasets[i];
-        self.ensembles[i].train_interruptible(
-            &ds.x,
-            &y,
-            self.config.train_steps,
-            &mut self.rng,
-            it,
-        )?;
+        self.ensembles[i].train_interruptible(&ds.x, &y, steps, &mut self.rng, it)?;
         Ok(())
     }
 
@@ -1409,5 +1629,213 @@ pub(super) mod tests {
         let loaded = SequentialBandit::from_bytes(&b.to_bytes().unwrap()).unwrap();
         assert_eq!(loaded, b);
         assert_eq!(loaded.last_phase(), Phase::Random);
+    }
+
+    /// A two-waypoint learner part-way through its first waypoint's Thompson phase.
+    fn batch_learner(seed: u64) -> SequentialBandit {
+        let mut c = config(1, 2, 2, vec![60, 60], seed);
+        c.random_episodes = 10;
+        c.thompson_episodes = 40;
+        c.noise_episodes = 50;
+        c.reset_prob = 0.3;
+        c.reset_until = 30;
+        let mut b = SequentialBandit::new(c).unwrap();
+        let mut ctx_rng = Pcg64::seed_from_u64(seed + 100);
+        for _ in 0..8 {
+            let c = [ctx_rng.random_range(-1.0..1.0)];
+            let p = b.plan(&c, true).unwrap();
+            b.observe(&c, &p.trajectory, two_step_return(c[0], &p.trajectory))
+                .unwrap();
+        }
+        b
+    }
+
+    #[test]
+    fn a_batch_of_one_is_exactly_a_single_plan_and_observation() {
+        let mut a = batch_learner(3);
+        let mut b = a.clone();
+        let mut ctx_rng = Pcg64::seed_from_u64(7);
+        while !a.done() {
+            let c = [ctx_rng.random_range(-1.0..1.0)];
+            let pa = a.plan(&c, true).unwrap();
+            let pb = b
+                .plan_batch_interruptible(&c, 1, true, Interrupt::NEVER)
+                .unwrap();
+            assert_eq!(pb.len(), 1);
+            assert_eq!(pa.trajectory, pb[0].trajectory);
+            assert_eq!(pa.phase, pb[0].phase);
+            let r = two_step_return(c[0], &pa.trajectory);
+            a.observe(&c, &pa.trajectory, r).unwrap();
+            b.observe_batch_interruptible(&c, &pb[0].trajectory, &[r], Interrupt::NEVER)
+                .unwrap();
+            assert!(
+                a == b,
+                "the learners diverged at episode {}",
+                a.total_episodes()
+            );
+        }
+    }
+
+    /// Runs a learner in batches of `k` to its end; the batch sizes, contexts and returns
+    /// depend only on the seed.
+    fn run_batched(mut b: SequentialBandit, k: usize) -> (SequentialBandit, Vec<Phase>) {
+        let mut ctx_rng = Pcg64::seed_from_u64(11);
+        let mut phases = Vec::new();
+        while !b.done() {
+            let i = b.current_waypoint();
+            let left = b.config().episodes_per_waypoint[i] - b.episode_in_waypoint();
+            let n = k.min(left);
+            let ctx: Vec<f64> = (0..n).map(|_| ctx_rng.random_range(-1.0..1.0)).collect();
+            let plans = b
+                .plan_batch_interruptible(&ctx, n, true, Interrupt::NEVER)
+                .unwrap();
+            assert_eq!(b.last_phase(), plans[n - 1].phase);
+            let rows = plans[0].num_waypoints;
+            let mut traj = Vec::new();
+            let mut rets = Vec::new();
+            for (j, p) in plans.iter().enumerate() {
+                assert_eq!(p.num_waypoints, rows);
+                assert_eq!(p.phase.name(), b.phase_after(j).name());
+                phases.push(p.phase);
+                rets.push(two_step_return(ctx[j], &p.trajectory));
+                traj.extend_from_slice(&p.trajectory);
+            }
+            let (before_wp, before_ep) = (b.current_waypoint(), b.episode_in_waypoint());
+            b.observe_batch_interruptible(&ctx, &traj, &rets, Interrupt::NEVER)
+                .unwrap();
+            if b.current_waypoint() == before_wp {
+                assert_eq!(b.episode_in_waypoint(), before_ep + n);
+            } else {
+                assert_eq!(
+                    b.episode_in_waypoint(),
+                    0,
+                    "a full batch freezes the waypoint"
+                );
+            }
+        }
+        (b, phases)
+    }
+
+    #[test]
+    fn batches_follow_the_schedule_sample_members_and_do_not_depend_on_the_thread_count() {
+        let start = batch_learner(5);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let (a, pa) = one.install(|| run_batched(start.clone(), 4));
+        let (b, pb) = two.install(|| run_batched(start.clone(), 4));
+        assert!(a == b, "the thread count changed the learner");
+        assert_eq!(pa, pb);
+        assert_eq!(a.total_episodes(), 120);
+        // Each Thompson plan of a batch samples its own member: not all alike.
+        let members: std::collections::BTreeSet<usize> = pa
+            .iter()
+            .filter_map(|p| match p {
+                Phase::Thompson(m) => Some(*m),
+                _ => None,
+            })
+            .collect();
+        assert!(members.len() >= 3, "members sampled: {members:?}");
+        // Every phase of the schedule was used, in the batches that crossed boundaries too.
+        for name in ["random", "thompson", "mean+noise", "mean"] {
+            assert!(pa.iter().any(|p| p.name() == name), "no {name} plan");
+        }
+        // The batched learner learns the synthetic task about as well as one episode at a
+        // time on the same budget: the greedy plan's worst return over 8 probe contexts (the
+        // best is 3), averaged over 4 seeds (batches of 4 lost 0.04 of it when written).
+        let worst = |b: &SequentialBandit| {
+            (0..8)
+                .map(|k| {
+                    let c = [-0.8 + 0.2 * k as f64];
+                    two_step_return(c[0], &b.plan_greedy(&c).unwrap().trajectory)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mean_worst = |k: usize| {
+            (0..4)
+                .map(|seed| worst(&run_batched(batch_learner(seed), k).0))
+                .sum::<f64>()
+                / 4.0
+        };
+        let (w4, w1) = (mean_worst(4), mean_worst(1));
+        assert!(
+            w4 > 2.6 && w4 > w1 - 0.15,
+            "batches of 4 {w4:.3}, of 1 {w1:.3}"
+        );
+    }
+
+    #[test]
+    fn a_batch_trains_as_many_adam_steps_as_its_single_observations() {
+        let mut c = config(1, 2, 1, vec![50], 2);
+        c.min_samples = 5;
+        c.train_steps = 7;
+        let mut b = SequentialBandit::new(c).unwrap();
+        let ctx = [0.1, 0.2, 0.3, 0.4];
+        let traj = [0.0; 8];
+        // 4 samples: the dataset holds 1..=4, none above min_samples: no training.
+        b.observe_batch_interruptible(&ctx, &traj, &[1.0, 2.0, 3.0, 4.0], Interrupt::NEVER)
+            .unwrap();
+        assert_eq!(b.ensembles[0].train_steps(), 0);
+        // 4 more: 6, 7, 8 are above 5: three rounds of 7 steps.
+        b.observe_batch_interruptible(&ctx, &traj, &[1.0, 2.0, 3.0, 4.0], Interrupt::NEVER)
+            .unwrap();
+        assert_eq!(b.ensembles[0].train_steps(), 21);
+        assert_eq!(b.dataset_len(0).unwrap(), 8);
+        assert_eq!(b.episode_in_waypoint(), 8);
+    }
+
+    #[test]
+    fn a_batch_past_the_waypoints_end_or_of_bad_shape_is_refused_and_changes_nothing() {
+        let mut b = batch_learner(9);
+        let before = b.clone();
+        let left = b.config().episodes_per_waypoint[0] - b.episode_in_waypoint();
+        let ctx = vec![0.0; left + 1];
+        let e = b
+            .plan_batch_interruptible(&ctx, left + 1, true, Interrupt::NEVER)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("contexts") && e.contains(&format!("at most {left}")),
+            "{e}"
+        );
+        // Greedy plans are not episodes of the schedule: any number.
+        let greedy = b
+            .plan_batch_interruptible(&ctx, left + 1, false, Interrupt::NEVER)
+            .unwrap();
+        assert_eq!(
+            greedy[3].trajectory,
+            b.plan_greedy(&[0.0]).unwrap().trajectory
+        );
+        let traj = vec![0.0; 2 * (left + 1)];
+        let rets = vec![1.0; left + 1];
+        let e = b
+            .observe_batch_interruptible(&ctx, &traj, &rets, Interrupt::NEVER)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("returns") && e.contains(&format!("at most {left}")),
+            "{e}"
+        );
+        let e = b
+            .observe_batch_interruptible(&[0.0, 0.0], &[0.0; 6], &[1.0, 2.0], Interrupt::NEVER)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trajectories"), "{e}");
+        let e = b
+            .observe_batch_interruptible(&[0.0, 0.0], &[0.0; 4], &[1.0, f64::NAN], Interrupt::NEVER)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("returns"), "{e}");
+        let e = b
+            .observe_batch_interruptible(&[0.0], &[0.0; 4], &[1.0, 2.0], Interrupt::NEVER)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("contexts"), "{e}");
+        assert!(b == before, "a refused batch changed the learner");
     }
 }

@@ -105,6 +105,75 @@ impl PyBandit {
         array2(py, plan.trajectory, plan.num_waypoints, d)
     }
 
+    /// Plans for a batch of episodes (a vector env's round), one per row of `contexts`
+    /// (k, context_dim): a list of k `(trajectory, phase, member)` tuples, each trajectory
+    /// an (rows, waypoint_dim) array as `plan` returns it, `phase` its name and `member` the
+    /// sampled member of a Thompson-sampling plan (else None). Exploring, plan j is the
+    /// plan of the episode j after the next one (batch Thompson sampling: each its own
+    /// member), and k may not exceed the episodes left of the current waypoint; k = 1 is
+    /// exactly `plan(context, explore)`. The plans run in parallel, without the GIL.
+    #[pyo3(signature = (contexts, explore=true))]
+    #[allow(clippy::type_complexity)]
+    fn plan_batch<'py>(
+        &mut self,
+        py: Python<'py>,
+        contexts: ArrayIn<'py>,
+        explore: bool,
+    ) -> PyResult<
+        Vec<(
+            Bound<'py, numpy::PyArray2<f64>>,
+            &'static str,
+            Option<usize>,
+        )>,
+    > {
+        let c = self.inner.config().context_dim();
+        let (cv, shape) = flat("contexts", &contexts, &[None, Some(c)])?;
+        let k = shape[0];
+        let inner = &mut self.inner;
+        let plans = interruptible(py, move |it| {
+            inner.plan_batch_interruptible(&cv, k, explore, it)
+        })?;
+        let d = self.inner.config().waypoint_dim();
+        plans
+            .into_iter()
+            .map(|p| {
+                let member = match p.phase {
+                    Phase::Thompson(m) => Some(m),
+                    _ => None,
+                };
+                Ok((
+                    array2(py, p.trajectory, p.num_waypoints, d)?,
+                    p.phase.name(),
+                    member,
+                ))
+            })
+            .collect()
+    }
+
+    /// Records a batch of executed episodes — `contexts` (k, context_dim), `trajectories`
+    /// (k, rows, waypoint_dim) with rows >= current_waypoint + 1, `returns` (k,) — then
+    /// trains once, with the Adam steps of k single observations, and advances the schedule
+    /// by k. k = 1 is exactly `observe`. Everything is checked first; a failed or
+    /// interrupted call leaves the learner as it was.
+    fn observe_batch(
+        &mut self,
+        py: Python<'_>,
+        contexts: ArrayIn<'_>,
+        trajectories: ArrayIn<'_>,
+        returns: ArrayIn<'_>,
+    ) -> PyResult<()> {
+        let c = self.inner.config().context_dim();
+        let d = self.inner.config().waypoint_dim();
+        let (rv, _) = flat("returns", &returns, &[None])?;
+        let k = rv.len();
+        let (cv, _) = flat("contexts", &contexts, &[Some(k), Some(c)])?;
+        let (tv, _) = flat("trajectories", &trajectories, &[Some(k), None, Some(d)])?;
+        let inner = &mut self.inner;
+        interruptible(py, move |it| {
+            inner.observe_batch_interruptible(&cv, &tv, &rv, it)
+        })
+    }
+
     /// Records the executed `trajectory` (k, waypoint_dim) with k >= current_waypoint + 1
     /// and its return `ret` for `context`, trains, and advances the schedule.
     fn observe(
