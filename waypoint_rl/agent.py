@@ -129,7 +129,58 @@ def _find_views(env: gym.Env) -> tuple[WaypointEnv | None, BanditEnv | None]:
     return waypoint, bandit
 
 
+#: The entries of an env's spec that fix the learner's shape: a vector env's sub-envs must
+#: agree on them, and an env given to a trained agent must match them.
+_SHAPE_KEYS = (
+    "mode",
+    "num_waypoints",
+    "waypoint_dim",
+    "gripper_index",
+    "context",
+    "context_low",
+    "context_high",
+    "anchors",
+    "anchor_box",
+)
+
+
+def _is_vector(env: Any) -> bool:
+    return isinstance(env, gym.vector.VectorEnv)
+
+
+def _vector_spec(env: gym.vector.VectorEnv) -> dict[str, Any]:
+    """The spec of a vector env's sub-envs (asked through ``call``, so an async env's work
+    too), checked to be one shape."""
+    from gymnasium.vector import AutoresetMode
+
+    mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+    if mode == AutoresetMode.DISABLED:
+        raise TypeError(
+            "env: a vector env with autoreset_mode DISABLED cannot be driven by episodes of "
+            "unequal length; build it with the default NEXT_STEP (or SAME_STEP) mode"
+        )
+    try:
+        specs = env.call("learner_spec")
+    except Exception as e:  # an AttributeError here, or raised in an async env's worker
+        raise TypeError(
+            "env: expected a vector env of WaypointEnv or BanditEnv sub-envs (e.g. "
+            "gym.make_vec('waypoint_rl/MetaWorld-reach-v3', num_envs=4)), but its sub-envs "
+            f"have no waypoint interface ({type(e).__name__}: {e})"
+        ) from None
+    first = specs[0]
+    for i, spec in enumerate(specs[1:], 1):
+        for key in _SHAPE_KEYS:
+            if spec.get(key) != first.get(key):
+                raise ValueError(
+                    f"env: the sub-envs of a vector env must share one shape, but sub-env {i} "
+                    f"has {key} {spec.get(key)!r} and sub-env 0 {first.get(key)!r}"
+                )
+    return dict(first)
+
+
 def _env_spec(env: gym.Env) -> dict[str, Any]:
+    if _is_vector(env):
+        return _vector_spec(env)
     waypoint, bandit = _find_views(env)
     if waypoint is None:
         raise TypeError(
@@ -180,6 +231,28 @@ def _make_kwargs(env: gym.Env) -> dict[str, Any]:
     return {"make_kwargs": stored, "unstored_make_kwargs": unstored}
 
 
+def _split_vector_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """A vector env's info (a dict of per-env arrays, each with its ``_key`` mask; nested
+    dicts alike) as one dict per sub-env. Under SAME_STEP autoreset a sub-env that ended
+    has its last step's info in ``final_info``: that one is returned for it."""
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
+    for key, value in info.items():
+        if key.startswith("_") or key in ("final_info", "final_obs"):
+            continue
+        mask = info.get("_" + key)
+        parts = _split_vector_info(value, n) if isinstance(value, dict) else value
+        for i in range(n):
+            if mask is None or mask[i]:
+                out[i][key] = parts[i]
+    if "final_info" in info:
+        mask = info.get("_final_info", np.zeros(n, dtype=bool))
+        finals = _split_vector_info(info["final_info"], n)
+        for i in range(n):
+            if mask[i]:
+                out[i] = finals[i]
+    return out
+
+
 class ThompsonEnsemble:
     """The waypoint learner: one waypoint at a time, Thompson sampling over reward-model
     ensembles, earlier waypoints frozen. ``method="paper"`` is the paper's Algorithm 1 with
@@ -227,6 +300,7 @@ class ThompsonEnsemble:
         self.verbose = verbose
         self.tensorboard_log = None if tensorboard_log is None else str(tensorboard_log)
         self.bandit = self._make_bandit()
+        self._check_num_envs(env)
         self.num_timesteps = 0
         self.num_low_level_steps = 0
         self.episode_log: list[dict[str, Any]] = []
@@ -245,8 +319,31 @@ class ThompsonEnsemble:
                 "env: ThompsonEnsemble drives one Gymnasium env (a WaypointEnv or BanditEnv), "
                 "not a VecEnv; pass the env itself"
             )
-        if not isinstance(env, gym.Env):
-            raise TypeError(f"env: expected a Gymnasium env or an env id, got {type(env).__name__}")
+        if not isinstance(env, gym.Env | gym.vector.VectorEnv):
+            raise TypeError(
+                f"env: expected a Gymnasium env, a Gymnasium vector env or an env id, got "
+                f"{type(env).__name__}"
+            )
+
+    def _check_num_envs(self, env: Any) -> None:
+        """A vector env plans one episode per sub-env a round, and a round never spans two
+        waypoints: more sub-envs than a waypoint's episodes are refused."""
+        if not _is_vector(env):
+            return
+        k = int(env.num_envs)
+        episodes = self.bandit.config()["episodes_per_waypoint"]
+        fewest = min(episodes)
+        if k > fewest:
+            raise ValueError(
+                f"env: a vector env of {k} sub-envs plans {k} episodes a round, but waypoint "
+                f"{episodes.index(fewest) + 1} has only {fewest} episodes (a round never spans "
+                f"two waypoints); use num_envs <= {fewest}"
+            )
+
+    @property
+    def num_envs(self) -> int:
+        """Episodes run at once: the sub-envs of a vector env, else 1."""
+        return int(self.env.num_envs) if _is_vector(self.env) else 1
 
     def _make_bandit(self) -> SequentialBandit:
         s, sp = self.settings, self.spec
@@ -272,6 +369,8 @@ class ThompsonEnsemble:
         agent itself steps the env directly), or None."""
         if self.env is None:
             return None
+        if _is_vector(self.env):
+            return self.env
         if self._vec_env is None:
             vec_env = require(
                 "stable_baselines3.common.vec_env", "sb3", "ThompsonEnsemble.get_env (a VecEnv)"
@@ -297,6 +396,7 @@ class ThompsonEnsemble:
                 f"env: its anchor_box is {spec['anchor_box']}, but the agent was built for "
                 f"{self.spec['anchor_box']}"
             )
+        self._check_num_envs(env)
         self.env = env
         self.spec = {
             **self.spec,
@@ -382,14 +482,15 @@ class ThompsonEnsemble:
         env = self.env
         if env is None:
             raise RuntimeError("env: the agent has no env; call set_env(env) first")
+        if _is_vector(env):
+            raise TypeError(
+                "env: run_episode plays one episode on a single env, but the agent's env is a "
+                "vector env (learn runs its rounds); set_env(a single env) to play one"
+            )
         episode = self.num_episodes
         if seed is None:
             seed = self._episode_seed(episode)
-        # While waypoint i is learned the first i + 1 are executed (all of them with
-        # `execute_tail`: the rest at the centre of their box); once all are learned, all.
-        k = self.spec["num_waypoints"]
-        if not self.bandit.config()["execute_tail"]:
-            k = min(self.bandit.current_waypoint + 1, k)
+        k = self._executed_waypoints()
         if self.spec["mode"] == "bandit":
             _, info = env.reset(seed=seed, options={"num_waypoints": k})
         else:
@@ -451,6 +552,127 @@ class ThompsonEnsemble:
         row["_steps"] = yield_info
         return row
 
+    def _executed_waypoints(self) -> int:
+        """Waypoints an exploring episode executes now: while waypoint i is learned the first
+        i + 1 (all of them with `execute_tail`: the rest at the centre of their box); once
+        all are learned, all."""
+        k = self.spec["num_waypoints"]
+        if not self.bandit.config()["execute_tail"]:
+            k = min(self.bandit.current_waypoint + 1, k)
+        return k
+
+    def _run_round(self, n: int) -> tuple[list[dict[str, Any]], list[tuple[Any, Any, Any]]]:
+        """A vector env's round: episodes ``num_episodes .. + n - 1`` at once, each on its own
+        sub-env (reset with the seed that episode has on a single env, so the contexts are
+        the same), planned together (one call into the engine), stepped together, observed
+        together. Sub-envs past ``n`` (the waypoint's last round) are stepped with the box's
+        centre and ignored. Returns the episodes' rows and, per vector step, the ``(rewards,
+        dones, infos)`` of the ``n`` episodes for the callbacks. As with ``run_episode``, a
+        round that does not reach ``observe_batch`` leaves the learner as it was."""
+        before, observed = self.bandit.to_bytes(), self.bandit.total_episodes
+        try:
+            return self._run_round_unguarded(n)
+        except BaseException:
+            if self.bandit.total_episodes == observed:
+                self.bandit = SequentialBandit.from_bytes(before)
+            raise
+
+    def _run_round_unguarded(
+        self, n: int
+    ) -> tuple[list[dict[str, Any]], list[tuple[Any, Any, Any]]]:
+        env: Any = self.env
+        big_k, first = int(env.num_envs), self.num_episodes
+        seeds = [self._episode_seed(first + j) for j in range(big_k)]
+        horizon, d = self.spec["num_waypoints"], self.spec["waypoint_dim"]
+        bandit_mode = self.spec["mode"] == "bandit"
+        if bandit_mode:
+            _, info = env.reset(seed=seeds, options={"num_waypoints": self._executed_waypoints()})
+        else:
+            _, info = env.reset(seed=seeds)
+        contexts = np.asarray(info["context"], dtype=np.float64).reshape(big_k, -1)[:n]
+        phase_index = self.bandit.current_waypoint
+        plans = self.bandit.plan_batch(contexts, explore=True)
+        trajs = np.stack([p[0] for p in plans])  # (n, rows, d)
+        rows_n = trajs.shape[1]
+        ret = np.zeros(n)
+        executed = np.zeros(n, dtype=np.int64)
+        last: list[dict[str, Any]] = [{} for _ in range(n)]
+        reports = []
+        if bandit_mode:
+            full = np.zeros((big_k, horizon, d), np.float32)
+            full[:n, :rows_n] = trajs
+            _, r, _, _, vinfo = env.step(full)
+            infos = _split_vector_info(vinfo, big_k)[:n]
+            ret[:] = np.asarray(r, dtype=np.float64)[:n]
+            last = infos
+            executed[:] = [int(i["num_executed"]) for i in infos]
+            steps = np.array([int(i["low_level_steps"]) for i in infos])
+            timesteps = np.ones(n, dtype=np.int64)
+            reports.append((ret.copy(), np.ones(n, dtype=bool), infos))
+        else:
+            live = np.ones(n, dtype=bool)
+            timesteps = np.zeros(n, dtype=np.int64)
+            for j in range(rows_n):
+                actions = np.zeros((big_k, d), np.float32)
+                actions[:n] = trajs[:, j]
+                _, r, term, trunc, vinfo = env.step(actions)
+                infos = _split_vector_info(vinfo, big_k)[:n]
+                r = np.where(live, np.asarray(r, dtype=np.float64)[:n], 0.0)
+                ended = live & (np.asarray(term)[:n] | np.asarray(trunc)[:n] | (j == rows_n - 1))
+                ret += r
+                executed += live
+                timesteps += live
+                for e in np.flatnonzero(live):
+                    last[e] = infos[e]
+                reports.append((r, ended, [infos[e] if live[e] else {} for e in range(n)]))
+                live &= ~ended
+                if not live.any():
+                    break
+            steps = np.array([int(i["total_low_level_steps"]) for i in last])
+        rows = []
+        total = self.num_low_level_steps
+        for e in range(n):
+            total += int(steps[e])
+            _, phase, member = plans[e]
+            rows.append(
+                {
+                    "episode": first + e,
+                    "waypoint": phase_index + 1,
+                    "phase": phase,
+                    "member": -1 if member is None else int(member),
+                    "return": float(ret[e]),
+                    "success": bool(last[e].get("success", False)),
+                    "low_level_steps": int(steps[e]),
+                    "total_low_level_steps": total,
+                    "waypoints_executed": int(executed[e]),
+                    "seed": int(seeds[e]),
+                }
+            )
+        # Logged before the learner gets them and unlogged if that fails (as run_episode).
+        self.episode_log.extend(rows)
+        try:
+            self.bandit.observe_batch(contexts, trajs, ret)
+        except BaseException:
+            del self.episode_log[-n:]
+            raise
+        self.num_timesteps += int(timesteps.sum())
+        self.num_low_level_steps = total
+        return rows, reports
+
+    def _round_size(self, target_episodes: int | None) -> int:
+        """Episodes of the next round: the sub-envs, no more than the current waypoint's
+        episodes left (a round never spans two waypoints) and the episodes asked for."""
+        n = self.num_envs
+        if not self.bandit.done:
+            left = (
+                self.bandit.config()["episodes_per_waypoint"][self.bandit.current_waypoint]
+                - self.bandit.episode_in_waypoint
+            )
+            n = min(n, left)
+        if target_episodes is not None:
+            n = min(n, target_episodes - self.num_episodes)
+        return n
+
     # ------------------------------------------------------------------ learning
     def learn(
         self,
@@ -485,6 +707,13 @@ class ThompsonEnsemble:
         if total_episodes is None and total_timesteps is None:
             total_episodes = remaining_schedule
         target_episodes = None if total_episodes is None else start_episodes + total_episodes
+        vector = _is_vector(self.env)
+        if vector and total_episodes is not None and 0 < total_episodes < self.num_envs:
+            raise ValueError(
+                f"total_episodes: {total_episodes} episode(s) to run, fewer than the vector "
+                f"env's {self.num_envs} sub-envs (a round runs one episode on each); ask for "
+                f"at least {self.num_envs}, or learn on a smaller vector env or a single env"
+            )
         pbar = None
         if progress_bar:
             from tqdm.auto import tqdm
@@ -505,34 +734,45 @@ class ThompsonEnsemble:
                 ):
                     break
                 cb.on_rollout_start()
-                row = self.run_episode(explore=True)
-                steps = row.pop("_steps")
-                for r, done, info in steps:
+                logged_before = self.num_episodes - start_episodes
+                if vector:
+                    rows, reports = self._run_round(self._round_size(target_episodes))
+                else:
+                    row = self.run_episode(explore=True)
+                    rows = [row]
+                    reports = [
+                        (np.array([r]), np.array([done]), [info])
+                        for r, done, info in row.pop("_steps")
+                    ]
+                for rewards, dones, infos in reports:
                     cb.update_locals(
                         {
-                            "rewards": np.array([r]),
-                            "dones": np.array([done]),
-                            "infos": [info],
-                            "episode_row": row,
+                            "rewards": rewards,
+                            "dones": dones,
+                            "infos": infos,
+                            "episode_row": rows[-1],
+                            "episode_rows": rows,
                         }
                     )
                     if not cb.on_step():
                         keep_going = False  # as in SB3: no further step is reported
                         break
                 cb.on_rollout_end()
-                recent_success.append(row["success"])
-                recent_return.append(row["return"])
-                if on_episode is not None:
-                    on_episode(row)
-                if pbar is not None:
-                    pbar.update(1)
-                    pbar.set_postfix(
-                        waypoint=f"{row['waypoint']}/{self.spec['num_waypoints']}",
-                        phase=row["phase"],
-                        success=f"{np.mean(recent_success):.0%}",
-                    )
+                for row in rows:
+                    recent_success.append(row["success"])
+                    recent_return.append(row["return"])
+                    if on_episode is not None:
+                        on_episode(row)
+                    if pbar is not None:
+                        pbar.update(1)
+                        pbar.set_postfix(
+                            waypoint=f"{row['waypoint']}/{self.spec['num_waypoints']}",
+                            phase=row["phase"],
+                            success=f"{np.mean(recent_success):.0%}",
+                        )
                 done_eps = self.num_episodes - start_episodes
-                if log_interval and done_eps % log_interval == 0:
+                # Every `log_interval` episodes (a round of several may pass one).
+                if log_interval and done_eps // log_interval > logged_before // log_interval:
                     log = self.logger
                     log.record("rollout/ep_rew_mean", float(np.mean(recent_return)))
                     log.record("rollout/success_rate", float(np.mean(recent_success)))

@@ -204,10 +204,21 @@ def cmd_train(args: argparse.Namespace) -> int:
         run = Path(args.resume)
         config = json.loads((run / "config.json").read_text())
         ckpt = run / "checkpoints" / "latest.zip"
-        env = gym.make(config["env_id"], **config["env_kwargs"])
+        num_envs = config.get("num_envs", 1) if args.num_envs is None else args.num_envs
+        vectorization = args.vectorization or config.get("vectorization", "async")
         if ckpt.exists():
-            agent = ThompsonEnsemble.load(ckpt, env=env)
+            agent = ThompsonEnsemble.load(ckpt)
+            # a vector env no larger than the episodes left (a round runs one on each)
+            left = agent.total_episodes_planned - agent.num_episodes
+            num_envs = max(1, min(num_envs, left))
+            env = make_train_env(
+                config["env_id"], config["env_kwargs"], config["env_id"], num_envs, vectorization
+            )
+            agent.set_env(env)
         else:  # killed before the first checkpoint: start over, same config
+            env = make_train_env(
+                config["env_id"], config["env_kwargs"], config["env_id"], num_envs, vectorization
+            )
             agent = ThompsonEnsemble(
                 env,
                 seed=config["seed"],
@@ -233,7 +244,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         run = Path(args.runs_dir) / name
         if (run / "config.json").exists() and not args.overwrite:
             raise SystemExit(f"{run} exists: use --resume {run} to continue it, or --overwrite")
-        env = make_env_or_exit(env_id, env_kwargs, args.env)
+        num_envs = 1 if args.num_envs is None else args.num_envs
+        vectorization = args.vectorization or "async"
+        per_waypoint = settings["episodes_per_waypoint"]
+        fewest = min(per_waypoint) if isinstance(per_waypoint, list) else per_waypoint
+        if isinstance(num_envs, int) and num_envs > max(fewest, 1):
+            raise SystemExit(
+                f"--num-envs {num_envs}: a round runs one episode on each sub-env and never "
+                f"spans two waypoints, but a waypoint has {fewest} episodes; use num_envs <= "
+                f"{fewest}"
+            )
+        env = make_train_env(env_id, env_kwargs, args.env, num_envs, vectorization)
         run.mkdir(parents=True, exist_ok=True)
         agent = ThompsonEnsemble(env, seed=args.seed, method=method, **settings)
         config = {
@@ -245,6 +266,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             "settings": agent.settings,
             "command": shlex.join(["waypoint-rl", *sys.argv[1:]]),
             "versions": waypoint_rl.agent._versions(),
+            "num_envs": num_envs,
+            "vectorization": vectorization,
         }
         (run / "config.json").write_text(json.dumps(config, indent=2))
         rows = []
@@ -267,14 +290,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     f = metrics_path.open("a", newline="")
     writer = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
 
+    saved_at = [agent.num_episodes]
+
     def on_episode(row: dict[str, Any]) -> None:
         row["wall_time_s"] = round(time.perf_counter() - t0, 3)
         writer.writerow(row)
         f.flush()
         rows.append({k: str(v) for k, v in row.items()})
         n = agent.num_episodes
+        if row["episode"] + 1 < n:
+            return  # not the last episode of a vector env's round: the learner is past it
+        every, before = args.checkpoint_every, saved_at[0]
+        saved_at[0] = n
         switched = agent.bandit.episode_in_waypoint == 0
-        if n % args.checkpoint_every == 0 or switched or n == agent.total_episodes_planned:
+        if n // every > before // every or switched or n == agent.total_episodes_planned:
             agent.save(ckpt_dir / "latest.zip")
             if switched:
                 agent.save(ckpt_dir / f"waypoint{row['waypoint']}.zip")
@@ -316,6 +345,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 130
     finally:
         f.close()
+        if isinstance(agent.env, gym.vector.VectorEnv):
+            agent.env.close()
+    if isinstance(agent.env, gym.vector.VectorEnv):
+        # evaluation, the frame strip and the saved agent: on one env of the same kind
+        agent.set_env(make_env_or_exit(config["env_id"], config["env_kwargs"], config["env_id"]))
     agent.save(run / "agent.zip")
     agent.save(ckpt_dir / "latest.zip")
     if available("matplotlib"):
@@ -351,6 +385,24 @@ def write_strip(agent: Any, path: Path, seed: int) -> None:
         record_strip(agent, agent.env, path, seed=seed)
     except Exception as e:
         print(f"note: no {path.name} ({type(e).__name__}: {e})", file=sys.stderr)
+
+
+def make_train_env(
+    env_id: str, kwargs: dict[str, Any], name: str, num_envs: int, vectorization: str
+) -> Any:
+    """The training env: ``make_env_or_exit``'s env, or with ``num_envs`` > 1 a Gymnasium
+    vector env of them (``gym.make_vec``, ``vectorization`` "async": one process per
+    sub-env, or "sync")."""
+    import gymnasium as gym
+
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise SystemExit(f"--num-envs: expected a positive integer, got {num_envs!r}")
+    if vectorization not in ("async", "sync"):
+        raise SystemExit(f"--vectorization: expected async or sync, got {vectorization!r}")
+    if num_envs == 1:
+        return make_env_or_exit(env_id, kwargs, name)
+    make_env_or_exit(env_id, kwargs, name).close()  # its errors name the option, here too
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization, **kwargs)
 
 
 def make_env_or_exit(env_id: str, kwargs: dict[str, Any], name: str) -> Any:
@@ -526,6 +578,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        metavar="K",
+        help="episodes at once on a Gymnasium vector env of K sub-envs (default 1; a resumed "
+        "run keeps its own)",
+    )
+    p.add_argument(
+        "--vectorization",
+        choices=("async", "sync"),
+        help="with --num-envs: one process per sub-env (async, the default) or one process",
+    )
     p.add_argument(
         "--set",
         action="append",

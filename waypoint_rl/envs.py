@@ -466,6 +466,14 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         )
 
     # -- coordinates
+    def learner_spec(self) -> dict[str, Any]:
+        """What a learner needs of this env, as plain data (waypoints, context parts and
+        bounds, frames, the ids that rebuild it): a vector env's sub-envs are asked for it
+        (``VectorEnv.call("learner_spec")``), since they may live in other processes."""
+        from waypoint_rl.agent import _env_spec
+
+        return _env_spec(self)
+
     def to_waypoint(self, action: np.ndarray, index: int | None = None) -> np.ndarray:
         """Workspace waypoint of a normalised action (clipped to [-1, 1] first), for waypoint
         ``index`` of the episode (default: the next one). Without anchors the action maps
@@ -653,6 +661,14 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
         self._done = False
         info["num_waypoints"] = self._k
         return self._context.copy(), info
+
+    def learner_spec(self) -> dict[str, Any]:
+        """What a learner needs of this env, as plain data (waypoints, context parts and
+        bounds, frames, the ids that rebuild it): a vector env's sub-envs are asked for it
+        (``VectorEnv.call("learner_spec")``), since they may live in other processes."""
+        from waypoint_rl.agent import _env_spec
+
+        return _env_spec(self)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:

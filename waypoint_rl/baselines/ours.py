@@ -21,7 +21,10 @@ anchor box allows), so every evaluation episode has the task's length.
 
 The budget comes from ``make_agent(..., budget=K)`` (or ``overrides={"budget": K}``; an
 ``episodes_per_waypoint`` override sizes the schedule directly); without one, the first
-``train(K)`` call sizes it.
+``train(K)`` call sizes it. ``num_envs`` (default 1) trains on a Gymnasium vector env of
+that many copies of the task (``vectorization``: "async", one process each, or "sync"),
+planning and observing that many episodes a round (``ThompsonEnsemble`` on a vector env);
+evaluation always runs on one env.
 
 Example:
     >>> agent = make_agent("ours", task, seed=0, budget=400)   # 200 episodes per waypoint at T=2
@@ -39,6 +42,10 @@ from waypoint_rl.agent import default_settings, scaled_schedule
 from waypoint_rl.baselines.base import BenchAgent, check_count, resolve_config, run_evaluation
 from waypoint_rl.baselines.tasks import TaskSpec, make_waypoint_env
 from waypoint_rl.baselines.types import EpisodeRecord
+
+#: How ``ours`` steps its training env (overrides beside the learner's settings): one env,
+#: or a vector env of ``num_envs`` sub-envs, each round planning that many episodes at once.
+_VECTOR: dict[str, Any] = {"num_envs": 1, "vectorization": "async"}
 
 
 class OursAgent(BenchAgent):
@@ -58,7 +65,9 @@ class OursAgent(BenchAgent):
         self.method = method
         self.name = "ours" if method == "default" else f"ours-{method}"
         # Check the keys now; the values are resolved once the budget is known.
-        resolve_config(self.name, {**default_settings(method), "budget": None}, overrides)
+        resolve_config(
+            self.name, {**default_settings(method), **_VECTOR, "budget": None}, overrides
+        )
         self._overrides = dict(overrides or {})
         if budget is not None and "budget" not in self._overrides:
             self._overrides["budget"] = budget
@@ -85,12 +94,13 @@ class OursAgent(BenchAgent):
         defaults = {
             **default_settings(self.method),
             **scaled_schedule(e, self.method),
+            **_VECTOR,
             "budget": budget,
         }
         cfg = resolve_config(self.name, defaults, self._overrides)
         cfg["hidden"] = [int(h) for h in cfg["hidden"]]
-        settings = {k: v for k, v in cfg.items() if k != "budget"}
-        self.env = make_waypoint_env(self.task, self.seed)
+        settings = {k: v for k, v in cfg.items() if k != "budget" and k not in _VECTOR}
+        self.env = self._train_env(cfg["num_envs"], cfg["vectorization"])
         try:
             self.agent = ThompsonEnsemble(self.env, seed=self.seed, method=self.method, **settings)
         except (TypeError, ValueError) as err:
@@ -98,6 +108,26 @@ class OursAgent(BenchAgent):
             self.env = None
             raise ValueError(f"overrides: {err}") from None
         self.config = {**cfg, "method": self.method}
+
+    def _train_env(self, num_envs: Any, vectorization: Any) -> Any:
+        """The training env: the task's waypoint env, or with ``num_envs`` K > 1 a Gymnasium
+        vector env of K of them ("async": one process each, or "sync")."""
+        k = check_count("num_envs", num_envs)
+        if k < 1:
+            raise ValueError(f"overrides: num_envs: expected a positive integer, got {k}")
+        if vectorization not in ("async", "sync"):
+            raise ValueError(
+                f"overrides: vectorization: expected 'async' or 'sync', got {vectorization!r}"
+            )
+        if k == 1:
+            return make_waypoint_env(self.task, self.seed)
+        import gymnasium as gym
+
+        task, seed = self.task, self.seed
+        fns = [lambda: make_waypoint_env(task, seed) for _ in range(k)]
+        if vectorization == "sync":
+            return gym.vector.SyncVectorEnv(fns)
+        return gym.vector.AsyncVectorEnv(fns, context="spawn")
 
     def train(
         self, episodes: int, on_episode: Callable[[EpisodeRecord], None] | None = None

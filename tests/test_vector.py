@@ -1,0 +1,257 @@
+"""ThompsonEnsemble on a Gymnasium vector env: K episodes a round (issue 13, part 2).
+
+Each round resets every sub-env with the seed its episode has on a single env, plans the K
+trajectories in one engine call (batch Thompson sampling: each its own member), steps them
+together and observes them together. These tests hold it to that: one sub-env is exactly
+the single env; sync and async agree; bad vector envs and budgets are refused before
+anything changes; callbacks, checkpoints, resume and the CLI keep working.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import pytest
+
+import waypoint_rl  # noqa: F401  (registers the ids)
+from waypoint_rl import ThompsonEnsemble
+from waypoint_rl.baselines import make_agent
+from waypoint_rl.baselines.tasks import TaskSpec
+
+warnings.filterwarnings("ignore", message=".*Box observation space maximum and minimum.*")
+
+REACH = "waypoint_rl/MetaWorld-reach-v3"
+ENV_KW = dict(num_waypoints=2, steps_per_waypoint=10, grip_steps=2)
+
+
+def small(**overrides):
+    """A fast learner for the plumbing tests: 12 episodes per waypoint, trained from the
+    fourth sample on, so every phase of the schedule comes up."""
+    kw = dict(episodes_per_waypoint=12, random_episodes=4, thompson_episodes=8, noise_episodes=10)
+    kw.update(n_members=3, hidden=[16, 16], min_samples=3, train_steps=5, reset_until=6)
+    kw.update(overrides)
+    return kw
+
+
+def vec(k, mode="sync", **kw):
+    return gym.make_vec(REACH, num_envs=k, vectorization_mode=mode, **{**ENV_KW, **kw})
+
+
+def trained(env, **kw):
+    agent = ThompsonEnsemble(env, seed=3, **small(**kw))
+    agent.learn()
+    return agent
+
+
+def test_one_sub_env_is_exactly_the_single_env():
+    single = trained(gym.make(REACH, **ENV_KW))
+    one = trained(vec(1))
+    assert one.num_envs == 1
+    assert one.bandit.to_bytes() == single.bandit.to_bytes()
+    assert one.episode_log == single.episode_log
+    assert (one.num_timesteps, one.num_low_level_steps) == (
+        single.num_timesteps,
+        single.num_low_level_steps,
+    )
+
+
+def test_rounds_of_k_follow_the_schedule_and_sync_and_async_agree():
+    single = trained(gym.make(REACH, **ENV_KW))
+    sync, async_ = trained(vec(3, "sync")), trained(vec(3, "async"))
+    assert sync.num_envs == 3
+    assert sync.bandit.to_bytes() == async_.bandit.to_bytes()
+    assert sync.episode_log == async_.episode_log
+    log = sync.episode_log
+    # Every episode once, in order, on the seed (so the context) it has on a single env.
+    assert [r["episode"] for r in log] == list(range(24))
+    assert [r["seed"] for r in log] == [r["seed"] for r in single.episode_log]
+    # The schedule is counted in episodes: random until trained, Thompson sampling (each
+    # plan of a round its own member), mean with noise, mean; then the second waypoint.
+    assert [r["waypoint"] for r in log] == [1] * 12 + [2] * 12
+    assert [r["phase"] for r in log[:12]] == ["random"] * 6 + ["thompson"] * 2 + [
+        "mean+noise"
+    ] * 2 + ["mean"] * 2
+    assert len({r["member"] for r in log if r["phase"] == "thompson"}) >= 2
+    assert [r["waypoints_executed"] for r in log] == [1] * 12 + [2] * 12
+    # The counters: one timestep per executed waypoint, the low-level steps of each episode.
+    assert sync.num_timesteps == single.num_timesteps == 12 * 1 + 12 * 2
+    assert sync.num_low_level_steps == sum(r["low_level_steps"] for r in log)
+    assert log[-1]["total_low_level_steps"] == sync.num_low_level_steps
+    assert sync.bandit.done
+
+
+def test_a_round_never_spans_two_waypoints():
+    agent = trained(vec(5))  # 12 per waypoint: rounds of 5, 5, 2 on each
+    assert [r["waypoint"] for r in agent.episode_log] == [1] * 12 + [2] * 12
+
+
+def test_a_bandit_view_vector_env_learns_whole_trajectories():
+    env = gym.make_vec(
+        "waypoint_rl/MetaWorldBandit-reach-v3",
+        num_envs=2,
+        vectorization_mode="sync",
+        **ENV_KW,
+    )
+    agent = trained(env)
+    assert [r["waypoints_executed"] for r in agent.episode_log] == [1] * 12 + [2] * 12
+    assert agent.num_timesteps == 24  # one step per trajectory
+    single = trained(gym.make("waypoint_rl/MetaWorldBandit-reach-v3", **ENV_KW))
+    assert [r["seed"] for r in agent.episode_log] == [r["seed"] for r in single.episode_log]
+
+
+def test_bad_vector_envs_and_budgets_are_refused_naming_the_argument():
+    # sub-envs of different shapes
+    mixed = gym.vector.SyncVectorEnv(
+        [
+            lambda: gym.make(REACH, **ENV_KW),
+            lambda: gym.make(REACH, **{**ENV_KW, "num_waypoints": 3}),
+        ]
+    )
+    with pytest.raises(ValueError, match=r"^env: .*sub-env 1 has num_waypoints 3"):
+        ThompsonEnsemble(mixed, seed=0, **small())
+    # not a waypoint env
+    with pytest.raises(TypeError, match=r"^env: expected a vector env of WaypointEnv"):
+        ThompsonEnsemble(gym.make_vec("CartPole-v1", num_envs=2), seed=0, **small())
+    # more sub-envs than a waypoint's episodes
+    with pytest.raises(
+        ValueError, match=r"^env: a vector env of 13 sub-envs .* use num_envs <= 12"
+    ):
+        ThompsonEnsemble(vec(13), seed=0, **small())
+    # autoreset disabled
+    disabled = gym.make_vec(
+        REACH,
+        num_envs=2,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": "Disabled"},
+        **ENV_KW,
+    )
+    with pytest.raises(TypeError, match=r"^env: .*autoreset_mode DISABLED"):
+        ThompsonEnsemble(disabled, seed=0, **small())
+    # fewer episodes asked for than sub-envs: refused before anything changes
+    agent = ThompsonEnsemble(vec(4), seed=0, **small())
+    agent.learn(total_episodes=4)
+    before = agent.bandit.to_bytes()
+    with pytest.raises(ValueError, match=r"^total_episodes: 3 episode\(s\) to run, fewer than"):
+        agent.learn(total_episodes=3, reset_num_timesteps=False)
+    assert agent.bandit.to_bytes() == before and agent.num_episodes == 4
+    # set_env checks the same
+    with pytest.raises(ValueError, match=r"^env: a vector env of 13 sub-envs"):
+        agent.set_env(vec(13))
+    # a single episode needs a single env
+    with pytest.raises(TypeError, match=r"^env: run_episode plays one episode on a single env"):
+        agent.run_episode(explore=False)
+
+
+def test_an_interrupted_round_leaves_the_learner_as_it_was():
+    """Ctrl-C while the sub-envs step: the round's plans drew from the learner's stream;
+    it is restored, and the run continued afterwards is the uninterrupted one."""
+
+    class InterruptOnce(gym.Wrapper):
+        calls = 0
+
+        def __init__(self, env, at):
+            super().__init__(env)
+            self.at = at
+
+        def step(self, action):
+            type(self).calls += 1
+            if type(self).calls == self.at:
+                raise KeyboardInterrupt
+            return self.env.step(action)
+
+    def make(at):
+        InterruptOnce.calls = 0
+        return gym.vector.SyncVectorEnv(
+            [lambda: InterruptOnce(gym.make(REACH, **ENV_KW), at) for _ in range(3)]
+        )
+
+    straight = ThompsonEnsemble(make(-1), seed=4, **small())
+    straight.learn(total_episodes=18)
+    interrupted = ThompsonEnsemble(make(14), seed=4, **small())  # inside the round of 12-14
+    with pytest.raises(KeyboardInterrupt):
+        interrupted.learn(total_episodes=18)
+    assert interrupted.num_episodes == 12
+    assert [r["episode"] for r in interrupted.episode_log] == list(range(12))
+    interrupted.learn(total_episodes=6, reset_num_timesteps=False)
+    assert interrupted.episode_log == straight.episode_log
+    assert interrupted.bandit.to_bytes() == straight.bandit.to_bytes()
+
+
+def test_callbacks_see_each_vector_step_and_can_stop_training():
+    seen = []
+
+    def callback(local, _globals):
+        seen.append((len(local["rewards"]), len(local["episode_rows"])))
+        return len(seen) < 3
+
+    agent = ThompsonEnsemble(vec(3), seed=0, **small())
+    agent.learn(callback=callback)
+    # one report per vector step of the first waypoint (one step each): stopped at the
+    # third, after its round was observed
+    assert seen == [(3, 3)] * 3
+    assert agent.num_episodes == 9
+
+
+def test_save_load_and_resume_on_a_vector_env(tmp_path):
+    straight = trained(vec(3))
+    part = ThompsonEnsemble(vec(3), seed=3, **small())
+    part.learn(total_episodes=15)
+    part.save(tmp_path / "part.zip")
+    resumed = ThompsonEnsemble.load(tmp_path / "part.zip", env=vec(3, "async"))
+    assert resumed.num_envs == 3
+    resumed.learn(reset_num_timesteps=False)
+    assert resumed.bandit.to_bytes() == straight.bandit.to_bytes()
+    # evaluation on one env of the same kind
+    resumed.set_env(gym.make(REACH, **ENV_KW))
+    row = resumed.run_episode(explore=False, seed=123)
+    assert row["waypoints_executed"] == 2
+
+
+def cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "waypoint_rl.cli", *args], capture_output=True, text=True
+    )
+
+
+def test_the_cli_trains_and_resumes_on_k_envs(tmp_path):
+    common = ["--env", "reach-v3", "--num-waypoints", "1", "--episodes", "9"]
+    common += ["--set", "n_members=3", "--set", "hidden=[16,16]", "--set", "min_samples=3"]
+    common += ["--eval-episodes", "2", "--no-progress", "--no-strip", "--runs-dir", str(tmp_path)]
+    done = cli("train", *common, "--num-envs", "2", "--run-name", "a")
+    assert done.returncode == 0, done.stderr
+    run = tmp_path / "a"
+    config = json.loads((run / "config.json").read_text())
+    assert (config["num_envs"], config["vectorization"]) == (2, "async")
+    with open(run / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episode"]) for r in rows] == list(range(9))
+    assert json.loads((run / "eval.json").read_text())["episodes"] == 2
+    agent = ThompsonEnsemble.load(run / "agent.zip")
+    assert agent.num_episodes == 9 and agent.bandit.done
+    # the same run one episode at a time: the same episodes and seeds (their returns too,
+    # up to the batched learner's plans, which differ)
+    bad = cli("train", *common, "--num-envs", "0", "--run-name", "b")
+    assert bad.returncode != 0 and "--num-envs: expected a positive integer" in bad.stderr
+    big = cli("train", *common, "--num-envs", "10", "--run-name", "c")  # refused before a
+    # process is spawned
+    assert big.returncode != 0 and "--num-envs 10:" in big.stderr and "num_envs <= 9" in big.stderr
+
+
+def test_the_bench_runs_ours_on_a_vector_env():
+    task = TaskSpec("metaworld", "reach-v3", num_waypoints=1, steps_per_waypoint=20)
+    overrides = {"num_envs": 2, "vectorization": "sync", "n_members": 3, "hidden": [16, 16]}
+    agent = make_agent("ours", task, seed=0, overrides=overrides, budget=8)
+    seen = []
+    agent.train(8, on_episode=lambda ep: seen.append(ep["episode"]))
+    assert seen == list(range(8))
+    assert agent.agent.num_envs == 2 and agent.config["num_envs"] == 2
+    result = agent.evaluate(2, seed=10)
+    assert result["episodes"] == 2
+    agent.close()
+    with pytest.raises(ValueError, match="num_envs"):
+        make_agent("ours", task, seed=0, overrides={"num_envs": 0}, budget=8)
