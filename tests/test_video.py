@@ -253,3 +253,85 @@ def test_an_agents_video_plays_the_episodes_eval_plays(gl, tmp_path):
     assert np.mean(returns) == pytest.approx(result["mean_return"])
     assert [e["success"] for e in out["episodes"]].count(True) / 2 == result["success_rate"]
     env.close()
+
+
+# ---------------------------------------------------------------------------- robosuite
+#: Short Lift episodes: two waypoints of 10 control steps each.
+LIFT = {"num_waypoints": 2, "steps_per_waypoint": 10, "open_steps": 2, "grip_steps": 2}
+#: A scripted Lift plan: above the table's centre, then down to one side, gripper closing.
+LIFT_PLAN = np.array([[0.0, 0.0, 0.2, -1.0], [0.3, 0.4, -0.6, 1.0]])
+
+
+def lift(**env_kwargs):
+    pytest.importorskip("robosuite")
+    return gym.make("waypoint_rl/Robosuite-Lift", seed=0, env_kwargs=env_kwargs, **LIFT)
+
+
+def test_a_scripted_robosuite_lift_video_and_strip_render_headless(gl, tmp_path):
+    import imageio.v2 as imageio
+    from PIL import Image
+
+    env = lift()  # the benchmark's set-up: robosuite builds no renderer of its own
+    assert env.unwrapped.rs_env.has_offscreen_renderer is False
+    out = record_rollouts(
+        lambda context: LIFT_PLAN, env, tmp_path / "lift.mp4", seed=3, hold=2, width=64, height=64
+    )
+    (episode,) = out["episodes"]
+    assert episode["low_level_steps"] == 20 and out["frames"] == 1 + 20 + 2
+    reader = imageio.get_reader(tmp_path / "lift.mp4")
+    frames = [np.asarray(f) for f in reader]
+    reader.close()
+    assert len(frames) == out["frames"] and frames[0].shape == (64, 64, 3)
+    assert min(float(f.std()) for f in frames) > 10  # a scene, not a blank frame
+    moved = np.abs(frames[-1][20:].astype(int) - frames[0][20:].astype(int)).sum(axis=2)
+    assert (moved > 60).mean() > 0.002  # the arm moved between the start and the end
+    # The same episode as a strip: start, waypoint 1, the end; its return is the video's.
+    strip = record_strip(
+        lambda c: LIFT_PLAN, env, tmp_path / "lift.png", seed=3, width=64, height=64
+    )
+    assert strip["panels"] == 3 and strip["return"] == pytest.approx(episode["return"])
+    assert Image.open(tmp_path / "lift.png").size == (3 * 64, 64)
+    env.close()
+
+
+def test_robosuite_markers_appear_where_robosuites_camera_projects_them(gl):
+    from robosuite.utils.camera_utils import (
+        get_camera_transform_matrix,
+        project_points_from_world_to_camera,
+    )
+
+    # With robosuite's own offscreen renderer too (its OpenGL context beside ours).
+    env = lift(has_offscreen_renderer=True, use_camera_obs=False)
+    env.reset(seed=3)
+    wenv = waypoint_of(env)
+    point = wenv.to_waypoint(np.array([0.3, -0.4, -0.3, 0.0]))[:3]
+    w = h = 160
+    renderer = SceneRenderer(env, width=w, height=h)
+    assert renderer.camera == "frontview"  # robosuite's default
+    plain = renderer.render().astype(int)
+    current = renderer.render([point], current=0).astype(int)
+    renderer.close()
+    sim = env.unwrapped.rs_env.sim
+    matrix = get_camera_transform_matrix(sim, "frontview", h, w)
+    ((row, col),) = project_points_from_world_to_camera(point[None], matrix, h, w)
+    assert 10 < col < w - 10 and 10 < row < h - 10, (row, col)  # in view
+    changed = np.abs(current - plain).sum(axis=2) > 60
+    rows, cols = np.nonzero(changed)
+    assert 0 < len(rows) < 0.05 * w * h  # a small sphere, nothing else changed
+    assert abs(rows.mean() - row) < 2.5 and abs(cols.mean() - col) < 2.5
+    y = current[int(row), int(col)]
+    assert y[0] > y[2] + 60 and y[1] > y[2] + 40, y  # the current waypoint: yellow
+    env.close()
+
+
+def test_a_robosuite_hard_reset_is_followed_by_the_renderer(gl):
+    env = lift(hard_reset=True)  # every reset loads a new MuJoCo model
+    env.reset(seed=1)
+    renderer = SceneRenderer(env, width=32, height=32)
+    first = renderer.model
+    env.reset(seed=2)
+    assert env.unwrapped.model is not first
+    frame = renderer.render()
+    assert renderer.model is env.unwrapped.model and float(frame.std()) > 10
+    renderer.close()
+    env.close()

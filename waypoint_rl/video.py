@@ -3,7 +3,9 @@
 :func:`record_rollouts` plays the greedy plan of an agent (``agent.plan(context,
 explore=False)``, as ``waypoint-rl eval`` does) on seeded episodes of a
 :class:`~waypoint_rl.WaypointEnv` over a MuJoCo env (Meta-World, Gymnasium's MuJoCo envs) and
-renders a frame at reset and after every low-level step (every ``every``-th), offscreen. Each
+renders a frame at reset and after every low-level step (every ``every``-th), offscreen. A
+robosuite env (``waypoint_rl/Robosuite-<Task>``) renders the same way: its MuJoCo model is
+drawn directly, so it needs no ``has_offscreen_renderer`` of its own. Each
 waypoint target is a sphere in the scene (the one the arm is heading for in yellow, the others
 in cyan); the episode, the waypoint, the return so far and whether the task has succeeded are
 written on the frame. The last frame of each episode is held ``hold`` frames with the
@@ -41,6 +43,11 @@ from waypoint_rl.evaluation import check_count
 
 #: The camera a Meta-World rollout is filmed from (it sees the table, the arm and the goal).
 DEFAULT_CAMERA = "corner3"
+#: The camera a robosuite rollout is filmed from (the table, the arm and the objects, from
+#: in front).
+ROBOSUITE_CAMERA = "frontview"
+#: The default camera of a model: the first of these it has (else MuJoCo's free camera).
+DEFAULT_CAMERAS = (DEFAULT_CAMERA, ROBOSUITE_CAMERA)
 #: Colours (RGBA) of the waypoint markers: the current target, the others.
 CURRENT_RGBA = (1.0, 0.85, 0.0, 1.0)
 OTHER_RGBA = (0.0, 0.8, 1.0, 0.6)
@@ -72,7 +79,9 @@ def ensure_gl_backend() -> str:
 
 def _mujoco_env(env: Any) -> Any:
     """The MuJoCo env at the bottom of ``env``'s wrapper chain (it has ``model`` and
-    ``data``), or ``TypeError`` naming ``env``."""
+    ``data``: Meta-World, Gymnasium's MuJoCo envs, the robosuite adapter
+    :class:`~waypoint_rl.robots.robosuite.RobosuiteGymEnv`), or ``TypeError`` naming
+    ``env``."""
     import mujoco
 
     base = getattr(env, "unwrapped", env)
@@ -82,8 +91,7 @@ def _mujoco_env(env: Any) -> Any:
         return base
     raise TypeError(
         "env: record_rollouts renders MuJoCo envs whose unwrapped env has `model` and `data` "
-        f"(Meta-World, Gymnasium's MuJoCo envs); {type(base).__name__} has none (robosuite envs "
-        "are not supported yet)"
+        f"(Meta-World, robosuite, Gymnasium's MuJoCo envs); {type(base).__name__} has none"
     )
 
 
@@ -92,11 +100,14 @@ class SceneRenderer:
 
     ``SceneRenderer(env, camera=None, width=320, height=320, shadows=False)``: ``env`` is any
     env (or wrapper) whose unwrapped env has MuJoCo ``model`` and ``data``; ``camera`` a
-    camera of its model (None: :data:`DEFAULT_CAMERA` if the model has it, else the free
-    camera). A camera whose up axis points below the horizon (Meta-World's corner cameras)
-    films upside down: its frames are turned 180 degrees. Shadows, reflections and the skybox
-    are off unless ``shadows=True`` (a software renderer draws a frame several times faster
-    without them).
+    camera of its model (None: the first of :data:`DEFAULT_CAMERAS` the model has —
+    Meta-World's ``corner3``, robosuite's ``frontview`` — else the free camera). A camera
+    whose up axis points below the horizon (Meta-World's corner cameras) films upside down:
+    its frames are turned 180 degrees. Shadows, reflections and the skybox are off unless
+    ``shadows=True`` (a software renderer draws a frame several times faster without them).
+    Geom groups the env lists in ``collision_geomgroups`` (robosuite: group 0, its collision
+    meshes) are hidden. An env that reloads its model (robosuite's ``hard_reset=True``) is
+    followed: the next frame renders the new model.
 
     Example:
         >>> renderer = SceneRenderer(env)
@@ -117,44 +128,56 @@ class SceneRenderer:
                 raise ValueError(f"{name}: expected an integer in [16, 4096], got {v!r}")
             if v % 2:
                 raise ValueError(f"{name}: expected an even number of pixels (MP4), got {v!r}")
-        import mujoco
-
         base = _mujoco_env(env)
         ensure_gl_backend()
-        from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
-
         model = base.model
         names = [model.camera(i).name for i in range(model.ncam)]
         if camera is None:
-            camera = DEFAULT_CAMERA if DEFAULT_CAMERA in names else None
+            camera = next((c for c in DEFAULT_CAMERAS if c in names), None)
         elif camera not in names:
             raise ValueError(f"camera: expected one of the model's cameras {names}, got {camera!r}")
         self.camera = camera
-        self.camera_id = -1 if camera is None else names.index(camera)
         self.width, self.height = int(width), int(height)
-        self.model, self.data = model, base.data
+        self.shadows = bool(shadows)
+        self._base = base
+        self._renderer: Any = None
+        self._viewer: Any = None
+        self._open()
+
+    def _open(self) -> None:
+        """A renderer of the env's current model and data (the camera found by name)."""
+        import mujoco
+        from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
+
+        model, data = self._base.model, self._base.data
+        self.model, self.data = model, data
+        self.camera_id = (
+            -1
+            if self.camera is None
+            else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera)
+        )
         # The offscreen buffer must hold the frame (models set a size of their own).
         vis = model.vis.global_
-        vis.offwidth, vis.offheight = max(vis.offwidth, self.width), max(vis.offheight, height)
+        vis.offwidth = max(vis.offwidth, self.width)
+        vis.offheight = max(vis.offheight, self.height)
         self._renderer = MujocoRenderer(
-            model,
-            base.data,
-            width=self.width,
-            height=self.height,
-            camera_id=self.camera_id,
+            model, data, width=self.width, height=self.height, camera_id=self.camera_id
         )
         try:
             self._viewer = self._renderer._get_viewer("rgb_array")
         except Exception as e:
+            self._renderer = None
             raise RuntimeError(
                 f"rendering: MuJoCo could not open an offscreen OpenGL context with "
                 f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} ({e}); install EGL (Debian: "
                 "libegl1) or OSMesa (Debian: libosmesa6), or set MUJOCO_GL"
             ) from e
-        if not shadows:
+        if not self.shadows:
             flags = self._viewer.scn.flags
             for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX"):
                 flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        for group in getattr(self._base, "collision_geomgroups", ()):
+            self._viewer.vopt.geomgroup[int(group)] = 0
 
     @property
     def upside_down(self) -> bool:
@@ -170,6 +193,13 @@ class SceneRenderer:
         of ``waypoints`` (world positions, metres) and ``waypoints[current]`` highlighted."""
         import mujoco
 
+        if self._renderer is None:
+            raise RuntimeError("render: the renderer is closed")
+        if self._base.model is not self.model or self._base.data is not self.data:
+            self.close()  # the env reloaded its model (robosuite's hard reset)
+            self._open()
+        # Another OpenGL context (a renderer freed since, robosuite's own) may be current.
+        self._viewer.make_context_current()
         for i, p in enumerate(waypoints):
             now = i == current
             self._viewer.add_marker(
@@ -187,7 +217,7 @@ class SceneRenderer:
         """Frees the OpenGL context."""
         if self._renderer is not None:
             self._renderer.close()
-            self._renderer = None
+            self._renderer = self._viewer = None
 
 
 def annotate(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:

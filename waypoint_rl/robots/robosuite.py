@@ -214,6 +214,23 @@ class RobosuiteGymEnv(gym.Env):
             return gym.spaces.Dict({k: box(v) for k, v in obs.items()})
         return box(np.asarray(obs))
 
+    #: robosuite's collision meshes (geom group 0; its visual meshes are group 1): hidden in
+    #: the frames of :class:`waypoint_rl.video.SceneRenderer`, as robosuite's own renderer
+    #: hides them.
+    collision_geomgroups: ClassVar[tuple[int, ...]] = (0,)
+
+    @property
+    def model(self) -> Any:
+        """robosuite's MuJoCo model (``mujoco.MjModel``), the current one: a ``hard_reset``
+        reloads it. :func:`waypoint_rl.record_rollouts` renders it offscreen (no
+        ``has_offscreen_renderer`` needed)."""
+        return self.rs_env.sim.model._model
+
+    @property
+    def data(self) -> Any:
+        """robosuite's MuJoCo data (``mujoco.MjData``) of :attr:`model`."""
+        return self.rs_env.sim.data._data
+
     @property
     def flat(self) -> bool:
         """Whether observations are a flat array (a flattening GymWrapper)."""
@@ -548,8 +565,9 @@ def waypoint_parts(
     """
     if render_mode is not None:
         raise ValueError(
-            f"render_mode: the waypoint_rl robosuite envs render through robosuite "
-            f"(env_kwargs={{'has_renderer': True}}), got {render_mode!r}"
+            f"render_mode: the waypoint_rl robosuite envs take none; record a rollout "
+            f"offscreen with waypoint_rl.record_rollouts or record_strip, or open robosuite's "
+            f"viewer with env_kwargs={{'has_renderer': True}}; got {render_mode!r}"
         )
     if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
         raise TypeError(f"env_kwargs: expected a dict of robosuite kwargs, got {env_kwargs!r}")
