@@ -25,8 +25,10 @@ and ``overrides`` changes any of them (unknown keys raise ``ValueError``).
 from __future__ import annotations
 
 import abc
+import os
 from collections.abc import Callable, Mapping
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -67,6 +69,10 @@ class BenchAgent(abc.ABC):
 
     name: str
     config: dict[str, Any]
+    #: Whether the agent plans waypoints that :meth:`save_model` can save, so that the
+    #: benchmark runner can render its greedy plan as a frame strip (``ours``,
+    #: ``ours-paper``; :mod:`waypoint_rl.bench.strips`).
+    plans_waypoints: ClassVar[bool] = False
 
     def __init__(self, task: TaskSpec, seed: int) -> None:
         self.task = task
@@ -97,6 +103,12 @@ class BenchAgent(abc.ABC):
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release threads and envs (idempotent)."""
+
+    def save_model(self, path: str | os.PathLike) -> Path:
+        """Save the trained waypoint learner to ``path`` (a ``.zip`` that
+        :meth:`waypoint_rl.ThompsonEnsemble.load` reads) and return the path written; only
+        agents with :attr:`plans_waypoints` can."""
+        raise NotImplementedError(f"{self.name}: plans no waypoints, so it saves no model")
 
     def __enter__(self) -> BenchAgent:
         return self

@@ -41,10 +41,24 @@ from waypoint_rl.baselines.tasks import TaskSpec, make_waypoint_env
 from waypoint_rl.baselines.types import EpisodeRecord
 
 
+def greedy_plan(agent: Any, env: Any, context: Any, num_waypoints: int) -> list[np.ndarray]:
+    """The ``num_waypoints`` normalised waypoints ``agent`` (a ThompsonEnsemble) executes
+    greedily from ``context`` on ``env``: its ensemble means, then, for waypoints not
+    learned yet, the last planned one held in workspace coordinates (see the module
+    docstring); float32, clipped to [-1, 1]."""
+    traj = list(agent.plan(np.asarray(context), explore=False))
+    if len(traj) < num_waypoints:  # hold the last waypoint (in workspace coordinates)
+        held = env.get_wrapper_attr("to_waypoint")(traj[-1], index=len(traj) - 1)
+        to_action = env.get_wrapper_attr("to_action")
+        traj += [to_action(held, index=j) for j in range(len(traj), num_waypoints)]
+    return [np.clip(a, -1.0, 1.0).astype(np.float32) for a in traj]
+
+
 class OursAgent(BenchAgent):
     """The Thompson-ensemble agent on :func:`make_waypoint_env` (see the module docstring)."""
 
     name = "ours"
+    plans_waypoints = True
 
     def __init__(
         self,
@@ -127,20 +141,20 @@ class OursAgent(BenchAgent):
         if self._eval_env is None:
             self._eval_env = make_waypoint_env(self.task, self.seed)
         env = self._eval_env
-        t_max = self.task.num_waypoints
         plan: list[np.ndarray] = []
 
         def act(obs: Any, info: dict[str, Any], t: int) -> np.ndarray:
             if t == 0:
-                traj = list(self.agent.plan(np.asarray(info["context"]), explore=False))
-                if len(traj) < t_max:  # hold the last waypoint (in workspace coordinates)
-                    held = env.get_wrapper_attr("to_waypoint")(traj[-1], index=len(traj) - 1)
-                    to_action = env.get_wrapper_attr("to_action")
-                    traj += [to_action(held, index=j) for j in range(len(traj), t_max)]
-                plan[:] = [np.clip(a, -1.0, 1.0).astype(np.float32) for a in traj]
+                plan[:] = greedy_plan(self.agent, env, info["context"], self.task.num_waypoints)
             return plan[t]
 
         return run_evaluation(self._eval_env, act, episodes, seed)
+
+    def save_model(self, path: Any) -> Any:
+        """The trained :class:`~waypoint_rl.ThompsonEnsemble`, saved to ``path`` (``.zip``)."""
+        if self.agent is None:
+            raise RuntimeError("save_model: call train() first (the schedule is sized by it)")
+        return self.agent.save(path)
 
     def close(self) -> None:
         for env in (self.env, self._eval_env):

@@ -3,7 +3,7 @@
     waypoint-rl bench --suite metaworld-learning --agents ours,sac,ppo --seeds 3 \\
         --workers 2 --out results.jsonl [--episodes K | --episodes-per-waypoint K] \\
         [--eval-episodes E] [--tasks reach-v3,push-v3] [--set ours.n_members=5] \\
-        [--success any|final] [--backend process|ray] [--address ADDR]
+        [--success any|final] [--backend process|ray] [--address ADDR] [--no-strips]
     waypoint-rl bench --list
     waypoint-rl bench merge a.jsonl b.jsonl --out all.jsonl [--agents ours-paper,sac-wp]
     waypoint-rl report results.jsonl [more.jsonl ...] --out report/ [--one-leaderboard] \\
@@ -92,6 +92,12 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument("--dry-run", action="store_true", help="show what would run, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-strips",
+        action="store_true",
+        help="render no frame strips (by default every ours / ours-paper run leaves one of its "
+        "greedy plan on its first evaluation episode in OUT-strips/, which the report shows)",
+    )
     p.add_argument(
         "--allow-dirty",
         action="store_true",
@@ -272,6 +278,7 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         progress=not args.no_progress,
         command=command,
         allow_dirty=args.allow_dirty,
+        strips=not args.no_strips,
     )
     print(
         f"{summary.planned} runs: {summary.skipped} already done, {summary.ran} ran now, "

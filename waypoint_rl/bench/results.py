@@ -36,6 +36,12 @@ A record (``schema`` 1; keys sorted in the file)::
     versions          {"python", "numpy", "waypoint_rl", "torch", ...}: installed versions
     machine           {"cpu_count", "cpus_usable", "platform", "machine", "processor",
                       "python"}: no host name
+    strip             a waypoint agent's frame strip (:mod:`waypoint_rl.bench.strips`):
+                      {"path": the PNG, relative to the results file's folder
+                      ("<results>-strips/<name>.png"), "seed": its evaluation episode's,
+                      "panels", "return", "success", "render_s"}, or {"error": {"type",
+                      "message"}, "render_s"} where it could not be rendered; null (or
+                      absent, in records made before strips) where none was rendered
     error             null, or {"stage": "make_agent" | "train" | "evaluate" | "worker",
                       "type", "message", "traceback"}
     merged            only on a record copied by ``waypoint-rl bench merge``
@@ -55,6 +61,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -265,7 +272,8 @@ def merge_results(
     """Copy the finished (``"ok"``) runs of ``sources`` into ``out`` (created or appended
     to), optionally only those of ``agents`` / ``tasks``. Each record keeps its own
     provenance (command, git, versions, machine, timings) unchanged and gains ``merged``:
-    ``{"from": the source file, "command": this merge's command line}``. A run whose key is
+    ``{"from": the source file, "command": this merge's command line}``; a run's frame
+    strip is copied into ``out``'s strips folder (:func:`_copy_strip`). A run whose key is
     already in ``out`` (or in an earlier source) is skipped, so merging twice copies nothing
     twice. Returns ``(copied, skipped)``."""
     out = Path(out)
@@ -292,7 +300,30 @@ def merge_results(
                 if key in done:
                     skipped += 1
                     continue
-                writer.append({**r, "merged": {"from": os.fspath(src), "command": command}})
+                r = {**r, "merged": {"from": os.fspath(src), "command": command}}
+                r["strip"] = _copy_strip(r.get("strip"), src, out)
+                writer.append(r)
                 done.add(key)
                 copied += 1
     return copied, skipped
+
+
+def _copy_strip(strip: Any, src: Path, out: Path) -> Any:
+    """A merged record's ``strip``: its PNG copied from ``src``'s strips folder into
+    ``out``'s (the path made relative to ``out``'s folder), or, where the PNG is missing,
+    the strip's error saying so. Strips without a path pass through."""
+    if not isinstance(strip, dict) or not isinstance(strip.get("path"), str):
+        return strip
+    from waypoint_rl.bench.strips import strips_dir
+
+    source = src.parent / strip["path"]
+    folder = strips_dir(out)
+    target = folder / source.name
+    try:
+        if source.resolve() != target.resolve():
+            folder.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, target)
+    except OSError as e:
+        rest = {k: v for k, v in strip.items() if k != "path"}
+        return {**rest, "error": {"type": type(e).__name__, "message": f"merging the strip: {e}"}}
+    return {**strip, "path": f"{folder.name}/{target.name}"}

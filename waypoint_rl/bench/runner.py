@@ -4,7 +4,9 @@ Every run builds an agent with ``make_agent(name, TaskSpec, seed, overrides)`` (
 :mod:`waypoint_rl.baselines`), trains it for the task's budget of episodes while recording
 every training episode, evaluates it on fixed seeded episodes (seeds ``1_000_000 + i``) and
 appends one record to the results file (:mod:`waypoint_rl.bench.results` describes the
-file and the record). Runs already in the file are
+file and the record). A waypoint agent's run (``ours``, ``ours-paper``) also leaves a frame
+strip of its greedy plan on the first evaluation episode beside the results file
+(:mod:`waypoint_rl.bench.strips`; ``strips=False`` renders none). Runs already in the file are
 skipped, so an interrupted sweep resumes where it stopped; a run that raises records an
 ``"error"`` line (with its traceback) and is retried by the next sweep.
 
@@ -82,6 +84,9 @@ WORKER_ENV = {
 BACKENDS = ("process", "ray")
 #: What ``BenchAgent.evaluate`` must return (the report reads these).
 EVAL_KEYS = ("success_rate", "mean_return", "successes", "returns")
+#: The key under which a run's record carries its strip PNG (bytes) from the worker to the
+#: sweep, which stores the file and removes the key before the record is written.
+STRIP_PNG = "_strip_png"
 
 
 # ---------------------------------------------------------------------------- runs
@@ -292,6 +297,7 @@ def execute_run(
     record["started_at"] = started.isoformat(timespec="seconds")
     stage = "make_agent"
     agent = None
+    strip_png: bytes | None = None
     try:
         task = task_spec(spec.task_fields)
         agent = factory(spec.agent, task, spec.seed, dict(spec.overrides), budget=spec.episodes)
@@ -322,6 +328,15 @@ def execute_run(
             "seeds": [spec.eval_seed, spec.eval_seed + spec.eval_episodes - 1],
         }
         record["status"] = "ok"
+        if context.get("strips") and getattr(agent, "plans_waypoints", False):
+            try:  # a strip that fails records why, and the run stays "ok"
+                from waypoint_rl.bench.strips import render_run_strip
+
+                record["strip"], strip_png = render_run_strip(
+                    agent, spec.task_fields, spec.seed, spec.eval_seed
+                )
+            except Exception as e:
+                record["strip"] = {"error": {"type": type(e).__name__, "message": str(e)}}
     except (Exception, SystemExit) as e:  # a failing run must never take the sweep down
         record["status"] = "error"
         record["error"] = {
@@ -342,7 +357,36 @@ def execute_run(
     }
     record["wall_s"] = time.perf_counter() - t0
     record["finished_at"] = datetime.now(UTC).isoformat(timespec="seconds")
-    return to_jsonable(record)
+    out = to_jsonable(record)
+    if strip_png is not None:  # the PNG travels with the record; the sweep stores it
+        out[STRIP_PNG] = strip_png
+    return out
+
+
+def save_strip(record: dict[str, Any], results: str | Path) -> None:
+    """Store the strip PNG a run's record carries (:data:`STRIP_PNG`, removed from it) in
+    the strips folder of the results file ``results`` and put its path, relative to the
+    results file's folder, into ``record["strip"]["path"]``; a file that cannot be written
+    becomes the strip's error instead. Never raises."""
+    png = record.pop(STRIP_PNG, None)
+    if png is None or not isinstance(record.get("strip"), dict):
+        return
+    from waypoint_rl.bench.strips import strip_name, strips_dir
+
+    folder = strips_dir(results)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / strip_name(record)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_bytes(png)
+        os.replace(tmp, path)
+    except (OSError, KeyError, TypeError, ValueError) as e:
+        record["strip"] = {
+            **{k: v for k, v in record["strip"].items() if k != "path"},
+            "error": {"type": type(e).__name__, "message": f"storing the strip: {e}"},
+        }
+        return
+    record["strip"]["path"] = f"{folder.name}/{path.name}"
 
 
 def _base_record(spec: RunSpec, context: Mapping[str, Any]) -> dict[str, Any]:
@@ -366,6 +410,7 @@ def _base_record(spec: RunSpec, context: Mapping[str, Any]) -> dict[str, Any]:
         "train_s": None,
         "eval_s": None,
         "eval": None,
+        "strip": None,
         "error": None,
     }
 
@@ -694,6 +739,7 @@ def run_sweep(
     command: str | None = None,
     log: Callable[[str], None] | None = None,
     allow_dirty: bool = False,
+    strips: bool = True,
 ) -> SweepSummary:
     """Run every (task, agent, seed) of a suite not yet in ``out``, appending one record per
     finished run.
@@ -721,6 +767,9 @@ def run_sweep(
         log: where one line per finished run goes (default: above the progress bar).
         allow_dirty: write into this checkout's ``benchmarks/results/`` although the tree
             has uncommitted changes (refused otherwise; the records carry the diff's hash).
+        strips: render the frame strip of every waypoint agent's run (``ours``,
+            ``ours-paper``) into ``<out>-strips/`` (:mod:`waypoint_rl.bench.strips`); a
+            strip that fails records its error and never fails the run.
     """
     if isinstance(suite, str):
         suite = get_suite(suite)
@@ -784,6 +833,7 @@ def run_sweep(
                 "command": command or shlex.join(["waypoint-rl", *sys.argv[1:]]),
                 "git": git,
                 "backend": "inline" if workers == 0 else backend,
+                "strips": bool(strips),
             }
             _drive(
                 todo,
@@ -843,6 +893,7 @@ def _drive(
                     record = runner.result(handle)
                 except Exception as e:  # the worker died: nothing came back
                     record = _error_record(spec, context, e)
+                save_strip(record, summary.out)
                 writer.append(record)
                 summary.ran += 1
                 if record["status"] == "ok":
