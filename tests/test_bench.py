@@ -538,6 +538,10 @@ def test_cli_bench_smoke_suite_with_every_real_agent_then_report(tmp_path, capsy
         assert r["eval"]["low_level_steps"] <= episode_steps
         assert r["config"]["agent"]  # the agent's resolved hyperparameters
         assert r["command"].startswith("waypoint-rl bench --suite metaworld-smoke")
+        if r["agent"] in ("ours", "ours-paper"):  # the waypoint agents leave a frame strip
+            assert (out.parent / r["strip"]["path"]).is_file(), r["strip"]
+        else:
+            assert r["strip"] is None
     capsys.readouterr()
     assert main([*args, "--dry-run"]) == 0
     n = 2 * len(AGENTS)
@@ -550,3 +554,69 @@ def test_cli_bench_smoke_suite_with_every_real_agent_then_report(tmp_path, capsy
     md = (report / "report.md").read_text()
     assert all(f"| {a} |" in md for a in AGENTS) and "button-press-topdown-v3" in md
     assert (report / "report.html").exists() and (report / "curves_steps.png").exists()
+    assert all(f"### {t}: ours, seed 0" in md for t in ("reach-v3", "button-press-topdown-v3"))
+
+
+def test_an_ours_run_leaves_its_frame_strip_and_the_report_shows_it(tmp_path, monkeypatch):
+    """A real ``ours`` run renders its greedy plan's strip beside the results file; a strip
+    that cannot be rendered (no valid OpenGL back end) records its error and the run is
+    kept; the report embeds the strip, says why a task has none, and a merge copies it."""
+    from PIL import Image
+
+    from waypoint_rl.bench import write_report
+    from waypoint_rl.bench.results import merge_results
+
+    out = tmp_path / "runs" / "smoke.jsonl"
+    kwargs = dict(agents=["ours"], tasks=["reach-v3"], episodes=4, eval_episodes=2)
+    kwargs.update(workers=0, progress=False, log=lambda line: None, command="test")
+    summary = run_sweep("metaworld-smoke", out, seeds=[0], **kwargs)
+    assert summary.failed == 0
+    (rec,) = read_records(out)
+    strip = rec["strip"]
+    assert "_strip_png" not in rec and "error" not in strip, strip
+    # The strip: start and reach-v3's one waypoint, 240 x 240 each, beside the results.
+    png = out.parent / strip["path"]
+    assert strip["path"] == f"smoke-strips/{png.name}"
+    assert png.name == f"metaworld-smoke_reach-v3_ours_seed0_{rec['config_hash']}.png"
+    assert Image.open(png).size == (2 * 240, 240) and strip["panels"] == 2
+    # The strip replays the first evaluation episode.
+    assert strip["seed"] == rec["eval_seed"]
+    assert strip["return"] == pytest.approx(rec["eval"]["returns"][0])
+    assert strip["success"] == rec["eval"]["successes"][0]
+
+    # A back end MuJoCo refuses: the strip fails in its own process, the run is kept.
+    monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
+    assert run_sweep("metaworld-smoke", out, seeds=[1], **kwargs).failed == 0
+    monkeypatch.delenv("MUJOCO_GL")
+    failed = read_records(out)[1]
+    assert failed["status"] == "ok" and failed["seed"] == 1 and "path" not in failed["strip"]
+    assert "MUJOCO_GL" in failed["strip"]["error"]["message"], failed["strip"]
+    # --no-strips: none rendered.
+    bare = tmp_path / "bare.jsonl"
+    run_sweep("metaworld-smoke", bare, seeds=[0], strips=False, **kwargs)
+    assert read_records(bare)[0]["strip"] is None and not (tmp_path / "bare-strips").exists()
+
+    report = write_report([out], tmp_path / "report", reps=50, poi_reps=20)
+    md = report.markdown.read_text()
+    assert "## Frame strips" in md and "### reach-v3: ours, seed 0" in md
+    assert "![Frame strip of ours on reach-v3, seed 0](strip-reach-v3.png)" in md
+    assert (tmp_path / "report" / "strip-reach-v3.png").read_bytes() == png.read_bytes()
+    assert 'data-file="strip-reach-v3.png"' in report.html.read_text()
+    # Results without strips (recorded before them, or --no-strips): the report says so.
+    md = write_report([bare], tmp_path / "bare-report", reps=50, poi_reps=20).markdown.read_text()
+    assert "No task has a frame strip: the runs were recorded without one" in md
+    # Nor where rendering failed: the report gives the error.
+    only_failed = tmp_path / "failed.jsonl"
+    only_failed.write_text(out.read_text().splitlines()[1] + "\n")
+    md = write_report([only_failed], tmp_path / "r2", reps=50, poi_reps=20).markdown.read_text()
+    assert (
+        "No task has a frame strip: rendering the strip of ours (seed 1) failed: RuntimeError" in md
+    )
+
+    # A merge copies the strip beside the merged file.
+    merged = tmp_path / "elsewhere" / "all.jsonl"
+    merged.parent.mkdir()
+    assert merge_results([out], merged) == (2, 0)
+    copy = read_records(merged)[0]["strip"]
+    assert copy["path"] == f"all-strips/{png.name}"
+    assert (merged.parent / copy["path"]).read_bytes() == png.read_bytes()

@@ -91,7 +91,8 @@ class Results:
             (training episodes per waypoint), ``"budget_group"`` (that, where some task ran
             at several budgets; else None) and ``"label"`` (the agent's name, plus
             ``(key=value, ...)`` where it ran in several configurations at one budget, plus
-            ``[K/wp]`` where the runs have several budgets) added.
+            ``[K/wp]`` where the runs have several budgets) and ``"_source"`` (the results
+            file it was read from: a strip's path is relative to its folder) added.
         failures: the latest ``"error"`` record of every key that has no ``"ok"`` one (copies,
             labelled likewise).
         records: every record read, in order (``ok``, ``error``, any other).
@@ -168,12 +169,15 @@ def load_results(paths: Iterable[str | Path]) -> Results:
     Raises ``FileNotFoundError`` naming a missing file."""
     records: list[dict[str, Any]] = []
     sources = []
+    source_of: dict[int, str] = {}
     for p in paths:
         path = Path(p)
         if not path.exists():
             raise FileNotFoundError(f"results file {path} does not exist")
         sources.append(str(path))
-        records.extend(read_records(path))
+        read = read_records(path)
+        source_of.update((id(r), str(path)) for r in read)
+        records.extend(read)
     # A run key names the requested config, not the resolved one: the same key run at two
     # commits whose agent configs differ is two runs (two configurations), not a retry.
     ok: dict[tuple, dict[str, Any]] = {}
@@ -189,7 +193,7 @@ def load_results(paths: Iterable[str | Path]) -> Results:
         elif r.get("status") == "error":
             errors[key] = r
     done = {key for key, _ in ok}
-    runs = [dict(r, _position=position[id(r)]) for r in ok.values()]
+    runs = [dict(r, _position=position[id(r)], _source=source_of[id(r)]) for r in ok.values()]
     failures = [dict(r) for k, r in errors.items() if k not in done]
     task_differences = _label_tasks(runs, failures)
     budget_groups = _budget_groups(runs, failures)

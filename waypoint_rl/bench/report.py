@@ -50,6 +50,9 @@ DASH = "—"
 #: of the report counts success at the last step (the rule is "any" otherwise, and reports
 #: of such results read as they did before the rule was recorded).
 SUCCESS_TEXT = {"any": "at any step", "final": "at the last step"}
+#: The agents whose runs leave a frame strip (:mod:`waypoint_rl.bench.strips`), in the
+#: order the report prefers them.
+STRIP_AGENTS = ("ours", "ours-paper")
 
 
 def _rules_shown(prov: Provenance) -> bool:
@@ -480,6 +483,7 @@ def build_report(
             boards, colors, out, reference_agent=reference_agent, poi_reps=poi_reps, seed=seed
         ),
         _tasks_section(results, prov),
+        _strips_section(results, out),
         _published_section(results, prov, suites_file),
         _sample_efficiency_section(results, order, colors, out),
         _wallclock_section(results, prov, colors, out),
@@ -845,6 +849,105 @@ def _tasks_section(results: Results, prov: Provenance) -> Section:
             )
         )
     return blocks, {}
+
+
+def _strip_file(run: dict[str, Any]) -> Path | None:
+    """The strip PNG a run's record points to (relative to its results file's folder)."""
+    strip = run.get("strip")
+    if not isinstance(strip, dict) or not isinstance(strip.get("path"), str):
+        return None
+    return Path(run.get("_source") or ".").parent / strip["path"]
+
+
+def _strips_section(results: Results, out: Path) -> Section:
+    """One frame strip per task (``strip-<task>.png``): the greedy plan of the first of
+    :data:`STRIP_AGENTS` with a strip (its first label, then its lowest seed), or a line
+    saying why there is none."""
+    runs = [r for r in results.runs if r["agent"] in STRIP_AGENTS]
+    blocks: list[Block] = [("h2", "Frame strips")]
+    images: dict[str, bytes] = {}
+    if not runs:
+        blocks.append(
+            (
+                "p",
+                f"No frame strips: only the waypoint agents ({', '.join(STRIP_AGENTS)}) "
+                "leave one, and none of them ran here.",
+            )
+        )
+        return blocks, images
+    blocks.append(
+        (
+            "p",
+            "What a trained waypoint agent does: its greedy plan on the run's first evaluation "
+            "episode, rendered at the end of the run (`waypoint-rl bench` stores it beside the "
+            "results file): the start, each waypoint reached (the waypoint headed for in "
+            "yellow, the others in cyan), the end with the episode's return and success. One "
+            f"run per task: {' before '.join(STRIP_AGENTS)}, the lowest seed with a strip.",
+        )
+    )
+    labels = {lb: i for i, lb in enumerate(results.labels)}
+    found: dict[str, tuple[dict[str, Any], Path] | None] = {}
+    reasons: dict[str, str] = {}  # task -> why it has no strip
+    for task in results.tasks:
+        mine = [r for r in runs if r["task"] == task]
+        mine.sort(key=lambda r: (STRIP_AGENTS.index(r["agent"]), labels[r["label"]], r["seed"]))
+        paths = ((r, _strip_file(r)) for r in mine)
+        found[task] = next(((r, f) for r, f in paths if f is not None and f.is_file()), None)
+        if found[task] is None:
+            reasons[task] = _no_strip_text(mine)
+    if len(reasons) == len(results.tasks) and len(set(reasons.values())) == 1:
+        # No task has one, for one reason: say it once.
+        why = next(iter(reasons.values())).removeprefix("No frame strip: ")
+        blocks.append(("p", f"No task has a frame strip: {why}"))
+        return blocks, images
+    for task in results.tasks:
+        hit = found[task]
+        if hit is None:
+            blocks.append(("h3", f"{task}: no strip"))
+            blocks.append(("p", reasons[task]))
+            continue
+        r, path = hit
+        strip = r["strip"]
+        name = f"strip-{_slug(task)}.png"
+        data = path.read_bytes()
+        (out / name).write_bytes(data)
+        images[name] = data
+        blocks.append(("h3", f"{task}: {r['label']}, seed {r['seed']}"))
+        blocks.append(("img", (name, f"Frame strip of {r['label']} on {task}, seed {r['seed']}")))
+        outcome = "success" if strip.get("success") else "no success"
+        blocks.append(
+            (
+                "p",
+                f"{r['label']}, seed {r['seed']}: evaluation episode seed "
+                f"{_text(strip.get('seed'))}, return {_f(strip.get('return'), 1)}, {outcome}.",
+            )
+        )
+    return blocks, images
+
+
+def _no_strip_text(runs: Sequence[dict[str, Any]]) -> str:
+    """Why a task has no strip, from its waypoint agents' runs."""
+    if not runs:
+        return f"No frame strip: none of {', '.join(STRIP_AGENTS)} ran on this task."
+    for r in runs:
+        strip = r.get("strip")
+        if isinstance(strip, dict) and isinstance(strip.get("error"), dict):
+            err = strip["error"]
+            return (
+                f"No frame strip: rendering the strip of {r['label']} (seed {r['seed']}) "
+                f"failed: {_first_line(err)}"
+            )
+    for r in runs:
+        path = _strip_file(r)
+        if path is not None:
+            return (
+                f"No frame strip: the strip of {r['label']} (seed {r['seed']}), "
+                f"{r['strip']['path']} beside its results file, is missing."
+            )
+    return (
+        "No frame strip: the runs were recorded without one (before `waypoint-rl bench` "
+        "rendered strips, or with `--no-strips`)."
+    )
 
 
 def _published_section(
