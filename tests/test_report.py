@@ -206,6 +206,7 @@ def test_report_sections_come_in_order(report):
         "Leaderboard",
         "Probability of improvement of ours",
         "Per task",
+        "Frame strips",
         "Sample efficiency",
         "Wall-clock",
         "Failed runs",
