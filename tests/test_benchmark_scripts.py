@@ -124,6 +124,24 @@ def test_wrapper_overhead_keeps_every_episode(tmp_path):
     assert not command.split()[1].startswith("/"), command
 
 
+def test_vector_env_timing_records_every_repeat_and_the_ratio(tmp_path):
+    out = tmp_path / "vec.json"
+    text = run(
+        "vector_env.py",
+        *("--task", "reach-v3", "--ks", "1,2", "--episodes", "4", "--repeats", "1"),
+        *("--vectorization", "sync", "--json", str(out)),
+    )
+    data = json.loads(out.read_text())
+    rows = {r["k"]: r for r in data["rows"]}
+    assert set(rows) == {1, 2} and rows[1]["ratio"] == 1.0
+    assert rows[2]["ratio"] == pytest.approx(
+        rows[2]["median_s_per_episode"] / rows[1]["median_s_per_episode"]
+    )
+    assert all(len(r["s_per_episode"]) == 1 and r["s_per_episode"][0] > 0 for r in rows.values())
+    assert data["config"]["vectorization"] == "sync" and "commit" in data["git"]
+    assert "| 2 |" in text
+
+
 def test_agent_speed_quick_records_what_ran(tmp_path):
     out = tmp_path / "speed.json"
     run("agent_speed.py", "--quick", "--threads", "1", "--json", str(out))
