@@ -894,33 +894,7 @@ impl SequentialBandit {
                 ),
             ));
         }
-        if self.datasets[i].len().saturating_add(k) > limits::MAX_DATASET_ROWS {
-            return Err(invalid(
-                "trajectories",
-                format!(
-                    "waypoint {i}'s dataset holds {} samples; {k} more would pass the engine's limit of {}",
-                    self.datasets[i].len(),
-                    limits::MAX_DATASET_ROWS
-                ),
-            ));
-        }
-        let mut rows = Vec::with_capacity(k);
-        for j in 0..k {
-            let ctx = self.normalized_context(&contexts[j * c..(j + 1) * c])?;
-            let t = &trajectories[j * per..(j + 1) * per];
-            self.check_trajectory(t, i + 1)?;
-            let target = (returns[j] * self.config.return_scale) as f32;
-            if !target.is_finite() {
-                return Err(invalid(
-                    "returns",
-                    format!(
-                        "return {} × return_scale overflows float32 (at index {j})",
-                        returns[j]
-                    ),
-                ));
-            }
-            rows.push((self.model_input(&ctx, t, i + 1), target));
-        }
+        let rows = self.sample_rows(contexts, trajectories, per, returns)?;
         let backup = (
             self.datasets[i].clone(),
             self.ensembles[i].clone(),
@@ -1037,6 +1011,45 @@ impl SequentialBandit {
         Ok(())
     }
 
+    /// The model inputs and scaled targets of samples for the current waypoint: `returns`
+    /// has n entries, `contexts` n rows, `trajectories` n rows of `per` values (each
+    /// checked as `observe` checks one). Refused, naming `returns`, where they would pass
+    /// the dataset's limit or a scaled return overflows float32.
+    fn sample_rows(
+        &self,
+        contexts: &[f64],
+        trajectories: &[f64],
+        per: usize,
+        returns: &[f64],
+    ) -> Result<Vec<(Vec<f32>, f32)>> {
+        let (i, n, c) = (self.waypoint, returns.len(), self.config.context_dim());
+        if self.datasets[i].len().saturating_add(n) > limits::MAX_DATASET_ROWS {
+            return Err(invalid(
+                "returns",
+                format!(
+                    "waypoint {i}'s dataset holds {} samples; {n} more would pass the engine's limit of {}",
+                    self.datasets[i].len(),
+                    limits::MAX_DATASET_ROWS
+                ),
+            ));
+        }
+        let mut rows = Vec::with_capacity(n);
+        for (r, &ret) in returns.iter().enumerate() {
+            let target = (ret * self.config.return_scale) as f32;
+            if !target.is_finite() {
+                return Err(invalid(
+                    "returns",
+                    format!("return {ret} × return_scale overflows float32 (at index {r})"),
+                ));
+            }
+            let ctx = self.normalized_context(&contexts[r * c..(r + 1) * c])?;
+            let t = &trajectories[r * per..(r + 1) * per];
+            self.check_trajectory(t, i + 1)?;
+            rows.push((self.model_input(&ctx, t, i + 1), target));
+        }
+        Ok(rows)
+    }
+
     /// Appends interactions to the current waypoint's dataset without training or
     /// advancing the schedule (e.g. demonstrations, or data gathered elsewhere).
     /// `contexts` is `n × context_dim`, `trajectories` `n × k × waypoint_dim` with
@@ -1077,33 +1090,8 @@ impl SequentialBandit {
         check_finite("contexts", contexts)?;
         check_finite("trajectories", trajectories)?;
         check_finite("returns", returns)?;
-        if self.datasets[i].len().saturating_add(n) > limits::MAX_DATASET_ROWS {
-            return Err(invalid(
-                "returns",
-                format!(
-                    "waypoint {i}'s dataset holds {} samples; {n} more would pass the engine's limit of {}",
-                    self.datasets[i].len(),
-                    limits::MAX_DATASET_ROWS
-                ),
-            ));
-        }
         // Every sample is checked (as `observe` checks one) before any is added.
-        let mut rows = Vec::with_capacity(n);
-        for r in 0..n {
-            let target = (returns[r] * self.config.return_scale) as f32;
-            if !target.is_finite() {
-                return Err(invalid(
-                    "returns",
-                    format!(
-                        "return {} × return_scale overflows float32 (at index {r})",
-                        returns[r]
-                    ),
-                ));
-            }
-            let ctx = self.normalized_context(&contexts[r * c..(r + 1) * c])?;
-            let x = self.model_input(&ctx, &trajectories[r * k * d..(r + 1) * k * d], i + 1);
-            rows.push((x, target));
-        }
+        let rows = self.sample_rows(contexts, trajectories, k * d, returns)?;
         for (x, target) in rows {
             self.datasets[i].push(&x, target);
         }
