@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 import warnings
+import zipfile
 
 import gymnasium as gym
 import pytest
@@ -240,6 +244,56 @@ def test_the_cli_trains_and_resumes_on_k_envs(tmp_path):
     big = cli("train", *common, "--num-envs", "10", "--run-name", "c")  # refused before a
     # process is spawned
     assert big.returncode != 0 and "--num-envs 10:" in big.stderr and "num_envs <= 9" in big.stderr
+
+
+def test_ctrl_c_on_async_sub_envs_checkpoints_and_resumes_to_the_same_run(tmp_path):
+    """Ctrl-C in a terminal reaches the whole process group, so the async sub-envs' processes
+    end too: the run still checkpoints at the interrupt, exits 130 without a traceback, and
+    the resumed run equals an uninterrupted one."""
+    common = ["--env", "reach-v3", "--num-waypoints", "1", "--episodes", "40", "--num-envs", "2"]
+    common += ["--set", "n_members=3", "--set", "hidden=[16,16]", "--checkpoint-every", "4"]
+    common += ["--eval-episodes", "2", "--no-progress", "--no-strip"]
+    straight = cli("train", *common, "--runs-dir", str(tmp_path / "a"), "--run-name", "r")
+    assert straight.returncode == 0, straight.stderr
+    run = tmp_path / "b" / "r"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "waypoint_rl.cli",
+            "train",
+            *common,
+            "--runs-dir",
+            str(tmp_path / "b"),
+        ]
+        + ["--run-name", "r"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        m = run / "metrics.csv"
+        if m.exists() and m.read_text().count("\n") > 12:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert not (run / "agent.zip").exists(), "the run finished before it was interrupted"
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    resumed = cli(
+        "train", "--resume", str(run), "--no-progress", "--no-strip", "--eval-episodes", "2"
+    )
+    assert resumed.returncode == 0, resumed.stderr
+
+    def rows(path):
+        with open(path / "metrics.csv", newline="") as f:
+            return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+    assert rows(run) == rows(tmp_path / "a" / "r")
+    with zipfile.ZipFile(run / "agent.zip") as a, zipfile.ZipFile(tmp_path / "a/r/agent.zip") as b:
+        assert a.read("bandit.bin") == b.read("bandit.bin")
 
 
 def test_the_bench_runs_ours_on_a_vector_env():

@@ -30,6 +30,7 @@ index), so the episodes after the checkpoint are replayed exactly and nothing is
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import json
@@ -346,7 +347,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     finally:
         f.close()
         if isinstance(agent.env, gym.vector.VectorEnv):
-            agent.env.close()
+            close_vector_env(agent.env)
     if isinstance(agent.env, gym.vector.VectorEnv):
         # evaluation, the frame strip and the saved agent: on one env of the same kind
         agent.set_env(make_env_or_exit(config["env_id"], config["env_kwargs"], config["env_id"]))
@@ -403,6 +404,16 @@ def make_train_env(
         return make_env_or_exit(env_id, kwargs, name)
     make_env_or_exit(env_id, kwargs, name).close()  # its errors name the option, here too
     return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization, **kwargs)
+
+
+def close_vector_env(env: Any) -> None:
+    """Close a vector env; sub-env processes a Ctrl-C already ended (it reaches the whole
+    process group) are terminated instead of asked, so closing never fails the run."""
+    try:
+        env.close()
+    except Exception:
+        with contextlib.suppress(Exception):
+            env.close_extras(terminate=True)
 
 
 def make_env_or_exit(env_id: str, kwargs: dict[str, Any], name: str) -> Any:
