@@ -256,17 +256,9 @@ def test_ctrl_c_on_async_sub_envs_checkpoints_and_resumes_to_the_same_run(tmp_pa
     straight = cli("train", *common, "--runs-dir", str(tmp_path / "a"), "--run-name", "r")
     assert straight.returncode == 0, straight.stderr
     run = tmp_path / "b" / "r"
+    args = [*common, "--runs-dir", str(tmp_path / "b"), "--run-name", "r"]
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "waypoint_rl.cli",
-            "train",
-            *common,
-            "--runs-dir",
-            str(tmp_path / "b"),
-        ]
-        + ["--run-name", "r"],
+        [sys.executable, "-m", "waypoint_rl.cli", "train", *args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
