@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, invalid, Error, Result};
 use crate::interrupt::Interrupt;
+use crate::kernel::{self, Simd, Strided};
 use crate::limits::{self, at_most, check_memory, ensemble_bytes};
 
 /// Settings of an ensemble. Defaults are the authors' (the paper's code). Missing fields take
@@ -221,6 +222,19 @@ impl Layout {
     }
 }
 
+/// Which implementation [`Ensemble::train_with`] trains the members with. Both give the
+/// same numbers, bit for bit (see [`crate::kernel`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum TrainKernel {
+    /// One function per member step compiled for the CPU's vector unit, products through
+    /// [`crate::kernel`]'s micro-kernel (the default).
+    #[default]
+    Fused,
+    /// The products through `matrixmultiply`'s SGEMM, the rest in portable code: the
+    /// implementation before the fused kernel, kept to compare against.
+    Reference,
+}
+
 /// N reward models trained together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Ensemble {
@@ -356,13 +370,23 @@ struct Workspace {
     dz: Vec<f32>,
     da: Vec<f32>,
     grad: Vec<f32>,
+    /// The fused kernel's transposed error `dZᵀ` and back-propagated `dAᵀ` (`width × bt`).
+    dzt: Vec<f32>,
+    dat: Vec<f32>,
+    /// The minibatch padded to a whole number of vectors (the rows of `dzt`, `dat`).
+    bt: usize,
 }
 
 impl Workspace {
     fn new(layout: &Layout, batch: usize) -> Self {
         let nl = layout.n_layers();
         let widest = *layout.dims.iter().max().unwrap_or(&1);
+        // 16 lanes at most (AVX-512); padding to them suits every variant.
+        let bt = batch.div_ceil(16) * 16;
         Self {
+            dzt: vec![0.0; widest * bt],
+            dat: vec![0.0; widest * bt],
+            bt,
             x: vec![0.0; batch * layout.dims[0]],
             y: vec![0.0; batch],
             z: (0..nl)
@@ -487,6 +511,7 @@ fn train_step(
 /// `p -= lr / (1 - β₁ᵗ) · m / (sqrt(v) / sqrt(1 - β₂ᵗ) + ε)`. (The division by
 /// `sqrt(1 - β₂ᵗ)` is a multiplication by its inverse here: it differs from torch by at most
 /// an ulp and spares one of the two divisions that bound this loop.)
+#[inline(always)]
 fn adam_update(cfg: &EnsembleConfig, m: &mut Member, grad: &[f32]) {
     let t = m.adam_t as i32;
     let step = cfg.lr / (1.0 - cfg.beta1.powi(t));
@@ -503,6 +528,286 @@ fn adam_update(cfg: &EnsembleConfig, m: &mut Member, grad: &[f32]) {
         *vv = b2 * *vv + (1.0 - b2) * g * g;
         *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
     }
+}
+
+/// [`forward_batch`] through the fused kernel's products (same numbers).
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn forward_fused<S: Simd>(
+    layout: &Layout,
+    params: &[f32],
+    slope: f32,
+    x: &[f32],
+    b: usize,
+    ws: &mut Workspace,
+) {
+    let nl = layout.n_layers();
+    for l in 0..nl {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let (w, bias) = (&params[wr], &params[br]);
+        let input: &[f32] = if l == 0 { &x[..b * fi] } else { &ws.a[l - 1][..b * fi] };
+        let z = &mut ws.z[l][..b * fo];
+        if fo == 1 {
+            for (zr, row) in z.iter_mut().zip(input.chunks_exact(fi)) {
+                *zr = bias[0] + dot(row, w);
+            }
+        } else {
+            for row in z.chunks_exact_mut(fo) {
+                row.copy_from_slice(bias);
+            }
+            let a = Strided {
+                ptr: input.as_ptr(),
+                rs: fi,
+                cs: 1,
+            };
+            S::mm(b, fi, fo, a, w.as_ptr(), fo, z.as_mut_ptr(), fo, true);
+        }
+        if l + 1 < nl {
+            let a = &mut ws.a[l][..b * fo];
+            for (ai, &zi) in a.iter_mut().zip(ws.z[l][..b * fo].iter()) {
+                *ai = if zi > 0.0 { zi } else { slope * zi };
+            }
+        }
+    }
+}
+
+/// [`train_step`] through the fused kernel: the same operations in the same order, the
+/// products through [`kernel::gemm`], the back-propagated error `dZ · Wᵀ` computed as
+/// `(W · dZᵀ)ᵀ` so that no weight matrix is read down its columns.
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn train_step_fused<S: Simd>(
+    layout: &Layout,
+    cfg: &EnsembleConfig,
+    m: &mut Member,
+    b: usize,
+    ws: &mut Workspace,
+) -> f32 {
+    let nl = layout.n_layers();
+    let x = std::mem::take(&mut ws.x);
+    forward_fused::<S>(layout, &m.params, cfg.leaky_slope, &x, b, ws);
+    let mut loss = 0.0f32;
+    let out = &ws.z[nl - 1][..b];
+    for i in 0..b {
+        let e = out[i] - ws.y[i];
+        loss += e * e;
+        ws.dz[i] = 2.0 * e / b as f32;
+    }
+    loss /= b as f32;
+    let bt = ws.bt;
+    for l in (0..nl).rev() {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let input: &[f32] = if l == 0 { &x[..b * fi] } else { &ws.a[l - 1][..b * fi] };
+        let dz = &ws.dz[..b * fo];
+        let (gw, gb) = ws.grad[wr.start..br.end].split_at_mut(wr.len());
+        gb.copy_from_slice(&dz[..fo]);
+        for row in dz[fo..].chunks_exact(fo) {
+            axpy(1.0, row, gb);
+        }
+        if fo == 1 {
+            gw.fill(0.0);
+            for (row, &d) in input.chunks_exact(fi).zip(dz) {
+                axpy(d, row, gw);
+            }
+        } else {
+            // dW = inputᵀ · dZ: input read as its transpose (element (i, r) at r·fi + i).
+            let a = Strided {
+                ptr: input.as_ptr(),
+                rs: 1,
+                cs: fi,
+            };
+            S::mm(fi, b, fo, a, dz.as_ptr(), fo, gw.as_mut_ptr(), fo, false);
+        }
+        if l > 0 {
+            let w = &m.params[wr];
+            let zp = &ws.z[l - 1][..b * fi];
+            let slope = cfg.leaky_slope;
+            if fo == 1 {
+                let da = &mut ws.da[..b * fi];
+                for (row, &d) in da.chunks_exact_mut(fi).zip(dz) {
+                    for (r, &wi) in row.iter_mut().zip(w) {
+                        *r = d * wi;
+                    }
+                }
+                for i in 0..b * fi {
+                    ws.dz[i] = if zp[i] > 0.0 { da[i] } else { slope * da[i] };
+                }
+            } else {
+                // dZᵀ (fo × bt, the padding columns zero), dAᵀ = W · dZᵀ (fi × bt), then
+                // dZ_prev[r, i] = dAᵀ[i, r] ⊙ leaky'(Z_prev[r, i]).
+                let dzt = &mut ws.dzt[..fo * bt];
+                for (r, row) in dz.chunks_exact(fo).enumerate() {
+                    for (j, &v) in row.iter().enumerate() {
+                        dzt[j * bt + r] = v;
+                    }
+                }
+                let a = Strided {
+                    ptr: w.as_ptr(),
+                    rs: fo,
+                    cs: 1,
+                };
+                let dat = &mut ws.dat[..fi * bt];
+                S::mm(fi, fo, bt, a, dzt.as_ptr(), bt, dat.as_mut_ptr(), bt, false);
+                for r in 0..b {
+                    let (dzr, zr) = (&mut ws.dz[r * fi..(r + 1) * fi], &zp[r * fi..(r + 1) * fi]);
+                    for i in 0..fi {
+                        let d = dat[i * bt + r];
+                        dzr[i] = if zr[i] > 0.0 { d } else { slope * d };
+                    }
+                }
+            }
+        }
+    }
+    ws.x = x;
+    m.adam_t += 1;
+    adam_update(cfg, m, &ws.grad);
+    loss
+}
+
+/// Copies minibatch `idx` (all rows when `b == n`) of `x`, `y` into `ws.x`, `ws.y`.
+#[inline(always)]
+fn draw_minibatch(
+    x: &[f32],
+    y: &[f32],
+    d: usize,
+    b: usize,
+    mrng: &mut Pcg64,
+    ws: &mut Workspace,
+) {
+    let n = y.len();
+    if b == n {
+        ws.x[..n * d].copy_from_slice(x);
+        ws.y[..n].copy_from_slice(y);
+    } else {
+        for (r, idx) in sample(mrng, n, b).into_iter().enumerate() {
+            ws.x[r * d..(r + 1) * d].copy_from_slice(&x[idx * d..(idx + 1) * d]);
+            ws.y[r] = y[idx];
+        }
+    }
+}
+
+/// What one member's training needs: the data, the step count and the member's RNG seed.
+struct MemberJob<'a> {
+    layout: &'a Layout,
+    cfg: &'a EnsembleConfig,
+    x: &'a [f32],
+    y: &'a [f32],
+    d: usize,
+    b: usize,
+    steps: usize,
+    interrupt: Interrupt<'a>,
+}
+
+/// `job.steps` Adam steps of member `m` through the reference path (`matrixmultiply`);
+/// `None` when interrupted, else the last step's loss.
+fn train_member_reference(job: &MemberJob<'_>, m: &mut Member, seed: u64) -> Option<f32> {
+    let (layout, cfg, b) = (job.layout, job.cfg, job.b);
+    let mut mrng = Pcg64::seed_from_u64(seed);
+    let mut ws = Workspace::new(layout, b);
+    let mut last = 0.0;
+    for _ in 0..job.steps {
+        if job.interrupt.raised() {
+            return None;
+        }
+        draw_minibatch(job.x, job.y, job.d, b, &mut mrng, &mut ws);
+        if !m.prior.is_empty() {
+            // The trained network fits what the fixed prior leaves: y − β p(x).
+            let xs = std::mem::take(&mut ws.x);
+            forward_batch(layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
+            ws.x = xs;
+            let out = &ws.z[layout.n_layers() - 1][..b];
+            for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
+                *yi -= cfg.prior_scale * p;
+            }
+        }
+        last = train_step(layout, cfg, m, b, &mut ws);
+    }
+    Some(last)
+}
+
+/// [`train_member_reference`] through the fused kernel (the same numbers).
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn train_member_fused<S: Simd>(
+    job: &MemberJob<'_>,
+    m: &mut Member,
+    seed: u64,
+) -> Option<f32> {
+    let (layout, cfg, b) = (job.layout, job.cfg, job.b);
+    let mut mrng = Pcg64::seed_from_u64(seed);
+    let mut ws = Workspace::new(layout, b);
+    let mut last = 0.0;
+    for _ in 0..job.steps {
+        if job.interrupt.raised() {
+            return None;
+        }
+        draw_minibatch(job.x, job.y, job.d, b, &mut mrng, &mut ws);
+        if !m.prior.is_empty() {
+            let xs = std::mem::take(&mut ws.x);
+            forward_fused::<S>(layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
+            ws.x = xs;
+            let out = &ws.z[layout.n_layers() - 1][..b];
+            for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
+                *yi -= cfg.prior_scale * p;
+            }
+        }
+        last = train_step_fused::<S>(layout, cfg, m, b, &mut ws);
+    }
+    Some(last)
+}
+
+kernel::multiversioned! {
+    /// [`train_member_fused`] for this CPU's vector unit.
+    fn train_member_dispatch(job: &MemberJob<'_>, m: &mut Member, seed: u64) -> Option<f32>
+        = train_member_fused;
+}
+
+/// [`forward_fused`] over `rows` rows, the output written to `out` (plus `beta` times the
+/// prior's where `prior` is not empty): one member's predictions.
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn predict_rows_fused<S: Simd>(
+    layout: &Layout,
+    m: &Member,
+    cfg: &EnsembleConfig,
+    xs: &[f32],
+    rows: usize,
+    ws: &mut Workspace,
+    out: &mut Vec<f32>,
+) {
+    let last = layout.n_layers() - 1;
+    forward_fused::<S>(layout, &m.params, cfg.leaky_slope, xs, rows, ws);
+    let at = out.len();
+    out.extend_from_slice(&ws.z[last][..rows]);
+    if !m.prior.is_empty() {
+        forward_fused::<S>(layout, &m.prior, cfg.leaky_slope, xs, rows, ws);
+        for (p, &q) in out[at..].iter_mut().zip(&ws.z[last][..rows]) {
+            *p += cfg.prior_scale * q;
+        }
+    }
+}
+
+kernel::multiversioned! {
+    /// [`predict_rows_fused`] for this CPU's vector unit.
+    fn predict_rows(
+        layout: &Layout,
+        m: &Member,
+        cfg: &EnsembleConfig,
+        xs: &[f32],
+        rows: usize,
+        ws: &mut Workspace,
+        out: &mut Vec<f32>,
+    ) -> () = predict_rows_fused;
 }
 
 /// Value and input gradient of one member at one input, using the buffers of `sc`.
@@ -716,6 +1021,20 @@ impl Ensemble {
         rng: &mut Pcg64,
         interrupt: Interrupt<'_>,
     ) -> Result<f32> {
+        self.train_with(x, y, steps, rng, interrupt, TrainKernel::default())
+    }
+
+    /// [`Ensemble::train_interruptible`] through a chosen implementation (both give the
+    /// same numbers; the reference is kept for the tests and the speed comparison).
+    pub fn train_with(
+        &mut self,
+        x: &[f32],
+        y: &[f32],
+        steps: usize,
+        rng: &mut Pcg64,
+        interrupt: Interrupt<'_>,
+        kernel: TrainKernel,
+    ) -> Result<f32> {
         at_most("steps", steps, limits::MAX_TRAIN_STEPS)?;
         let n = y.len();
         if n == 0 {
@@ -745,44 +1064,24 @@ impl Ensemble {
             return Ok(f32::NAN);
         }
         let layout = self.layout();
-        let cfg = &self.config;
-        let b = cfg.batch_size.min(n);
-        let d = self.input_dim;
+        let job = MemberJob {
+            layout: &layout,
+            cfg: &self.config,
+            x,
+            y,
+            d: self.input_dim,
+            b: self.config.batch_size.min(n),
+            steps,
+            interrupt,
+        };
         let seeds: Vec<u64> = (0..self.members.len()).map(|_| rng.random()).collect();
         let losses: Vec<f32> = self
             .members
             .par_iter_mut()
             .zip(seeds)
-            .map(|(m, seed)| {
-                let mut mrng = Pcg64::seed_from_u64(seed);
-                let mut ws = Workspace::new(&layout, b);
-                let mut last = 0.0;
-                for _ in 0..steps {
-                    if interrupt.raised() {
-                        return None;
-                    }
-                    if b == n {
-                        ws.x[..n * d].copy_from_slice(x);
-                        ws.y[..n].copy_from_slice(y);
-                    } else {
-                        for (r, idx) in sample(&mut mrng, n, b).into_iter().enumerate() {
-                            ws.x[r * d..(r + 1) * d].copy_from_slice(&x[idx * d..(idx + 1) * d]);
-                            ws.y[r] = y[idx];
-                        }
-                    }
-                    if !m.prior.is_empty() {
-                        // The trained network fits what the fixed prior leaves: y − β p(x).
-                        let xs = std::mem::take(&mut ws.x);
-                        forward_batch(&layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
-                        ws.x = xs;
-                        let out = &ws.z[layout.n_layers() - 1][..b];
-                        for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
-                            *yi -= cfg.prior_scale * p;
-                        }
-                    }
-                    last = train_step(&layout, cfg, m, b, &mut ws);
-                }
-                Some(last)
+            .map(|(m, seed)| match kernel {
+                TrainKernel::Fused => train_member_dispatch(&job, m, seed),
+                TrainKernel::Reference => train_member_reference(&job, m, seed),
             })
             .collect::<Option<Vec<f32>>>()
             .ok_or(Error::Interrupted)?;
@@ -822,33 +1121,7 @@ impl Ensemble {
                 for start in (0..n).step_by(chunk) {
                     let rows = chunk.min(n - start);
                     let xs = &x[start * self.input_dim..(start + rows) * self.input_dim];
-                    forward_batch(
-                        &layout,
-                        &m.params,
-                        self.config.leaky_slope,
-                        xs,
-                        rows,
-                        &mut ws,
-                    );
-                    let at = preds.len();
-                    preds.extend_from_slice(&ws.z[layout.n_layers() - 1][..rows]);
-                    if !m.prior.is_empty() {
-                        let beta = self.config.prior_scale;
-                        forward_batch(
-                            &layout,
-                            &m.prior,
-                            self.config.leaky_slope,
-                            xs,
-                            rows,
-                            &mut ws,
-                        );
-                        for (p, &q) in preds[at..]
-                            .iter_mut()
-                            .zip(&ws.z[layout.n_layers() - 1][..rows])
-                        {
-                            *p += beta * q;
-                        }
-                    }
+                    predict_rows(&layout, m, &self.config, xs, rows, &mut ws, &mut preds);
                 }
                 preds
             })
@@ -1305,6 +1578,70 @@ mod tests {
             })
         };
         assert_eq!(run(1), run(3));
+    }
+
+    /// Every bit of every member (weights, Adam moments, prior) and the returned loss.
+    fn bits(e: &Ensemble, loss: f32) -> Vec<u32> {
+        let mut out = vec![loss.to_bits()];
+        for m in &e.members {
+            for v in [&m.params, &m.adam_m, &m.adam_v, &m.prior] {
+                out.extend(v.iter().map(|x| x.to_bits()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fused_kernel_trains_bit_for_bit_as_the_reference() {
+        // Shapes that reach every path: the authors' (2 × 128, minibatch 30), odd widths
+        // (tail columns and rows), a layer wider than matrixmultiply's 256-term blocks,
+        // fewer rows than the minibatch, a minibatch of 1, randomised priors.
+        let cases: [(usize, &[usize], usize, usize, f32); 6] = [
+            (11, &[128, 128], 30, 200, 0.0),
+            (3, &[5, 7], 30, 100, 0.0),
+            (300, &[300, 70], 17, 80, 1.0),
+            (2, &[64, 33], 30, 12, 0.0),
+            (4, &[19], 1, 50, 0.5),
+            (6, &[128, 128, 128], 30, 300, 2.0),
+        ];
+        for (d, hidden, batch, n, prior_scale) in cases {
+            let cfg = EnsembleConfig {
+                n_members: 3,
+                hidden: hidden.to_vec(),
+                batch_size: batch,
+                prior_scale,
+                ..EnsembleConfig::default()
+            };
+            let x: Vec<f32> = (0..n * d).map(|i| (i as f32 * 0.713).sin()).collect();
+            let y: Vec<f32> = (0..n).map(|i| (i as f32 * 0.29).cos() * 3.0).collect();
+            let run = |kernel: TrainKernel| {
+                let mut rng = Pcg64::seed_from_u64(9);
+                let mut e = Ensemble::new(cfg.clone(), d, &mut rng).unwrap();
+                let mut loss = 0.0;
+                for _ in 0..3 {
+                    loss = e
+                        .train_with(&x, &y, 20, &mut rng, Interrupt::NEVER, kernel)
+                        .unwrap();
+                }
+                (bits(&e, loss), e)
+            };
+            let (fused, e) = run(TrainKernel::Fused);
+            let (reference, _) = run(TrainKernel::Reference);
+            let differ = fused.iter().zip(&reference).filter(|(a, b)| a != b).count();
+            assert_eq!(
+                differ,
+                0,
+                "input {d}, hidden {hidden:?}, batch {batch}: {differ} of {} values differ ({})",
+                fused.len(),
+                kernel::Isa::detect().name()
+            );
+            // Predictions through the fused forward pass agree with the single-input pass.
+            let p = e.predict_members(&x[..5 * d], 5).unwrap();
+            let single = e.predict(Head::Member(2), &x[..5 * d], 5).unwrap();
+            for r in 0..5 {
+                assert!((p[2 * 5 + r] - single[r]).abs() <= 1e-4 * (1.0 + single[r].abs()));
+            }
+        }
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod controller;
 pub mod ensemble;
 pub mod error;
 pub mod interrupt;
+pub mod kernel;
 pub mod limits;
 pub mod maximize;
 pub mod py;

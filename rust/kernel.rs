@@ -1,0 +1,577 @@
+//! The fused training kernel: one member's whole Adam step (forward, backward, Adam) in one
+//! function compiled for the machine's vector unit, with products through a register-tiled
+//! micro-kernel that needs no packing.
+//!
+//! `matrixmultiply` (the reference path, [`crate::ensemble::TrainKernel::Reference`]) packs
+//! both operands of every product into its own buffers and pads 30-row minibatches to its
+//! 8- or 16-row tiles; at the learner's shapes (30 × 128 · 128 × 128, three products a step)
+//! that overhead and the scalar-ish elementwise loops around the products are what keep the
+//! step below the core's peak. Here the weight rows are read in place (row-major, one row of
+//! 64 (AVX-512) or 16 (AVX2) outputs per vector tile, the left operand broadcast one scalar
+//! at a time), the one product whose right operand would be read down its columns (the
+//! back-propagated error through `Wᵀ`) is computed transposed against a transposed copy of
+//! the 30 × width error (a few kilobytes, not the weight matrix), and the elementwise parts
+//! (biases, LeakyReLU and its derivative, the loss, Adam) are compiled for the same vector
+//! unit as the products.
+//!
+//! **Same numbers as the reference.** Every output element is accumulated exactly as
+//! `matrixmultiply` accumulates it: from zero, one multiply-add per term in the order of the
+//! shared index, in blocks of 256 terms (its `kc`) each added to the output, the multiply-add
+//! fused where `matrixmultiply` picks a fused kernel (AVX-512F, AVX2 + FMA, NEON) and a
+//! rounded product then a rounded sum where it does not (AVX, SSE2, no SIMD). Which variant
+//! runs is decided once, from the CPU's features, by the same rule. The elementwise code is
+//! the reference's, operation for operation (Rust never contracts `a * b + c` into a fused
+//! multiply-add, and a square root or a division is correctly rounded at any width), so a
+//! trained ensemble is bit-for-bit the one the reference path trains; the tests check it.
+
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+use std::sync::OnceLock;
+
+/// `matrixmultiply`'s `kc` for `f32`: the shared index is summed in blocks of this many
+/// terms, each block's sum added to the output.
+pub(crate) const KC: usize = 256;
+
+/// The vector unit the kernel runs on (chosen once per process).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// AVX-512F: 16 lanes, fused multiply-add.
+    Avx512,
+    /// AVX2 with FMA: 8 lanes, fused.
+    Avx2Fma,
+    /// AVX without FMA: 8 lanes, a rounded product then a rounded sum.
+    Avx,
+    /// Scalar code (other CPUs), fused or not as `matrixmultiply` is there.
+    Scalar { fused: bool },
+}
+
+impl Isa {
+    /// The variant for this CPU, by `matrixmultiply`'s rule for its `f32` kernels.
+    pub fn detect() -> Isa {
+        static ISA: OnceLock<Isa> = OnceLock::new();
+        *ISA.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::is_x86_feature_detected!("avx512f") {
+                    return Isa::Avx512;
+                }
+                if std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2")
+                {
+                    return Isa::Avx2Fma;
+                }
+                if std::is_x86_feature_detected!("avx") {
+                    return Isa::Avx;
+                }
+                Isa::Scalar { fused: false }
+            }
+            #[cfg(target_arch = "aarch64")]
+            {
+                Isa::Scalar {
+                    fused: std::arch::is_aarch64_feature_detected!("neon"),
+                }
+            }
+            #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+            {
+                Isa::Scalar { fused: false }
+            }
+        })
+    }
+
+    /// A short name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Avx512 => "avx512f",
+            Isa::Avx2Fma => "avx2+fma",
+            Isa::Avx => "avx",
+            Isa::Scalar { fused: true } => "scalar (fused multiply-add)",
+            Isa::Scalar { fused: false } => "scalar",
+        }
+    }
+}
+
+/// One vector width's operations. `madd(a, b, c)` is `c + a·b`, fused iff `FUSED`.
+pub(crate) trait Simd: Copy {
+    type V: Copy;
+    /// The scalar lanes with the same multiply-add (for columns past the last vector).
+    type Tail: Simd;
+    const LANES: usize;
+    unsafe fn zero() -> Self::V;
+    unsafe fn splat(x: f32) -> Self::V;
+    unsafe fn load(p: *const f32) -> Self::V;
+    unsafe fn store(p: *mut f32, v: Self::V);
+    unsafe fn madd(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
+    /// [`gemm`] with this width's tiles.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn mm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: Strided,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    );
+}
+
+/// Scalar lanes (the tail columns of every variant, and the whole of the scalar one).
+#[derive(Clone, Copy)]
+pub(crate) struct Scalar<const F: bool>;
+
+impl<const F: bool> Simd for Scalar<F> {
+    type V = f32;
+    type Tail = Self;
+    const LANES: usize = 1;
+    #[inline(always)]
+    unsafe fn zero() -> f32 {
+        0.0
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> f32 {
+        x
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> f32 {
+        *p
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: f32) {
+        *p = v
+    }
+    #[inline(always)]
+    unsafe fn madd(a: f32, b: f32, c: f32) -> f32 {
+        if F {
+            a.mul_add(b, c)
+        } else {
+            c + a * b
+        }
+    }
+    #[inline(always)]
+    unsafe fn add(a: f32, b: f32) -> f32 {
+        a + b
+    }
+    #[inline(always)]
+    unsafe fn mm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: Strided,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        gemm::<Self, 8, 1, 8>(m, k, n, a, b, ldb, c, ldc, accumulate)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct Avx512;
+
+#[cfg(target_arch = "x86_64")]
+impl Simd for Avx512 {
+    type V = __m512;
+    type Tail = Scalar<true>;
+    const LANES: usize = 16;
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn zero() -> __m512 {
+        _mm512_setzero_ps()
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn splat(x: f32) -> __m512 {
+        _mm512_set1_ps(x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn load(p: *const f32) -> __m512 {
+        _mm512_loadu_ps(p)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn store(p: *mut f32, v: __m512) {
+        _mm512_storeu_ps(p, v)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn madd(a: __m512, b: __m512, c: __m512) -> __m512 {
+        _mm512_fmadd_ps(a, b, c)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn add(a: __m512, b: __m512) -> __m512 {
+        _mm512_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: Strided,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        // 24 of the 32 registers accumulate: 6 rows × 64 columns, or 12 × 32 where the
+        // output is narrower (the transposed product's padded minibatch).
+        if n >= 64 {
+            gemm::<Self, 6, 4, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+        } else {
+            gemm::<Self, 12, 2, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+        }
+    }
+}
+
+/// AVX (8 lanes); `F` says whether the multiply-add is fused (AVX2 + FMA) or not (AVX).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct Avx8<const F: bool>;
+
+#[cfg(target_arch = "x86_64")]
+impl<const F: bool> Simd for Avx8<F> {
+    type V = __m256;
+    type Tail = Scalar<F>;
+    const LANES: usize = 8;
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn zero() -> __m256 {
+        _mm256_setzero_ps()
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn splat(x: f32) -> __m256 {
+        _mm256_set1_ps(x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn load(p: *const f32) -> __m256 {
+        _mm256_loadu_ps(p)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn store(p: *mut f32, v: __m256) {
+        _mm256_storeu_ps(p, v)
+    }
+    #[inline(always)]
+    unsafe fn madd(a: __m256, b: __m256, c: __m256) -> __m256 {
+        if F {
+            fmadd256(a, b, c)
+        } else {
+            add256(c, mul256(a, b))
+        }
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn add(a: __m256, b: __m256) -> __m256 {
+        _mm256_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mm(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: Strided,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        // 12 of the 16 registers accumulate: 6 rows × 16 columns.
+        gemm::<Self, 6, 2, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fmadd256(a: __m256, b: __m256, c: __m256) -> __m256 {
+    _mm256_fmadd_ps(a, b, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx")]
+unsafe fn mul256(a: __m256, b: __m256) -> __m256 {
+    _mm256_mul_ps(a, b)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx")]
+unsafe fn add256(a: __m256, b: __m256) -> __m256 {
+    _mm256_add_ps(a, b)
+}
+
+/// A strided matrix operand: element `(i, k)` at `ptr[i * rs + k * cs]`.
+#[derive(Clone, Copy)]
+pub(crate) struct Strided {
+    pub ptr: *const f32,
+    pub rs: usize,
+    pub cs: usize,
+}
+
+/// One `MR × (NV · LANES)` tile of `C (+)= A · B` over `k` terms: `a` strided, `b` rows of
+/// `ldb` (the tile's columns contiguous), `c` rows of `ldc`. `add_to_c`: `C += AB`, else
+/// `C = AB`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn tile<S: Simd, const MR: usize, const NV: usize>(
+    k: usize,
+    a: Strided,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    add_to_c: bool,
+) {
+    let mut acc = [[S::zero(); NV]; MR];
+    let mut ap = a.ptr;
+    let mut bp = b;
+    for _ in 0..k {
+        let mut bv = [S::zero(); NV];
+        for v in 0..NV {
+            bv[v] = S::load(bp.add(v * S::LANES));
+        }
+        for i in 0..MR {
+            let av = S::splat(*ap.add(i * a.rs));
+            for v in 0..NV {
+                acc[i][v] = S::madd(av, bv[v], acc[i][v]);
+            }
+        }
+        ap = ap.add(a.cs);
+        bp = bp.add(ldb);
+    }
+    for i in 0..MR {
+        for v in 0..NV {
+            let cp = c.add(i * ldc + v * S::LANES);
+            let r = if add_to_c {
+                S::add(S::load(cp), acc[i][v])
+            } else {
+                acc[i][v]
+            };
+            S::store(cp, r);
+        }
+    }
+}
+
+/// Every row of one column block of width `NV · LANES`: tiles of `MR` rows, the remaining
+/// rows in tiles of 8, 4, 2 and 1 (any tile computes any element the same way).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn rows<S: Simd, const MR: usize, const NV: usize>(
+    m: usize,
+    k: usize,
+    a: Strided,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    add_to_c: bool,
+) {
+    let mut i = 0;
+    let at = |i: usize| Strided {
+        ptr: a.ptr.add(i * a.rs),
+        ..a
+    };
+    while i + MR <= m {
+        tile::<S, MR, NV>(k, at(i), b, ldb, c.add(i * ldc), ldc, add_to_c);
+        i += MR;
+    }
+    macro_rules! rest {
+        ($($r:literal),*) => {$(
+            if $r < MR && i + $r <= m {
+                tile::<S, $r, NV>(k, at(i), b, ldb, c.add(i * ldc), ldc, add_to_c);
+                i += $r;
+            }
+        )*};
+    }
+    rest!(8, 4, 2, 1);
+    debug_assert_eq!(i, m);
+}
+
+/// `C (+)= A · B`, `A` is `m × k` (strided), `B` is `k × n` in rows of `ldb`, `C` is
+/// `m × n` in rows of `ldc`, summed as `matrixmultiply` sums (see the module's notes).
+/// Column blocks of `NVW` vectors with row tiles of `MRW`, then single vectors with row
+/// tiles of `MRN`, then scalar columns.
+///
+/// # Safety
+/// The operands must hold every element these strides address, the CPU must have the
+/// features `S` uses, and `c` must not overlap `a` or `b`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn gemm<S: Simd, const MRW: usize, const NVW: usize, const MRN: usize>(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: Strided,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let mut k0 = 0;
+    while k0 < k {
+        let kc = KC.min(k - k0);
+        let add_to_c = accumulate || k0 > 0;
+        let a0 = Strided {
+            ptr: a.ptr.add(k0 * a.cs),
+            ..a
+        };
+        let b0 = b.add(k0 * ldb);
+        let mut j = 0;
+        let wide = NVW * S::LANES;
+        while j + wide <= n {
+            rows::<S, MRW, NVW>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            j += wide;
+        }
+        while j + S::LANES <= n {
+            rows::<S, MRN, 1>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            j += S::LANES;
+        }
+        while j < n {
+            rows::<S::Tail, 8, 1>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            j += 1;
+        }
+        k0 += kc;
+    }
+    if k == 0 && !accumulate {
+        for i in 0..m {
+            std::slice::from_raw_parts_mut(c.add(i * ldc), n).fill(0.0);
+        }
+    }
+}
+
+/// `fn $name(args) -> R` that runs `$body::<S>(args)` for this CPU's [`Isa`], inside a
+/// function compiled for that variant's features (so the elementwise code around the
+/// products is vectorised for the same unit).
+macro_rules! multiversioned {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($p:ident: $t:ty),* $(,)?) -> $r:ty = $body:ident;) => {
+        $(#[$meta])*
+        #[allow(clippy::too_many_arguments)]
+        $vis fn $name($($p: $t),*) -> $r {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f,avx2,fma,avx")]
+            unsafe fn avx512($($p: $t),*) -> $r {
+                $body::<$crate::kernel::Avx512>($($p),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma,avx")]
+            unsafe fn avx2fma($($p: $t),*) -> $r {
+                $body::<$crate::kernel::Avx8<true>>($($p),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx")]
+            unsafe fn avx($($p: $t),*) -> $r {
+                $body::<$crate::kernel::Avx8<false>>($($p),*)
+            }
+            // SAFETY: each variant runs only where `Isa::detect` found its features.
+            unsafe {
+                match $crate::kernel::Isa::detect() {
+                    #[cfg(target_arch = "x86_64")]
+                    $crate::kernel::Isa::Avx512 => avx512($($p),*),
+                    #[cfg(target_arch = "x86_64")]
+                    $crate::kernel::Isa::Avx2Fma => avx2fma($($p),*),
+                    #[cfg(target_arch = "x86_64")]
+                    $crate::kernel::Isa::Avx => avx($($p),*),
+                    $crate::kernel::Isa::Scalar { fused: true } => {
+                        $body::<$crate::kernel::Scalar<true>>($($p),*)
+                    }
+                    #[allow(unreachable_patterns)]
+                    _ => $body::<$crate::kernel::Scalar<false>>($($p),*),
+                }
+            }
+        }
+    };
+}
+pub(crate) use multiversioned;
+
+/// `C = A · B` for `n × n` row-major matrices through [`gemm`] (the square product the
+/// speed report measures the core's peak with).
+///
+/// # Safety
+/// `a`, `b` and `c` hold `n²` elements each; `S`'s features are present.
+#[inline(always)]
+unsafe fn square<S: Simd>(n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    let a = Strided {
+        ptr: a.as_ptr(),
+        rs: n,
+        cs: 1,
+    };
+    // Panels of 256 rows of C so that the 256-row block of B a panel reads stays in cache.
+    let mut i = 0;
+    while i < n {
+        let rows = 256.min(n - i);
+        let ai = Strided {
+            ptr: a.ptr.add(i * n),
+            ..a
+        };
+        S::mm(rows, n, n, ai, b.as_ptr(), n, c.as_mut_ptr().add(i * n), n, false);
+        i += rows;
+    }
+}
+
+multiversioned! {
+    fn square_product(n: usize, a: &[f32], b: &[f32], c: &mut [f32]) -> () = square;
+}
+
+/// Which implementation a speed measurement uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Product {
+    /// This module's micro-kernel.
+    Fused,
+    /// `matrixmultiply`'s SGEMM.
+    Matrixmultiply,
+}
+
+/// GFLOP/s of `n × n` single-precision products on the calling thread, repeated for at least
+/// `seconds` (after one untimed product); the best repetition counts.
+pub fn square_gflops(product: Product, n: usize, seconds: f64) -> f64 {
+    let n = n.max(1);
+    let a: Vec<f32> = (0..n * n).map(|i| ((i % 97) as f32 - 48.0) / 97.0).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| ((i % 89) as f32 - 44.0) / 89.0).collect();
+    let mut c = vec![0.0f32; n * n];
+    let run = |c: &mut [f32]| match product {
+        Product::Fused => square_product(n, &a, &b, c),
+        // SAFETY: every operand holds n² elements, row-major.
+        Product::Matrixmultiply => unsafe {
+            matrixmultiply::sgemm(
+                n,
+                n,
+                n,
+                1.0,
+                a.as_ptr(),
+                n as isize,
+                1,
+                b.as_ptr(),
+                n as isize,
+                1,
+                0.0,
+                c.as_mut_ptr(),
+                n as isize,
+                1,
+            )
+        },
+    };
+    run(&mut c);
+    let start = std::time::Instant::now();
+    let mut best = f64::INFINITY;
+    while start.elapsed().as_secs_f64() < seconds || !best.is_finite() {
+        let t = std::time::Instant::now();
+        run(&mut c);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&c);
+    2.0 * (n as f64).powi(3) / best / 1e9
+}
