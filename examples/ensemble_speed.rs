@@ -35,7 +35,9 @@ fn main() {
         .split(',')
         .map(|t| t.parse().expect("--threads: integers separated by commas"))
         .collect();
-    let square: usize = arg("--square", "1024").parse().expect("--square: an integer");
+    let square: usize = arg("--square", "1024")
+        .parse()
+        .expect("--square: an integer");
     let (d, n, steps) = (11usize, 1000usize, 100usize);
     let cfg = EnsembleConfig::default();
     // Multiply-adds of one member's step: forward and weight gradient over every layer,
@@ -86,7 +88,10 @@ fn main() {
                 }
             }
         });
-        assert!(ens[0].0 == ens[1].0, "the two kernels trained different ensembles");
+        assert!(
+            ens[0].0 == ens[1].0,
+            "the two kernels trained different ensembles"
+        );
         let med: Vec<f64> = times.into_iter().map(median).collect();
         println!(
             "threads {t}: reference {:.2} ms ({:.1} GFLOP/s), fused {:.2} ms ({:.1} GFLOP/s): \

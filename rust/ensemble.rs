@@ -233,6 +233,11 @@ pub enum TrainKernel {
     /// The products through `matrixmultiply`'s SGEMM, the rest in portable code: the
     /// implementation before the fused kernel, kept to compare against.
     Reference,
+    /// [`TrainKernel::Fused`] compiled for a chosen vector unit rather than the best this
+    /// CPU has (for the tests and the speed comparison); one the CPU lacks is refused.
+    /// The numbers are the reference's only where the variant's multiply-add is fused or
+    /// not as `matrixmultiply`'s is on this CPU.
+    FusedOn(kernel::Isa),
 }
 
 /// N reward models trained together.
@@ -384,6 +389,8 @@ impl Workspace {
         // 16 lanes at most (AVX-512); padding to them suits every variant.
         let bt = batch.div_ceil(16) * 16;
         Self {
+            dz: vec![0.0; bt * widest],
+            da: vec![0.0; bt * widest],
             dzt: vec![0.0; widest * bt],
             dat: vec![0.0; widest * bt],
             bt,
@@ -395,8 +402,6 @@ impl Workspace {
             a: (0..nl)
                 .map(|l| vec![0.0; batch * layout.dims[l + 1]])
                 .collect(),
-            dz: vec![0.0; batch * widest],
-            da: vec![0.0; batch * widest],
             grad: vec![0.0; layout.n_params],
         }
     }
@@ -548,7 +553,11 @@ unsafe fn forward_fused<S: Simd>(
         let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
         let (wr, br) = layout.ranges(l);
         let (w, bias) = (&params[wr], &params[br]);
-        let input: &[f32] = if l == 0 { &x[..b * fi] } else { &ws.a[l - 1][..b * fi] };
+        let input: &[f32] = if l == 0 {
+            &x[..b * fi]
+        } else {
+            &ws.a[l - 1][..b * fi]
+        };
         let z = &mut ws.z[l][..b * fo];
         if fo == 1 {
             for (zr, row) in z.iter_mut().zip(input.chunks_exact(fi)) {
@@ -571,6 +580,15 @@ unsafe fn forward_fused<S: Simd>(
                 *ai = if zi > 0.0 { zi } else { slope * zi };
             }
         }
+    }
+}
+
+/// `dz = da ⊙ leaky'(z)`, as zipped slices so that it compiles to a vector select (an
+/// indexed loop over three buffers keeps its bounds checks and branches on the sign).
+#[inline(always)]
+fn leaky_backward(slope: f32, z: &[f32], da: &[f32], dz: &mut [f32]) {
+    for ((d, &zi), &ai) in dz.iter_mut().zip(z).zip(da) {
+        *d = if zi > 0.0 { ai } else { slope * ai };
     }
 }
 
@@ -603,7 +621,11 @@ unsafe fn train_step_fused<S: Simd>(
     for l in (0..nl).rev() {
         let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
         let (wr, br) = layout.ranges(l);
-        let input: &[f32] = if l == 0 { &x[..b * fi] } else { &ws.a[l - 1][..b * fi] };
+        let input: &[f32] = if l == 0 {
+            &x[..b * fi]
+        } else {
+            &ws.a[l - 1][..b * fi]
+        };
         let dz = &ws.dz[..b * fo];
         let (gw, gb) = ws.grad[wr.start..br.end].split_at_mut(wr.len());
         gb.copy_from_slice(&dz[..fo]);
@@ -635,18 +657,14 @@ unsafe fn train_step_fused<S: Simd>(
                         *r = d * wi;
                     }
                 }
-                for i in 0..b * fi {
-                    ws.dz[i] = if zp[i] > 0.0 { da[i] } else { slope * da[i] };
-                }
+                leaky_backward(slope, zp, da, &mut ws.dz[..b * fi]);
             } else {
                 // dZᵀ (fo × bt, the padding columns zero), dAᵀ = W · dZᵀ (fi × bt), then
                 // dZ_prev[r, i] = dAᵀ[i, r] ⊙ leaky'(Z_prev[r, i]).
+                // (The rows of `ws.dz` past `b` are stale but finite: they reach only the
+                // padding columns of dZᵀ and dAᵀ, which no output reads.)
                 let dzt = &mut ws.dzt[..fo * bt];
-                for (r, row) in dz.chunks_exact(fo).enumerate() {
-                    for (j, &v) in row.iter().enumerate() {
-                        dzt[j * bt + r] = v;
-                    }
-                }
+                kernel::transpose::<S>(bt, fo, ws.dz.as_ptr(), fo, dzt.as_mut_ptr(), bt);
                 let a = Strided {
                     ptr: w.as_ptr(),
                     rs: fo,
@@ -654,13 +672,9 @@ unsafe fn train_step_fused<S: Simd>(
                 };
                 let dat = &mut ws.dat[..fi * bt];
                 S::mm(fi, fo, bt, a, dzt.as_ptr(), bt, dat.as_mut_ptr(), bt, false);
-                for r in 0..b {
-                    let (dzr, zr) = (&mut ws.dz[r * fi..(r + 1) * fi], &zp[r * fi..(r + 1) * fi]);
-                    for i in 0..fi {
-                        let d = dat[i * bt + r];
-                        dzr[i] = if zr[i] > 0.0 { d } else { slope * d };
-                    }
-                }
+                let da = &mut ws.da[..bt * fi];
+                kernel::transpose::<S>(fi, bt, dat.as_ptr(), bt, da.as_mut_ptr(), fi);
+                leaky_backward(slope, zp, &da[..b * fi], &mut ws.dz[..b * fi]);
             }
         }
     }
@@ -672,14 +686,7 @@ unsafe fn train_step_fused<S: Simd>(
 
 /// Copies minibatch `idx` (all rows when `b == n`) of `x`, `y` into `ws.x`, `ws.y`.
 #[inline(always)]
-fn draw_minibatch(
-    x: &[f32],
-    y: &[f32],
-    d: usize,
-    b: usize,
-    mrng: &mut Pcg64,
-    ws: &mut Workspace,
-) {
+fn draw_minibatch(x: &[f32], y: &[f32], d: usize, b: usize, mrng: &mut Pcg64, ws: &mut Workspace) {
     let n = y.len();
     if b == n {
         ws.x[..n * d].copy_from_slice(x);
@@ -1036,6 +1043,17 @@ impl Ensemble {
         kernel: TrainKernel,
     ) -> Result<f32> {
         at_most("steps", steps, limits::MAX_TRAIN_STEPS)?;
+        let isa = match kernel {
+            TrainKernel::Fused => Some(kernel::Isa::detect()),
+            TrainKernel::Reference => None,
+            TrainKernel::FusedOn(isa) if isa.available() => Some(isa),
+            TrainKernel::FusedOn(isa) => {
+                return Err(invalid(
+                    "kernel",
+                    format!("this CPU lacks the features of {}", isa.name()),
+                ))
+            }
+        };
         let n = y.len();
         if n == 0 {
             return Err(invalid("y", "expected at least one training sample"));
@@ -1079,9 +1097,10 @@ impl Ensemble {
             .members
             .par_iter_mut()
             .zip(seeds)
-            .map(|(m, seed)| match kernel {
-                TrainKernel::Fused => train_member_dispatch(&job, m, seed),
-                TrainKernel::Reference => train_member_reference(&job, m, seed),
+            .map(|(m, seed)| match isa {
+                // SAFETY: `isa` is available (checked above).
+                Some(isa) => unsafe { train_member_dispatch(isa, &job, m, seed) },
+                None => train_member_reference(&job, m, seed),
             })
             .collect::<Option<Vec<f32>>>()
             .ok_or(Error::Interrupted)?;
@@ -1121,7 +1140,19 @@ impl Ensemble {
                 for start in (0..n).step_by(chunk) {
                     let rows = chunk.min(n - start);
                     let xs = &x[start * self.input_dim..(start + rows) * self.input_dim];
-                    predict_rows(&layout, m, &self.config, xs, rows, &mut ws, &mut preds);
+                    // SAFETY: `detect` found the variant's features.
+                    unsafe {
+                        predict_rows(
+                            kernel::Isa::detect(),
+                            &layout,
+                            m,
+                            &self.config,
+                            xs,
+                            rows,
+                            &mut ws,
+                            &mut preds,
+                        )
+                    };
                 }
                 preds
             })
@@ -1625,21 +1656,58 @@ mod tests {
                 }
                 (bits(&e, loss), e)
             };
-            let (fused, e) = run(TrainKernel::Fused);
             let (reference, _) = run(TrainKernel::Reference);
-            let differ = fused.iter().zip(&reference).filter(|(a, b)| a != b).count();
-            assert_eq!(
-                differ,
-                0,
-                "input {d}, hidden {hidden:?}, batch {batch}: {differ} of {} values differ ({})",
-                fused.len(),
-                kernel::Isa::detect().name()
-            );
+            let (fused, e) = run(TrainKernel::Fused);
+            let compare = |a: &[u32], b: &[u32], what: &str| {
+                let differ = a.iter().zip(b).filter(|(x, y)| x != y).count();
+                assert_eq!(
+                    differ,
+                    0,
+                    "input {d}, hidden {hidden:?}, batch {batch}, {what}: {differ} of {} \
+                     values differ",
+                    a.len()
+                );
+            };
+            let here = kernel::Isa::detect();
+            compare(&fused, &reference, here.name());
+            // Every variant this CPU can run: those that fuse the multiply-add as this
+            // CPU's matrixmultiply does give its numbers, the others agree with each other.
+            let fuses = |isa: kernel::Isa| {
+                !matches!(isa, kernel::Isa::Avx | kernel::Isa::Scalar { fused: false })
+            };
+            let mut unfused: Option<Vec<u32>> = None;
+            for isa in kernel::Isa::all().into_iter().filter(|i| i.available()) {
+                let (got, _) = run(TrainKernel::FusedOn(isa));
+                if fuses(isa) == fuses(here) {
+                    compare(&got, &reference, isa.name());
+                } else if let Some(u) = &unfused {
+                    compare(&got, u, isa.name());
+                } else {
+                    unfused = Some(got);
+                }
+            }
             // Predictions through the fused forward pass agree with the single-input pass.
             let p = e.predict_members(&x[..5 * d], 5).unwrap();
             let single = e.predict(Head::Member(2), &x[..5 * d], 5).unwrap();
             for r in 0..5 {
                 assert!((p[2 * 5 + r] - single[r]).abs() <= 1e-4 * (1.0 + single[r].abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn transposes_of_every_variant_are_exact() {
+        for isa in kernel::Isa::all().into_iter().filter(|i| i.available()) {
+            for (rows, cols) in [(32, 128), (17, 5), (128, 32), (1, 40), (48, 19)] {
+                let src: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+                let mut dst = vec![-1.0f32; rows * cols];
+                // SAFETY: `isa` is available; both buffers hold rows × cols elements.
+                unsafe { kernel::transpose_on(isa, rows, cols, &src, &mut dst) };
+                for i in 0..rows {
+                    for j in 0..cols {
+                        assert_eq!(dst[j * rows + i], src[i * cols + j], "{}", isa.name());
+                    }
+                }
             }
         }
     }
@@ -1659,5 +1727,18 @@ mod tests {
         };
         let err = Ensemble::new(cfg, 2, &mut rng).unwrap_err();
         assert!(err.to_string().starts_with("hidden:"), "{err}");
+        if let Some(&missing) = kernel::Isa::all().iter().find(|i| !i.available()) {
+            let err = e
+                .train_with(
+                    &[0.0, 1.0],
+                    &[1.0],
+                    1,
+                    &mut rng,
+                    Interrupt::NEVER,
+                    TrainKernel::FusedOn(missing),
+                )
+                .unwrap_err();
+            assert!(err.to_string().starts_with("kernel:"), "{err}");
+        }
     }
 }

@@ -55,8 +55,7 @@ impl Isa {
                 if std::is_x86_feature_detected!("avx512f") {
                     return Isa::Avx512;
                 }
-                if std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2")
-                {
+                if std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2") {
                     return Isa::Avx2Fma;
                 }
                 if std::is_x86_feature_detected!("avx") {
@@ -75,6 +74,34 @@ impl Isa {
                 Isa::Scalar { fused: false }
             }
         })
+    }
+
+    /// Every variant this build has, the fastest first.
+    pub fn all() -> Vec<Isa> {
+        let mut v = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        v.extend([Isa::Avx512, Isa::Avx2Fma, Isa::Avx]);
+        v.extend([Isa::Scalar { fused: true }, Isa::Scalar { fused: false }]);
+        v
+    }
+
+    /// Whether this CPU has the features the variant uses.
+    pub fn available(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            match self {
+                Isa::Avx512 => std::is_x86_feature_detected!("avx512f"),
+                Isa::Avx2Fma => {
+                    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+                }
+                Isa::Avx => std::is_x86_feature_detected!("avx"),
+                Isa::Scalar { .. } => true,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            matches!(self, Isa::Scalar { .. })
+        }
     }
 
     /// A short name for reports.
@@ -101,6 +128,9 @@ pub(crate) trait Simd: Copy {
     unsafe fn store(p: *mut f32, v: Self::V);
     unsafe fn madd(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
     unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
+    /// Transposes the `LANES × LANES` block at `src` (rows of `lds`) into `dst` (rows of
+    /// `ldd`).
+    unsafe fn transpose_block(src: *const f32, lds: usize, dst: *mut f32, ldd: usize);
     /// [`gemm`] with this width's tiles.
     #[allow(clippy::too_many_arguments)]
     unsafe fn mm(
@@ -151,6 +181,10 @@ impl<const F: bool> Simd for Scalar<F> {
     #[inline(always)]
     unsafe fn add(a: f32, b: f32) -> f32 {
         a + b
+    }
+    #[inline(always)]
+    unsafe fn transpose_block(src: *const f32, _lds: usize, dst: *mut f32, _ldd: usize) {
+        *dst = *src
     }
     #[inline(always)]
     unsafe fn mm(
@@ -206,6 +240,47 @@ impl Simd for Avx512 {
     #[target_feature(enable = "avx512f")]
     unsafe fn add(a: __m512, b: __m512) -> __m512 {
         _mm512_add_ps(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn transpose_block(src: *const f32, lds: usize, dst: *mut f32, ldd: usize) {
+        let mut r = [_mm512_setzero_ps(); 16];
+        for (i, ri) in r.iter_mut().enumerate() {
+            *ri = _mm512_loadu_ps(src.add(i * lds));
+        }
+        // Pairs of rows interleaved within each 128-bit lane: t[2i] = [a0 b0 a1 b1 | …].
+        let mut t = [_mm512_setzero_ps(); 16];
+        for i in 0..8 {
+            t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+            t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+        }
+        // Quads: u[4g + c], lane L, holds column 4L + c of rows 4g..4g + 3.
+        let mut u = [_mm512_setzero_ps(); 16];
+        for g in 0..4 {
+            let t0 = _mm512_castps_pd(t[4 * g]);
+            let t1 = _mm512_castps_pd(t[4 * g + 1]);
+            let t2 = _mm512_castps_pd(t[4 * g + 2]);
+            let t3 = _mm512_castps_pd(t[4 * g + 3]);
+            u[4 * g] = _mm512_castpd_ps(_mm512_unpacklo_pd(t0, t2));
+            u[4 * g + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(t0, t2));
+            u[4 * g + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(t1, t3));
+            u[4 * g + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(t1, t3));
+        }
+        // A 4 × 4 transpose of 128-bit lanes: output row 4L + c gathers lane L of the u[4g + c].
+        for c in 0..4 {
+            let (v0, v1, v2, v3) = (u[c], u[4 + c], u[8 + c], u[12 + c]);
+            let x0 = _mm512_shuffle_f32x4::<0x88>(v0, v1);
+            let x1 = _mm512_shuffle_f32x4::<0xdd>(v0, v1);
+            let x2 = _mm512_shuffle_f32x4::<0x88>(v2, v3);
+            let x3 = _mm512_shuffle_f32x4::<0xdd>(v2, v3);
+            _mm512_storeu_ps(dst.add(c * ldd), _mm512_shuffle_f32x4::<0x88>(x0, x2));
+            _mm512_storeu_ps(dst.add((4 + c) * ldd), _mm512_shuffle_f32x4::<0x88>(x1, x3));
+            _mm512_storeu_ps(dst.add((8 + c) * ldd), _mm512_shuffle_f32x4::<0xdd>(x0, x2));
+            _mm512_storeu_ps(
+                dst.add((12 + c) * ldd),
+                _mm512_shuffle_f32x4::<0xdd>(x1, x3),
+            );
+        }
     }
     #[inline(always)]
     unsafe fn mm(
@@ -271,6 +346,36 @@ impl<const F: bool> Simd for Avx8<F> {
     #[target_feature(enable = "avx")]
     unsafe fn add(a: __m256, b: __m256) -> __m256 {
         _mm256_add_ps(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn transpose_block(src: *const f32, lds: usize, dst: *mut f32, ldd: usize) {
+        let mut r = [_mm256_setzero_ps(); 8];
+        for (i, ri) in r.iter_mut().enumerate() {
+            *ri = _mm256_loadu_ps(src.add(i * lds));
+        }
+        let mut t = [_mm256_setzero_ps(); 8];
+        for i in 0..4 {
+            t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+            t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+        }
+        // u[4g + c], lane L, holds column 4L + c of rows 4g..4g + 3.
+        let mut u = [_mm256_setzero_ps(); 8];
+        for g in 0..2 {
+            let (t0, t1, t2, t3) = (t[4 * g], t[4 * g + 1], t[4 * g + 2], t[4 * g + 3]);
+            u[4 * g] = _mm256_shuffle_ps::<0x44>(t0, t2);
+            u[4 * g + 1] = _mm256_shuffle_ps::<0xee>(t0, t2);
+            u[4 * g + 2] = _mm256_shuffle_ps::<0x44>(t1, t3);
+            u[4 * g + 3] = _mm256_shuffle_ps::<0xee>(t1, t3);
+        }
+        for c in 0..4 {
+            let (lo, hi) = (u[c], u[4 + c]);
+            _mm256_storeu_ps(dst.add(c * ldd), _mm256_permute2f128_ps::<0x20>(lo, hi));
+            _mm256_storeu_ps(
+                dst.add((4 + c) * ldd),
+                _mm256_permute2f128_ps::<0x31>(lo, hi),
+            );
+        }
     }
     #[inline(always)]
     unsafe fn mm(
@@ -453,14 +558,45 @@ pub(crate) unsafe fn gemm<S: Simd, const MRW: usize, const NVW: usize, const MRN
     }
 }
 
-/// `fn $name(args) -> R` that runs `$body::<S>(args)` for this CPU's [`Isa`], inside a
-/// function compiled for that variant's features (so the elementwise code around the
-/// products is vectorised for the same unit).
+/// `dst = srcᵀ`: `src` is `rows × cols` in rows of `lds`, `dst` is `cols × rows` in rows of
+/// `ldd`; `LANES × LANES` blocks in registers, the edges one element at a time.
+///
+/// # Safety
+/// Both operands hold every element these strides address and do not overlap; `S`'s
+/// features are present.
+#[inline(always)]
+pub(crate) unsafe fn transpose<S: Simd>(
+    rows: usize,
+    cols: usize,
+    src: *const f32,
+    lds: usize,
+    dst: *mut f32,
+    ldd: usize,
+) {
+    let l = S::LANES;
+    let (rb, cb) = (rows - rows % l, cols - cols % l);
+    for i in (0..rb).step_by(l) {
+        for j in (0..cb).step_by(l) {
+            S::transpose_block(src.add(i * lds + j), lds, dst.add(j * ldd + i), ldd);
+        }
+    }
+    for i in 0..rows {
+        let from = if i < rb { cb } else { 0 };
+        for j in from..cols {
+            *dst.add(j * ldd + i) = *src.add(i * lds + j);
+        }
+    }
+}
+
+/// `unsafe fn $name(isa, args) -> R` that runs `$body::<S>(args)` for the variant `isa`,
+/// inside a function compiled for that variant's features (so the elementwise code around
+/// the products is vectorised for the same unit). The caller makes sure that
+/// `isa.available()`.
 macro_rules! multiversioned {
     ($(#[$meta:meta])* $vis:vis fn $name:ident($($p:ident: $t:ty),* $(,)?) -> $r:ty = $body:ident;) => {
         $(#[$meta])*
         #[allow(clippy::too_many_arguments)]
-        $vis fn $name($($p: $t),*) -> $r {
+        $vis unsafe fn $name(isa: $crate::kernel::Isa, $($p: $t),*) -> $r {
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx512f,avx2,fma,avx")]
             unsafe fn avx512($($p: $t),*) -> $r {
@@ -476,9 +612,9 @@ macro_rules! multiversioned {
             unsafe fn avx($($p: $t),*) -> $r {
                 $body::<$crate::kernel::Avx8<false>>($($p),*)
             }
-            // SAFETY: each variant runs only where `Isa::detect` found its features.
+            // SAFETY: the caller has checked that the CPU has `isa`'s features.
             unsafe {
-                match $crate::kernel::Isa::detect() {
+                match isa {
                     #[cfg(target_arch = "x86_64")]
                     $crate::kernel::Isa::Avx512 => avx512($($p),*),
                     #[cfg(target_arch = "x86_64")]
@@ -496,6 +632,20 @@ macro_rules! multiversioned {
     };
 }
 pub(crate) use multiversioned;
+
+#[cfg(test)]
+#[inline(always)]
+unsafe fn transpose_slices<S: Simd>(rows: usize, cols: usize, src: &[f32], dst: &mut [f32]) {
+    assert!(src.len() >= rows * cols && dst.len() >= rows * cols);
+    transpose::<S>(rows, cols, src.as_ptr(), cols, dst.as_mut_ptr(), rows)
+}
+
+#[cfg(test)]
+multiversioned! {
+    /// `dst = srcᵀ` (`src` is `rows × cols`, row-major) through `isa`'s [`transpose`].
+    pub(crate) fn transpose_on(rows: usize, cols: usize, src: &[f32], dst: &mut [f32]) -> ()
+        = transpose_slices;
+}
 
 /// `C = A · B` for `n × n` row-major matrices through [`gemm`] (the square product the
 /// speed report measures the core's peak with).
@@ -517,7 +667,17 @@ unsafe fn square<S: Simd>(n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
             ptr: a.ptr.add(i * n),
             ..a
         };
-        S::mm(rows, n, n, ai, b.as_ptr(), n, c.as_mut_ptr().add(i * n), n, false);
+        S::mm(
+            rows,
+            n,
+            n,
+            ai,
+            b.as_ptr(),
+            n,
+            c.as_mut_ptr().add(i * n),
+            n,
+            false,
+        );
         i += rows;
     }
 }
@@ -539,11 +699,16 @@ pub enum Product {
 /// `seconds` (after one untimed product); the best repetition counts.
 pub fn square_gflops(product: Product, n: usize, seconds: f64) -> f64 {
     let n = n.max(1);
-    let a: Vec<f32> = (0..n * n).map(|i| ((i % 97) as f32 - 48.0) / 97.0).collect();
-    let b: Vec<f32> = (0..n * n).map(|i| ((i % 89) as f32 - 44.0) / 89.0).collect();
+    let a: Vec<f32> = (0..n * n)
+        .map(|i| ((i % 97) as f32 - 48.0) / 97.0)
+        .collect();
+    let b: Vec<f32> = (0..n * n)
+        .map(|i| ((i % 89) as f32 - 44.0) / 89.0)
+        .collect();
     let mut c = vec![0.0f32; n * n];
     let run = |c: &mut [f32]| match product {
-        Product::Fused => square_product(n, &a, &b, c),
+        // SAFETY: `detect` found the variant's features.
+        Product::Fused => unsafe { square_product(Isa::detect(), n, &a, &b, c) },
         // SAFETY: every operand holds n² elements, row-major.
         Product::Matrixmultiply => unsafe {
             matrixmultiply::sgemm(

@@ -24,6 +24,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<py::controller::PyController>()?;
     m.add_class::<py::bandit::PyBandit>()?;
     m.add_function(wrap_pyfunction!(py::obs::read_obs_part, m)?)?;
+    m.add_function(wrap_pyfunction!(py::ensemble::sgemm_gflops, m)?)?;
+    m.add_function(wrap_pyfunction!(py::ensemble::kernel_variant, m)?)?;
     // The version of the byte format `SequentialBandit.to_bytes` writes.
     m.add("STATE_FORMAT_VERSION", bandit::STATE_FORMAT_VERSION)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -19,6 +19,14 @@ def read_obs_part(
     when `key` is None), a copy; a missing key or a slice past the end raises ValueError
     naming `name`."""
 
+def sgemm_gflops(n: int = 1024, seconds: float = 1.0, kernel: str = "fused") -> float:
+    """GFLOP/s of an n x n float32 matrix product on one core, the best repetition over at
+    least `seconds`: through the fused kernel `Ensemble.train` uses, or "reference"
+    (matrixmultiply)."""
+
+def kernel_variant() -> str:
+    """The vector unit the fused kernel runs on: "avx512f", "avx2+fma", "avx" or scalar."""
+
 class Ensemble:
     """N MLP reward models trained together (Adam, MSE), LeakyReLU, Xavier init."""
 
@@ -34,8 +42,11 @@ class Ensemble:
     def n_members(self) -> int: ...
     @property
     def train_steps(self) -> int: ...
-    def train(self, x: ArrayLike, y: ArrayLike, steps: int = 100) -> float:
-        """Train every member `steps` Adam steps on its own minibatches; returns the loss."""
+    def train(
+        self, x: ArrayLike, y: ArrayLike, steps: int = 100, *, kernel: str = "fused"
+    ) -> float:
+        """Train every member `steps` Adam steps on its own minibatches; returns the loss.
+        `kernel`: "fused" (default) or "reference" (matrixmultiply); the same numbers."""
     def predict(self, x: ArrayLike, member: int | None = None) -> FloatArray:
         """(n,) predictions of one member, or of the mean when `member` is None."""
     def predict_members(self, x: ArrayLike) -> FloatArray:

@@ -11,7 +11,50 @@ use super::convert::{
     array2, count, detached, flat, from_kwargs, guarded, interruptible, seed_of, to_dict, to_py,
     ArrayIn,
 };
-use crate::ensemble::{Ensemble, EnsembleConfig, Head};
+use crate::ensemble::{Ensemble, EnsembleConfig, Head, TrainKernel};
+use crate::kernel::{square_gflops, Isa, Product};
+
+/// The `kernel` argument: "fused" or "reference".
+fn train_kernel(name: &str) -> PyResult<TrainKernel> {
+    match name {
+        "fused" => Ok(TrainKernel::Fused),
+        "reference" => Ok(TrainKernel::Reference),
+        _ => Err(PyValueError::new_err(format!(
+            "kernel: expected \"fused\" or \"reference\", got {name:?}"
+        ))),
+    }
+}
+
+/// GFLOP/s of an `n` × `n` single-precision matrix product on the calling thread (one
+/// core), the best of repetitions for at least `seconds`: through the engine's fused
+/// micro-kernel (`kernel="fused"`, what `Ensemble.train` uses) or `matrixmultiply`
+/// (`kernel="reference"`). The GIL is released meanwhile.
+#[pyfunction]
+#[pyo3(signature = (n=1024, seconds=1.0, kernel="fused"))]
+pub fn sgemm_gflops(py: Python<'_>, n: i64, seconds: f64, kernel: &str) -> PyResult<f64> {
+    let product = match train_kernel(kernel)? {
+        TrainKernel::Reference => Product::Matrixmultiply,
+        _ => Product::Fused,
+    };
+    let n = count("n", n, 1)?;
+    if n > 8192 {
+        return Err(PyValueError::new_err(format!(
+            "n: expected at most 8192 (three n × n float32 matrices), got {n}"
+        )));
+    }
+    if !(seconds.is_finite() && (0.0..=60.0).contains(&seconds)) {
+        return Err(PyValueError::new_err(format!(
+            "seconds: expected a time in [0, 60], got {seconds}"
+        )));
+    }
+    detached(py, || Ok(square_gflops(product, n, seconds)))
+}
+
+/// The vector unit the fused kernel runs on here ("avx512f", "avx2+fma", "avx", "scalar…").
+#[pyfunction]
+pub fn kernel_variant() -> &'static str {
+    Isa::detect().name()
+}
 
 /// An ensemble of N MLP reward models trained together (Adam, MSE), with per-member and
 /// mean predictions and analytic input gradients.
@@ -68,15 +111,20 @@ impl PyEnsemble {
 
     /// Trains every member `steps` Adam steps on its own minibatches of `x` (n, d) and
     /// `y` (n,); returns the mean last-step minibatch loss. Interruptible (Ctrl-C): an
-    /// interrupted or failed call leaves the ensemble as it was.
-    #[pyo3(signature = (x, y, steps=100))]
+    /// interrupted or failed call leaves the ensemble as it was. `kernel`: "fused" (the
+    /// default: one function per member step compiled for the CPU's vector unit) or
+    /// "reference" (products through the `matrixmultiply` crate, the engine's earlier
+    /// path); both train bit-for-bit the same ensemble, the choice only changes the speed.
+    #[pyo3(signature = (x, y, steps=100, *, kernel="fused"))]
     fn train(
         &mut self,
         py: Python<'_>,
         x: ArrayIn<'_>,
         y: ArrayIn<'_>,
         steps: i64,
+        kernel: &str,
     ) -> PyResult<f32> {
+        let kernel = train_kernel(kernel)?;
         let d = self.inner.input_dim();
         let (xv, xs) = flat("x", &x, &[None, Some(d)])?;
         let (yv, _) = flat("y", &y, &[Some(xs[0])])?;
@@ -86,7 +134,7 @@ impl PyEnsemble {
         let backup = (self.inner.clone(), self.rng.clone());
         let (inner, rng) = (&mut self.inner, &mut self.rng);
         let r = interruptible(py, move |it| {
-            inner.train_interruptible(&xf, &yf, steps, rng, it)
+            inner.train_with(&xf, &yf, steps, rng, it, kernel)
         });
         if r.is_err() {
             (self.inner, self.rng) = backup;
