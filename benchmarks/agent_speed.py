@@ -25,15 +25,38 @@ Two implementations are timed side by side in the same process, alternating:
 Both see the same synthetic data (a smooth function of context and waypoints plus
 noise) and the same inputs normalised to [-1, 1] by the known bounds.
 
+The same run also reports, for the Rust side:
+
+* the core's single-precision peak: the best GFLOP/s of a large square product (1024 x 1024)
+  on one core through the engine's fused kernel (``_core.sgemm_gflops``), through
+  ``matrixmultiply`` (the crate the engine used before it) and through torch at one
+  thread; the highest of the three is the peak the training rate is compared with;
+* one ``observe``'s training (N members x 100 Adam steps) through the fused kernel and
+  through the reference path (``Ensemble.train(kernel=...)``), alternating, with their
+  GFLOP/s and whether the two trained the same ensemble bit for bit;
+* the GFLOP/s of ``observe`` at every size (the multiply-adds of the forward pass, the
+  weight gradients and the back-propagated errors, 2 flops each) and its share of the peak;
+* where the time per interaction goes as |D| grows: ``plan``, ``observe``, and, on an
+  ensemble of the same shape and a dataset of the same size, ``Ensemble.train(x, y, 100)``
+  (the training) and ``Ensemble.train(x, y, 0)`` (the argument conversion and the checks
+  over the whole dataset that precede any step);
+* memory at ``--memory-size`` samples (default 100,000): the learner's resident size (RSS
+  growth) after the samples are added and after one ``observe``, bytes per stored sample
+  (measured, and as the engine stores them: float32 inputs and target), and the size of
+  ``to_bytes()``.
+
 Reproduce (from the repository root)::
 
     make bench-speed
     # or
-    .venv/bin/python benchmarks/agent_speed.py --sizes 30,300,1000 --json bench.json
-    .venv/bin/python benchmarks/agent_speed.py --quick          # smoke test
+    .venv/bin/python benchmarks/agent_speed.py --sizes 30,300,1000,10000 --json bench.json
+    .venv/bin/python benchmarks/agent_speed.py --quick --threads 1   # smoke test
 
-``--threads N`` sets both ``torch.set_num_threads`` and ``RAYON_NUM_THREADS`` (the
-latter before ``waypoint_rl._core`` is imported); the default is ``os.cpu_count()``.
+``--threads`` is a comma-separated list of thread counts (default ``1,2``); each sets both
+``torch.set_num_threads`` and ``RAYON_NUM_THREADS`` (the latter before ``waypoint_rl._core``
+is imported), so with more than one the script runs itself once per count, one after the
+other, and prints every count's rows together at the end (the peak and the memory are
+measured in the first run only).
 """
 
 from __future__ import annotations
@@ -42,15 +65,19 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-TARGET_SPEEDUP = 20.0
+TARGET_SPEEDUP = 30.0
+TARGET_PEAK_FRACTION = 0.5  # observe's GFLOP/s against the measured single-core peak
 
 CONTEXT_LOW = np.array([-0.1, -0.1, -0.1])
 CONTEXT_HIGH = np.array([0.1, 0.1, 0.1])
@@ -296,6 +323,133 @@ def make_rust_agent(pretrain_episodes: int, seed: int) -> Any:
     )
 
 
+def input_dim_wp2() -> int:
+    """Model inputs while learning waypoint 2: the context and two waypoints."""
+    return CONTEXT_LOW.size + 2 * WAYPOINT_LOW.size
+
+
+def observe_flops(input_dim: int) -> float:
+    """Floating-point operations of one ``observe``'s training: per member and Adam step, a
+    multiply-add (2 flops) per weight and minibatch row for the forward pass and for the
+    weight gradient of every layer, and for the back-propagated error of every layer but the
+    first. (Biases, activations, the loss and Adam are left out: they are elementwise.)"""
+    dims = [input_dim, *HIDDEN, 1]
+    macs = sum(
+        BATCH_SIZE * dims[layer] * dims[layer + 1] * (2 if layer == 0 else 3)
+        for layer in range(len(dims) - 1)
+    )
+    return 2.0 * macs * N_MEMBERS * TRAIN_STEPS
+
+
+def ensemble_settings() -> dict[str, Any]:
+    return {"n_members": N_MEMBERS, "hidden": HIDDEN, "lr": LR, "batch_size": BATCH_SIZE}
+
+
+def normalised_dataset(size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoint-2 model inputs (normalised) and standardised returns of ``size`` samples."""
+    contexts, trajs, returns = random_dataset(size, 2, rng)
+    x = np.concatenate(
+        [
+            normalise(contexts, CONTEXT_LOW, CONTEXT_HIGH),
+            normalise(trajs, WAYPOINT_LOW, WAYPOINT_HIGH).reshape(size, -1),
+        ],
+        axis=1,
+    )
+    return x, (returns - returns.mean()) / max(float(returns.std()), 1e-12)
+
+
+def measure_peak(n: int, seconds: float) -> dict[str, Any]:
+    """Single-core GFLOP/s of an n x n float32 product through each implementation."""
+    import torch
+
+    from waypoint_rl import _core
+
+    out: dict[str, Any] = {"n": n, "kernel_variant": _core.kernel_variant()}
+    out["fused_gflops"] = _core.sgemm_gflops(n, seconds, "fused")
+    out["matrixmultiply_gflops"] = _core.sgemm_gflops(n, seconds, "reference")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        a = torch.rand(n, n, dtype=torch.float32)
+        b = torch.rand(n, n, dtype=torch.float32)
+        torch.mm(a, b)
+        best, t_end = float("inf"), time.perf_counter() + seconds
+        while time.perf_counter() < t_end or best == float("inf"):
+            t0 = time.perf_counter()
+            torch.mm(a, b)
+            best = min(best, time.perf_counter() - t0)
+        out["torch_gflops"] = 2.0 * n**3 / best / 1e9
+    finally:
+        torch.set_num_threads(threads)
+    out["peak_gflops"] = max(out["fused_gflops"], out["matrixmultiply_gflops"], out["torch_gflops"])
+    return out
+
+
+def time_ensemble_train(
+    size: int, steps: int, reps: int, seed: int, kernels: tuple[str, ...] = ("fused",)
+) -> dict[str, Any]:
+    """Median seconds of ``Ensemble.train(x, y, steps)`` at the authors' settings on a
+    dataset of ``size`` samples, for each kernel (alternating), and whether the kernels
+    trained the same ensemble."""
+    from waypoint_rl._core import Ensemble
+
+    x, y = normalised_dataset(size, np.random.default_rng(seed))
+    ens = {k: Ensemble(x.shape[1], seed=seed, **ensemble_settings()) for k in kernels}
+    times: dict[str, list[float]] = {k: [] for k in kernels}
+    for rep in range(reps + 1):  # the first round warms up
+        for k in kernels:
+            t0 = time.perf_counter()
+            ens[k].train(x, y, steps, kernel=k)
+            if rep:
+                times[k].append(time.perf_counter() - t0)
+    out: dict[str, Any] = {k: float(statistics.median(v)) for k, v in times.items()}
+    if len(kernels) > 1:
+        preds = [ens[k].predict_members(x) for k in kernels]
+        out["identical"] = all(np.array_equal(preds[0], p) for p in preds[1:])
+    return out
+
+
+def rss_bytes() -> int:
+    """This process's resident set size now."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:  # not Linux: the peak is the best there is
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def measure_memory(size: int, seed: int, pretrain_episodes: int, wp1_prefill: int) -> dict:
+    """The Rust learner's memory while learning waypoint 2 with ``size`` samples."""
+    data_rng = np.random.default_rng(seed + 11)
+    wp1 = random_dataset(wp1_prefill, 1, data_rng)
+    wp2 = random_dataset(size, 2, data_rng)  # allocated before the baseline
+    context = np.zeros(CONTEXT_LOW.size)
+    base = rss_bytes()
+    agent = make_rust_agent(pretrain_episodes, seed)
+    agent.add_samples(*wp1)
+    for _ in range(pretrain_episodes):
+        agent.observe(context, agent.plan(context), 0.0)
+    empty = rss_bytes()
+    agent.add_samples(*wp2)
+    filled = rss_bytes()
+    t0 = time.perf_counter()
+    agent.observe(context, agent.plan(context), 0.0)
+    interaction_s = time.perf_counter() - t0
+    after = rss_bytes()
+    n_bytes = len(agent.to_bytes())
+    stored = 4 * (input_dim_wp2() + 1)
+    return {
+        "samples": size,
+        "rss_learner_before_samples_bytes": empty - base,
+        "rss_learner_bytes": filled - base,
+        "rss_learner_after_observe_bytes": after - base,
+        "bytes_per_sample_measured": (filled - empty) / size,
+        "bytes_per_sample_stored": stored,
+        "to_bytes_len": n_bytes,
+        "interaction_s": interaction_s,
+    }
+
+
 # ------------------------------------------------------------------------ harness
 
 
@@ -412,13 +566,17 @@ def fmt_x(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.3g}x"
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="30,300,1000", help="waypoint-2 dataset sizes")
+    parser.add_argument("--sizes", default="30,300,1000,10000", help="waypoint-2 dataset sizes")
     parser.add_argument("--reps", type=int, default=5, help="timed interactions, Rust")
     parser.add_argument("--torch-reps", type=int, default=3, help="timed interactions, torch")
     parser.add_argument("--warmup", type=int, default=1, help="untimed interactions per side")
-    parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--threads",
+        default="1,2",
+        help="thread counts, comma-separated (each: torch and RAYON_NUM_THREADS)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--pretrain-episodes",
@@ -432,17 +590,129 @@ def main(argv: list[str] | None = None) -> int:
         default=40,
         help="waypoint-1 samples before its episodes",
     )
+    parser.add_argument(
+        "--memory-size",
+        type=int,
+        default=100000,
+        help="waypoint-2 samples for the memory measurement (0: skip it)",
+    )
+    parser.add_argument("--peak-n", type=int, default=1024, help="side of the peak's product")
+    parser.add_argument("--skip-peak", action="store_true", help="do not measure the peak")
+    parser.add_argument(
+        "--kernel-reps", type=int, default=5, help="timed training calls per kernel"
+    )
     parser.add_argument("--json", type=str, default=None, help="write results as JSON here")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--quick", action="store_true", help="size 30, 1 rep: smoke test")
     parser.add_argument("--skip-rust", action="store_true", help="time the torch side only")
     parser.add_argument("--skip-torch", action="store_true", help="time the Rust side only")
     args = parser.parse_args(argv)
-
-    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
-    if args.quick:
-        sizes, args.reps, args.torch_reps = [30], 1, 1
+    try:
+        args.thread_counts = [int(t) for t in args.threads.split(",") if t.strip()]
+    except ValueError:
+        parser.error(f"--threads: expected integers separated by commas, got {args.threads!r}")
+    if not args.thread_counts or min(args.thread_counts) < 1:
+        parser.error(f"--threads: expected positive thread counts, got {args.threads!r}")
     if args.pretrain_episodes < 1:
         parser.error("--pretrain-episodes must be >= 1 (the Rust side freezes on an observe)")
+    if args.memory_size < 0:
+        parser.error("--memory-size must be >= 0")
+    if args.peak_n < 1 or args.kernel_reps < 1:
+        parser.error("--peak-n and --kernel-reps must be >= 1")
+    if args.quick:
+        args.sizes, args.reps, args.torch_reps = "30", 1, 1
+        args.memory_size = min(args.memory_size, 1000)
+        args.peak_n, args.kernel_reps = min(args.peak_n, 256), 1
+    return args
+
+
+def run_thread_counts(args: argparse.Namespace) -> int:
+    """This script once per thread count (each process sets its own thread pools), then
+    every count's rows together."""
+    from waypoint_rl.bench.runner import interpreter
+
+    print(f"command: {' '.join([interpreter(), *sys.argv])}")
+    payloads: dict[int, dict[str, Any]] = {}
+    wall0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, threads in enumerate(args.thread_counts):
+            out = os.path.join(tmp, f"threads-{threads}.json")
+            child = [
+                *("--sizes", args.sizes, "--reps", str(args.reps)),
+                *("--torch-reps", str(args.torch_reps), "--warmup", str(args.warmup)),
+                *("--threads", str(threads), "--seed", str(args.seed)),
+                *("--pretrain-episodes", str(args.pretrain_episodes)),
+                *("--wp1-prefill", str(args.wp1_prefill)),
+                *("--memory-size", str(args.memory_size if i == 0 else 0)),
+                *("--peak-n", str(args.peak_n), "--kernel-reps", str(args.kernel_reps)),
+                *("--json", out, "--child"),
+            ]
+            child += [f for f, on in (("--skip-rust", args.skip_rust),) if on]
+            child += [f for f, on in (("--skip-torch", args.skip_torch),) if on]
+            if args.skip_peak or i > 0:
+                child.append("--skip-peak")
+            sys.stdout.flush()
+            script = os.path.relpath(os.path.abspath(__file__))
+            subprocess.run([sys.executable, script, *child], check=True)
+            with open(out) as fh:
+                payloads[threads] = json.load(fh)
+            print()
+    wall = time.perf_counter() - wall0
+    first = payloads[args.thread_counts[0]]
+    peak = first.get("peak") or {}
+    print("# every thread count together")
+    print(
+        "| dataset size | threads | torch+SLSQP s/interaction | rust s/interaction "
+        "| speed-up | rust observe GFLOP/s | of the peak |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for threads, payload in payloads.items():
+        for size, row in payload["results"].items():
+            gf = row.get("rust_observe_gflops")
+            share = gf / peak["peak_gflops"] if gf and peak.get("peak_gflops") else None
+            print(
+                f"| {size} | {threads} "
+                f"| {fmt(row.get('torch', {}).get('median_interaction_s'))} "
+                f"| {fmt(row.get('rust', {}).get('median_interaction_s'))} "
+                f"| {fmt_x(row['speedup'])} | {fmt(gf, 3)} "
+                f"| {'n/a' if share is None else f'{100 * share:.0f} %'} |"
+            )
+    misses = [
+        (t, size)
+        for t, payload in payloads.items()
+        for size, row in payload["results"].items()
+        if row["meets_target"] is False
+    ]
+    checked = any(
+        row["meets_target"] is not None for p in payloads.values() for row in p["results"].values()
+    )
+    if checked:
+        verdict = "met at every size and thread count" if not misses else f"MISSED at {misses}"
+        print(f"target >= {TARGET_SPEEDUP:.0f}x over torch + SLSQP: {verdict}")
+    print(f"benchmark wall time {wall:.1f} s (every thread count)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(
+                {
+                    "thread_counts": args.thread_counts,
+                    "target_speedup": TARGET_SPEEDUP,
+                    "target_peak_fraction": TARGET_PEAK_FRACTION,
+                    "wall_s": wall,
+                    "by_threads": {str(t): p for t, p in payloads.items()},
+                },
+                fh,
+                indent=2,
+            )
+        print(f"wrote {args.json}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if len(args.thread_counts) > 1:
+        return run_thread_counts(args)
+    args.threads = args.thread_counts[0]
+    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
 
     # Thread counts: RAYON_NUM_THREADS must be in the environment before _core is imported.
     os.environ["RAYON_NUM_THREADS"] = str(args.threads)
@@ -489,12 +759,40 @@ def main(argv: list[str] | None = None) -> int:
     print("# waypoint_rl agent speed: one interaction (plan + observe), learning waypoint 2 of 2")
     from waypoint_rl.bench.runner import interpreter
 
-    print(f"command: {' '.join([interpreter(), *sys.argv])}")
+    if args.child:
+        print(f"threads: {args.threads} (one of the thread counts of the command above)")
+    else:
+        print(f"command: {' '.join([interpreter(), *sys.argv])}")
     print("config: " + json.dumps(config))
     print("versions: " + json.dumps(vers))
     sys.stdout.flush()
 
     wall0 = time.perf_counter()
+    flops = observe_flops(input_dim_wp2())
+    peak: dict[str, Any] | None = None
+    kernels: dict[str, Any] | None = None
+    if not args.skip_rust:
+        if not args.skip_peak:
+            peak = measure_peak(args.peak_n, 1.0)
+            print(
+                f"single-core SGEMM {args.peak_n}x{args.peak_n}: fused kernel "
+                f"({peak['kernel_variant']}) {peak['fused_gflops']:.1f} GFLOP/s, matrixmultiply "
+                f"{peak['matrixmultiply_gflops']:.1f}, torch {peak['torch_gflops']:.1f}: "
+                f"peak {peak['peak_gflops']:.1f} GFLOP/s"
+            )
+        kernels = time_ensemble_train(
+            1000, TRAIN_STEPS, args.kernel_reps, args.seed, ("reference", "fused")
+        )
+        print(
+            f"one observe's training ({N_MEMBERS} members x {TRAIN_STEPS} steps, "
+            f"{flops / 1e9:.3f} GFLOP) at {args.threads} thread(s): reference "
+            f"{kernels['reference'] * 1e3:.1f} ms ({flops / kernels['reference'] / 1e9:.1f} "
+            f"GFLOP/s), fused {kernels['fused'] * 1e3:.1f} ms "
+            f"({flops / kernels['fused'] / 1e9:.1f} GFLOP/s): "
+            f"{kernels['reference'] / kernels['fused']:.2f}x; the same ensemble bit for bit: "
+            f"{kernels['identical']}"
+        )
+        sys.stdout.flush()
     results: dict[int, dict[str, Any]] = {}
     for size in sizes:
         prepared = {
@@ -513,13 +811,22 @@ def main(argv: list[str] | None = None) -> int:
         t_rust = row.get("rust", {}).get("median_interaction_s")
         speedup = t_torch / t_rust if t_torch and t_rust else None
         row["speedup"] = speedup
-        row["meets_20x"] = None if speedup is None else bool(speedup >= TARGET_SPEEDUP)
+        row["meets_target"] = None if speedup is None else bool(speedup >= TARGET_SPEEDUP)
+        t_observe = row.get("rust", {}).get("median_observe_s")
+        row["rust_observe_gflops"] = flops / t_observe / 1e9 if t_observe else None
+        if not args.skip_rust:
+            # Where the Rust side's time goes at this size (see the module's notes).
+            train = time_ensemble_train(size, TRAIN_STEPS, args.kernel_reps, args.seed)
+            checks = time_ensemble_train(size, 0, args.kernel_reps, args.seed)
+            row["rust_breakdown_s"] = {
+                "ensemble_train_100": train["fused"],
+                "ensemble_train_0": checks["fused"],
+            }
         results[size] = row
         print(
             f"size {size}: torch {fmt(t_torch)} s, rust {fmt(t_rust)} s, speed-up {fmt(speedup, 3)}"
         )
         sys.stdout.flush()
-    wall = time.perf_counter() - wall0
 
     def get(row: dict[str, Any], side: str, key: str) -> float | None:
         return row.get(side, {}).get(key)
@@ -549,13 +856,60 @@ def main(argv: list[str] | None = None) -> int:
             f"| {fmt(get(row, 'rust', 'median_plan_s'))} "
             f"| {fmt(get(row, 'rust', 'median_observe_s'))} | {nfev_str} |"
         )
+    if not args.skip_rust:
+        print()
+        print(
+            "| dataset size | rust plan s | rust observe s | Ensemble.train(x, y, 100) s "
+            "| Ensemble.train(x, y, 0) s (conversion + checks) | observe GFLOP/s | of the peak |"
+        )
+        print("|---:|---:|---:|---:|---:|---:|---:|")
+        for size, row in results.items():
+            b = row["rust_breakdown_s"]
+            gf = row["rust_observe_gflops"]
+            share = (
+                "n/a" if peak is None or gf is None else f"{100 * gf / peak['peak_gflops']:.0f} %"
+            )
+            print(
+                f"| {size} | {fmt(get(row, 'rust', 'median_plan_s'))} "
+                f"| {fmt(get(row, 'rust', 'median_observe_s'))} "
+                f"| {fmt(b['ensemble_train_100'])} | {fmt(b['ensemble_train_0'])} "
+                f"| {fmt(gf, 3)} | {share} |"
+            )
+    memory = None
+    if args.memory_size and not args.skip_rust:
+        memory = measure_memory(
+            args.memory_size, args.seed, args.pretrain_episodes, args.wp1_prefill
+        )
+        mib = 1 << 20
+        print()
+        print(
+            f"memory at |D| = {memory['samples']}: learner resident "
+            f"{memory['rss_learner_bytes'] / mib:.1f} MiB "
+            f"({memory['rss_learner_before_samples_bytes'] / mib:.1f} MiB before the samples, "
+            f"{memory['rss_learner_after_observe_bytes'] / mib:.1f} MiB after one observe); "
+            f"{memory['bytes_per_sample_measured']:.1f} bytes per stored sample measured, "
+            f"{memory['bytes_per_sample_stored']} as stored (float32 inputs + target); "
+            f"to_bytes() {memory['to_bytes_len'] / mib:.1f} MiB; one interaction "
+            f"{memory['interaction_s']:.3f} s"
+        )
     print()
     for size, row in results.items():
-        verdict = {True: "meets", False: "MISSES", None: "cannot check"}[row["meets_20x"]]
+        verdict = {True: "meets", False: "MISSES", None: "cannot check"}[row["meets_target"]]
         print(
             f"size {size}: {verdict} the {TARGET_SPEEDUP:.0f}x target "
             f"(speed-up {fmt_x(row['speedup'])})"
         )
+    if peak is not None:
+        for size, row in results.items():
+            gf = row["rust_observe_gflops"]
+            if gf is not None:
+                ok = gf >= TARGET_PEAK_FRACTION * peak["peak_gflops"]
+                print(
+                    f"size {size}: observe at {100 * gf / peak['peak_gflops']:.0f} % of the "
+                    f"single-core peak ({'meets' if ok else 'MISSES'} the "
+                    f"{100 * TARGET_PEAK_FRACTION:.0f} % target; {args.threads} thread(s))"
+                )
+    wall = time.perf_counter() - wall0
     print(f"medians over the timed reps; warm-up excluded; benchmark wall time {wall:.1f} s")
 
     if args.json:
@@ -563,6 +917,11 @@ def main(argv: list[str] | None = None) -> int:
             "config": config,
             "versions": vers,
             "target_speedup": TARGET_SPEEDUP,
+            "target_peak_fraction": TARGET_PEAK_FRACTION,
+            "observe_flops": flops,
+            "peak": peak,
+            "training_kernels_s": kernels,
+            "memory": memory,
             "wall_s": wall,
             "results": {str(k): v for k, v in results.items()},
         }
