@@ -3,7 +3,7 @@
 //! 30, 100 Adam steps a call, 11 input features as the speed benchmark's waypoint 2), and
 //! the single-core SGEMM rate of a large square product through each.
 //!
-//!     cargo run --release --example ensemble_speed [-- --reps 20 --threads 1,2]
+//!     cargo run --release --example ensemble_speed [-- --reps 20 --threads 1,2 --square 1024]
 //!
 //! Each repetition times one `train` call (one `observe`'s worth of training) per kernel,
 //! the two alternating; the medians are reported. Timings on a loaded machine are noisy:
@@ -38,6 +38,9 @@ fn main() {
     let square: usize = arg("--square", "1024")
         .parse()
         .expect("--square: an integer");
+    // `--only fused` or `--only reference`: that kernel in both columns (for a profiler's
+    // or a CPU-time counter's view of one of them).
+    let only = arg("--only", "both");
     let (d, n, steps) = (11usize, 1000usize, 100usize);
     let cfg = EnsembleConfig::default();
     // Multiply-adds of one member's step: forward and weight gradient over every layer,
@@ -66,7 +69,11 @@ fn main() {
             .num_threads(t)
             .build()
             .expect("a thread pool");
-        let kernels = [TrainKernel::Reference, TrainKernel::Fused];
+        let kernels: Vec<TrainKernel> = match only.as_str() {
+            "fused" => vec![TrainKernel::Fused, TrainKernel::Fused],
+            "reference" => vec![TrainKernel::Reference, TrainKernel::Reference],
+            _ => vec![TrainKernel::Reference, TrainKernel::Fused],
+        };
         let mut times = vec![Vec::new(); kernels.len()];
         let mut ens: Vec<(Ensemble, Pcg64)> = kernels
             .iter()

@@ -373,6 +373,8 @@ struct Workspace {
     /// Activations per hidden layer (`batch × dims[l + 1]`), the input for layer `l + 1`.
     a: Vec<Vec<f32>>,
     dz: Vec<f32>,
+    /// The fused kernel's error of the layer below while `dz` still holds this layer's.
+    dz_prev: Vec<f32>,
     da: Vec<f32>,
     grad: Vec<f32>,
     /// The fused kernel's transposed error `dZᵀ` and back-propagated `dAᵀ` (`width × bt`).
@@ -390,6 +392,7 @@ impl Workspace {
         let bt = batch.div_ceil(16) * 16;
         Self {
             dz: vec![0.0; bt * widest],
+            dz_prev: vec![0.0; bt * widest],
             da: vec![0.0; bt * widest],
             dzt: vec![0.0; widest * bt],
             dat: vec![0.0; widest * bt],
@@ -518,20 +521,73 @@ fn train_step(
 /// an ulp and spares one of the two divisions that bound this loop.)
 #[inline(always)]
 fn adam_update(cfg: &EnsembleConfig, m: &mut Member, grad: &[f32]) {
-    let t = m.adam_t as i32;
-    let step = cfg.lr / (1.0 - cfg.beta1.powi(t));
-    let inv_bc2_sqrt = 1.0 / (1.0 - cfg.beta2.powi(t)).sqrt();
-    let (b1, b2, eps) = (cfg.beta1, cfg.beta2, cfg.eps);
-    for (((p, mm), vv), &g) in m
-        .params
-        .iter_mut()
-        .zip(m.adam_m.iter_mut())
-        .zip(m.adam_v.iter_mut())
-        .zip(grad)
-    {
-        *mm = b1 * *mm + (1.0 - b1) * g;
-        *vv = b2 * *vv + (1.0 - b2) * g * g;
-        *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
+    let adam = AdamStep::new(cfg, m.adam_t);
+    adam.apply(&mut m.params, &mut m.adam_m, &mut m.adam_v, grad);
+}
+
+/// Adam's constants for step `t`.
+struct AdamStep {
+    step: f32,
+    inv_bc2_sqrt: f32,
+    b1: f32,
+    b2: f32,
+    eps: f32,
+}
+
+impl AdamStep {
+    fn new(cfg: &EnsembleConfig, t: u64) -> Self {
+        let t = t as i32;
+        Self {
+            step: cfg.lr / (1.0 - cfg.beta1.powi(t)),
+            inv_bc2_sqrt: 1.0 / (1.0 - cfg.beta2.powi(t)).sqrt(),
+            b1: cfg.beta1,
+            b2: cfg.beta2,
+            eps: cfg.eps,
+        }
+    }
+
+    /// The update of the parameters `p` with moments `m`, `v` and gradient `g`.
+    #[inline(always)]
+    fn apply(&self, p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32]) {
+        let (b1, b2, eps, step, inv_bc2_sqrt) =
+            (self.b1, self.b2, self.eps, self.step, self.inv_bc2_sqrt);
+        for (((p, mm), vv), &g) in p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(g) {
+            *mm = b1 * *mm + (1.0 - b1) * g;
+            *vv = b2 * *vv + (1.0 - b2) * g * g;
+            *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
+        }
+    }
+}
+
+/// Adam on each finished tile of a weight gradient, while the tile is in the nearest cache
+/// (and its divisions overlap the next tile's multiply-adds). Pointers, since the product
+/// writes the gradient through one while this reads it.
+struct AdamTiles<'a> {
+    adam: &'a AdamStep,
+    p: *mut f32,
+    m: *mut f32,
+    v: *mut f32,
+    g: *const f32,
+    ld: usize,
+}
+
+impl kernel::Epilogue for AdamTiles<'_> {
+    #[inline(always)]
+    fn tile(&mut self, i: usize, j: usize, rows: usize, cols: usize) {
+        for r in i..i + rows {
+            let at = r * self.ld + j;
+            // SAFETY: the product calls this only for its output's tiles, inside the
+            // `fi × fo` layer these pointers start (checked by the caller's slices); the
+            // gradient's tile is written and no longer referenced.
+            unsafe {
+                self.adam.apply(
+                    std::slice::from_raw_parts_mut(self.p.add(at), cols),
+                    std::slice::from_raw_parts_mut(self.m.add(at), cols),
+                    std::slice::from_raw_parts_mut(self.v.add(at), cols),
+                    std::slice::from_raw_parts(self.g.add(at), cols),
+                );
+            }
+        }
     }
 }
 
@@ -572,7 +628,8 @@ unsafe fn forward_fused<S: Simd>(
                 rs: fi,
                 cs: 1,
             };
-            S::mm(b, fi, fo, a, w.as_ptr(), fo, z.as_mut_ptr(), fo, true);
+            let (w, c) = (w.as_ptr(), z.as_mut_ptr());
+            S::mm(b, fi, fo, a, w, fo, c, fo, true, &mut kernel::NoEpilogue);
         }
         if l + 1 < nl {
             let a = &mut ws.a[l][..b * fo];
@@ -618,6 +675,12 @@ unsafe fn train_step_fused<S: Simd>(
     }
     loss /= b as f32;
     let bt = ws.bt;
+    m.adam_t += 1;
+    let adam = AdamStep::new(cfg, m.adam_t);
+    // Adam runs on each tile of a weight gradient as the product finishes it (one block of
+    // the shared index, as a minibatch of at most 256 rows is); each layer's error is
+    // propagated back first, through the weights before their update.
+    let adam_in_tiles = b <= kernel::KC;
     for l in (0..nl).rev() {
         let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
         let (wr, br) = layout.ranges(l);
@@ -627,11 +690,57 @@ unsafe fn train_step_fused<S: Simd>(
             &ws.a[l - 1][..b * fi]
         };
         let dz = &ws.dz[..b * fo];
-        let (gw, gb) = ws.grad[wr.start..br.end].split_at_mut(wr.len());
+        let gb = &mut ws.grad[br.clone()];
         gb.copy_from_slice(&dz[..fo]);
         for row in dz[fo..].chunks_exact(fo) {
             axpy(1.0, row, gb);
         }
+        if l > 0 {
+            // dZ_prev (into `dz_prev`) = (dZ · Wᵀ) ⊙ leaky'(Z_prev).
+            let w = &m.params[wr.clone()];
+            let zp = &ws.z[l - 1][..b * fi];
+            let slope = cfg.leaky_slope;
+            if fo == 1 {
+                let da = &mut ws.da[..b * fi];
+                for (row, &d) in da.chunks_exact_mut(fi).zip(dz) {
+                    for (r, &wi) in row.iter_mut().zip(w) {
+                        *r = d * wi;
+                    }
+                }
+                leaky_backward(slope, zp, da, &mut ws.dz_prev[..b * fi]);
+            } else {
+                // dZᵀ (fo × bt; the rows of `ws.dz` past `b` are stale but finite and reach
+                // only the padding columns of dZᵀ and dAᵀ, which no output reads), then
+                // dAᵀ = W · dZᵀ (fi × bt), then dA = (dAᵀ)ᵀ.
+                let dzt = &mut ws.dzt[..fo * bt];
+                kernel::transpose::<S>(bt, fo, ws.dz.as_ptr(), fo, dzt.as_mut_ptr(), bt);
+                let a = Strided {
+                    ptr: w.as_ptr(),
+                    rs: fo,
+                    cs: 1,
+                };
+                let dat = &mut ws.dat[..fi * bt];
+                let (dzt, c) = (dzt.as_ptr(), dat.as_mut_ptr());
+                S::mm(
+                    fi,
+                    fo,
+                    bt,
+                    a,
+                    dzt,
+                    bt,
+                    c,
+                    bt,
+                    false,
+                    &mut kernel::NoEpilogue,
+                );
+                let da = &mut ws.da[..bt * fi];
+                kernel::transpose::<S>(fi, bt, dat.as_ptr(), bt, da.as_mut_ptr(), fi);
+                leaky_backward(slope, zp, &da[..b * fi], &mut ws.dz_prev[..b * fi]);
+            }
+        }
+        let dz = &ws.dz[..b * fo];
+        let gw = &mut ws.grad[wr.clone()];
+        let mut adam_done = false;
         if fo == 1 {
             gw.fill(0.0);
             for (row, &d) in input.chunks_exact(fi).zip(dz) {
@@ -644,43 +753,44 @@ unsafe fn train_step_fused<S: Simd>(
                 rs: 1,
                 cs: fi,
             };
-            S::mm(fi, b, fo, a, dz.as_ptr(), fo, gw.as_mut_ptr(), fo, false);
-        }
-        if l > 0 {
-            let w = &m.params[wr];
-            let zp = &ws.z[l - 1][..b * fi];
-            let slope = cfg.leaky_slope;
-            if fo == 1 {
-                let da = &mut ws.da[..b * fi];
-                for (row, &d) in da.chunks_exact_mut(fi).zip(dz) {
-                    for (r, &wi) in row.iter_mut().zip(w) {
-                        *r = d * wi;
-                    }
-                }
-                leaky_backward(slope, zp, da, &mut ws.dz[..b * fi]);
-            } else {
-                // dZᵀ (fo × bt, the padding columns zero), dAᵀ = W · dZᵀ (fi × bt), then
-                // dZ_prev[r, i] = dAᵀ[i, r] ⊙ leaky'(Z_prev[r, i]).
-                // (The rows of `ws.dz` past `b` are stale but finite: they reach only the
-                // padding columns of dZᵀ and dAᵀ, which no output reads.)
-                let dzt = &mut ws.dzt[..fo * bt];
-                kernel::transpose::<S>(bt, fo, ws.dz.as_ptr(), fo, dzt.as_mut_ptr(), bt);
-                let a = Strided {
-                    ptr: w.as_ptr(),
-                    rs: fo,
-                    cs: 1,
+            let (dzp, g) = (dz.as_ptr(), gw.as_mut_ptr());
+            if adam_in_tiles {
+                let mut tiles = AdamTiles {
+                    adam: &adam,
+                    p: m.params[wr.clone()].as_mut_ptr(),
+                    m: m.adam_m[wr.clone()].as_mut_ptr(),
+                    v: m.adam_v[wr.clone()].as_mut_ptr(),
+                    g,
+                    ld: fo,
                 };
-                let dat = &mut ws.dat[..fi * bt];
-                S::mm(fi, fo, bt, a, dzt.as_ptr(), bt, dat.as_mut_ptr(), bt, false);
-                let da = &mut ws.da[..bt * fi];
-                kernel::transpose::<S>(fi, bt, dat.as_ptr(), bt, da.as_mut_ptr(), fi);
-                leaky_backward(slope, zp, &da[..b * fi], &mut ws.dz[..b * fi]);
+                S::mm(fi, b, fo, a, dzp, fo, g, fo, false, &mut tiles);
+                adam_done = true;
+            } else {
+                S::mm(fi, b, fo, a, dzp, fo, g, fo, false, &mut kernel::NoEpilogue);
             }
+        }
+        let (p, mm, vv) = (&mut m.params, &mut m.adam_m, &mut m.adam_v);
+        if !adam_done {
+            let r = wr.clone();
+            adam.apply(
+                &mut p[r.clone()],
+                &mut mm[r.clone()],
+                &mut vv[r],
+                &ws.grad[wr],
+            );
+        }
+        let r = br.clone();
+        adam.apply(
+            &mut p[r.clone()],
+            &mut mm[r.clone()],
+            &mut vv[r],
+            &ws.grad[br],
+        );
+        if l > 0 {
+            std::mem::swap(&mut ws.dz, &mut ws.dz_prev);
         }
     }
     ws.x = x;
-    m.adam_t += 1;
-    adam_update(cfg, m, &ws.grad);
     loss
 }
 
@@ -1626,8 +1736,10 @@ mod tests {
     fn fused_kernel_trains_bit_for_bit_as_the_reference() {
         // Shapes that reach every path: the authors' (2 × 128, minibatch 30), odd widths
         // (tail columns and rows), a layer wider than matrixmultiply's 256-term blocks,
-        // fewer rows than the minibatch, a minibatch of 1, randomised priors.
-        let cases: [(usize, &[usize], usize, usize, f32); 6] = [
+        // fewer rows than the minibatch, a minibatch of 1, one of more than 256 rows (its
+        // weight gradients summed in two blocks, Adam after them), randomised priors.
+        let cases: [(usize, &[usize], usize, usize, f32); 7] = [
+            (3, &[40, 24], 300, 400, 0.0),
             (11, &[128, 128], 30, 200, 0.0),
             (3, &[5, 7], 30, 100, 0.0),
             (300, &[300, 70], 17, 80, 1.0),

@@ -133,7 +133,7 @@ pub(crate) trait Simd: Copy {
     unsafe fn transpose_block(src: *const f32, lds: usize, dst: *mut f32, ldd: usize);
     /// [`gemm`] with this width's tiles.
     #[allow(clippy::too_many_arguments)]
-    unsafe fn mm(
+    unsafe fn mm<E: Epilogue>(
         m: usize,
         k: usize,
         n: usize,
@@ -143,6 +143,7 @@ pub(crate) trait Simd: Copy {
         c: *mut f32,
         ldc: usize,
         accumulate: bool,
+        epi: &mut E,
     );
 }
 
@@ -187,7 +188,7 @@ impl<const F: bool> Simd for Scalar<F> {
         *dst = *src
     }
     #[inline(always)]
-    unsafe fn mm(
+    unsafe fn mm<E: Epilogue>(
         m: usize,
         k: usize,
         n: usize,
@@ -197,8 +198,9 @@ impl<const F: bool> Simd for Scalar<F> {
         c: *mut f32,
         ldc: usize,
         accumulate: bool,
+        epi: &mut E,
     ) {
-        gemm::<Self, 8, 1, 8>(m, k, n, a, b, ldb, c, ldc, accumulate)
+        gemm::<Self, 8, 1, 8, E>(m, k, n, a, b, ldb, c, ldc, accumulate, epi)
     }
 }
 
@@ -283,7 +285,7 @@ impl Simd for Avx512 {
         }
     }
     #[inline(always)]
-    unsafe fn mm(
+    unsafe fn mm<E: Epilogue>(
         m: usize,
         k: usize,
         n: usize,
@@ -293,13 +295,14 @@ impl Simd for Avx512 {
         c: *mut f32,
         ldc: usize,
         accumulate: bool,
+        epi: &mut E,
     ) {
         // 24 of the 32 registers accumulate: 6 rows × 64 columns, or 12 × 32 where the
         // output is narrower (the transposed product's padded minibatch).
         if n >= 64 {
-            gemm::<Self, 6, 4, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+            gemm::<Self, 6, 4, 12, E>(m, k, n, a, b, ldb, c, ldc, accumulate, epi)
         } else {
-            gemm::<Self, 12, 2, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+            gemm::<Self, 12, 2, 12, E>(m, k, n, a, b, ldb, c, ldc, accumulate, epi)
         }
     }
 }
@@ -378,7 +381,7 @@ impl<const F: bool> Simd for Avx8<F> {
         }
     }
     #[inline(always)]
-    unsafe fn mm(
+    unsafe fn mm<E: Epilogue>(
         m: usize,
         k: usize,
         n: usize,
@@ -388,9 +391,10 @@ impl<const F: bool> Simd for Avx8<F> {
         c: *mut f32,
         ldc: usize,
         accumulate: bool,
+        epi: &mut E,
     ) {
         // 12 of the 16 registers accumulate: 6 rows × 16 columns.
-        gemm::<Self, 6, 2, 12>(m, k, n, a, b, ldb, c, ldc, accumulate)
+        gemm::<Self, 6, 2, 12, E>(m, k, n, a, b, ldb, c, ldc, accumulate, epi)
     }
 }
 
@@ -413,6 +417,21 @@ unsafe fn mul256(a: __m256, b: __m256) -> __m256 {
 #[target_feature(enable = "avx")]
 unsafe fn add256(a: __m256, b: __m256) -> __m256 {
     _mm256_add_ps(a, b)
+}
+
+/// Work run on each finished block of a product's output, while the block is still in
+/// the nearest cache: `(row, column, rows, columns)` of `C`. Called once per element, after
+/// the last of its 256-term blocks.
+pub(crate) trait Epilogue {
+    fn tile(&mut self, i: usize, j: usize, rows: usize, cols: usize);
+}
+
+/// No epilogue.
+pub(crate) struct NoEpilogue;
+
+impl Epilogue for NoEpilogue {
+    #[inline(always)]
+    fn tile(&mut self, _: usize, _: usize, _: usize, _: usize) {}
 }
 
 /// A strided matrix operand: element `(i, k)` at `ptr[i * rs + k * cs]`.
@@ -471,7 +490,7 @@ unsafe fn tile<S: Simd, const MR: usize, const NV: usize>(
 /// rows in tiles of 8, 4, 2 and 1 (any tile computes any element the same way).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn rows<S: Simd, const MR: usize, const NV: usize>(
+unsafe fn rows<S: Simd, const MR: usize, const NV: usize, E: Epilogue>(
     m: usize,
     k: usize,
     a: Strided,
@@ -480,20 +499,29 @@ unsafe fn rows<S: Simd, const MR: usize, const NV: usize>(
     c: *mut f32,
     ldc: usize,
     add_to_c: bool,
+    epi: Option<(&mut E, usize)>,
 ) {
+    let mut epi = epi;
     let mut i = 0;
     let at = |i: usize| Strided {
         ptr: a.ptr.add(i * a.rs),
         ..a
     };
+    let cols = NV * S::LANES;
     while i + MR <= m {
         tile::<S, MR, NV>(k, at(i), b, ldb, c.add(i * ldc), ldc, add_to_c);
+        if let Some((e, j)) = epi.as_mut() {
+            e.tile(i, *j, MR, cols);
+        }
         i += MR;
     }
     macro_rules! rest {
         ($($r:literal),*) => {$(
             if $r < MR && i + $r <= m {
                 tile::<S, $r, NV>(k, at(i), b, ldb, c.add(i * ldc), ldc, add_to_c);
+                if let Some((e, j)) = epi.as_mut() {
+                    e.tile(i, *j, $r, cols);
+                }
                 i += $r;
             }
         )*};
@@ -512,7 +540,13 @@ unsafe fn rows<S: Simd, const MR: usize, const NV: usize>(
 /// features `S` uses, and `c` must not overlap `a` or `b`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) unsafe fn gemm<S: Simd, const MRW: usize, const NVW: usize, const MRN: usize>(
+pub(crate) unsafe fn gemm<
+    S: Simd,
+    const MRW: usize,
+    const NVW: usize,
+    const MRN: usize,
+    E: Epilogue,
+>(
     m: usize,
     k: usize,
     n: usize,
@@ -522,6 +556,7 @@ pub(crate) unsafe fn gemm<S: Simd, const MRW: usize, const NVW: usize, const MRN
     c: *mut f32,
     ldc: usize,
     accumulate: bool,
+    epi: &mut E,
 ) {
     if m == 0 || n == 0 {
         return;
@@ -535,26 +570,33 @@ pub(crate) unsafe fn gemm<S: Simd, const MRW: usize, const NVW: usize, const MRN
             ..a
         };
         let b0 = b.add(k0 * ldb);
+        let last = k0 + kc == k;
         let mut j = 0;
         let wide = NVW * S::LANES;
         while j + wide <= n {
-            rows::<S, MRW, NVW>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            let e = if last { Some((&mut *epi, j)) } else { None };
+            rows::<S, MRW, NVW, E>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c, e);
             j += wide;
         }
         while j + S::LANES <= n {
-            rows::<S, MRN, 1>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            let e = if last { Some((&mut *epi, j)) } else { None };
+            rows::<S, MRN, 1, E>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c, e);
             j += S::LANES;
         }
         while j < n {
-            rows::<S::Tail, 8, 1>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c);
+            let e = if last { Some((&mut *epi, j)) } else { None };
+            rows::<S::Tail, 8, 1, E>(m, kc, a0, b0.add(j), ldb, c.add(j), ldc, add_to_c, e);
             j += 1;
         }
         k0 += kc;
     }
-    if k == 0 && !accumulate {
-        for i in 0..m {
-            std::slice::from_raw_parts_mut(c.add(i * ldc), n).fill(0.0);
+    if k == 0 {
+        if !accumulate {
+            for i in 0..m {
+                std::slice::from_raw_parts_mut(c.add(i * ldc), n).fill(0.0);
+            }
         }
+        epi.tile(0, 0, m, n);
     }
 }
 
@@ -667,17 +709,8 @@ unsafe fn square<S: Simd>(n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
             ptr: a.ptr.add(i * n),
             ..a
         };
-        S::mm(
-            rows,
-            n,
-            n,
-            ai,
-            b.as_ptr(),
-            n,
-            c.as_mut_ptr().add(i * n),
-            n,
-            false,
-        );
+        let ci = c.as_mut_ptr().add(i * n);
+        S::mm(rows, n, n, ai, b.as_ptr(), n, ci, n, false, &mut NoEpilogue);
         i += rows;
     }
 }
