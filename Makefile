@@ -65,7 +65,8 @@ fmt: venv
 
 bench-speed: build
 	mkdir -p benchmarks/results
-	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000 --json benchmarks/results/agent_speed.json \
+	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000,10000 --threads 1,2 \
+		--json benchmarks/results/agent_speed.json \
 		| tee benchmarks/results/agent_speed.txt
 
 bench-wrapper: build

@@ -603,6 +603,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--json", type=str, default=None, help="write results as JSON here")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--memory-probe", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--quick", action="store_true", help="size 30, 1 rep: smoke test")
     parser.add_argument("--skip-rust", action="store_true", help="time the torch side only")
     parser.add_argument("--skip-torch", action="store_true", help="time the Rust side only")
@@ -615,7 +616,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error(f"--threads: expected positive thread counts, got {args.threads!r}")
     if args.pretrain_episodes < 1:
         parser.error("--pretrain-episodes must be >= 1 (the Rust side freezes on an observe)")
-    if args.memory_size < 0:
+    if args.memory_size < 0 or (args.memory_probe is not None and args.memory_probe < 1):
         parser.error("--memory-size must be >= 0")
     if args.peak_n < 1 or args.kernel_reps < 1:
         parser.error("--peak-n and --kernel-reps must be >= 1")
@@ -707,8 +708,34 @@ def run_thread_counts(args: argparse.Namespace) -> int:
     return 0
 
 
+def memory_in_fresh_process(args: argparse.Namespace) -> dict[str, Any]:
+    """[`measure_memory`] in a process of its own (numpy and the engine only, no torch, none
+    of this run's freed memory to reuse), so that its RSS growth is the learner's."""
+    script = os.path.relpath(os.path.abspath(__file__))
+    out = subprocess.run(
+        [
+            *(sys.executable, script, "--memory-probe", str(args.memory_size)),
+            *("--seed", str(args.seed), "--pretrain-episodes", str(args.pretrain_episodes)),
+            *("--wp1-prefill", str(args.wp1_prefill)),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.memory_probe is not None:
+        print(
+            json.dumps(
+                measure_memory(
+                    args.memory_probe, args.seed, args.pretrain_episodes, args.wp1_prefill
+                )
+            )
+        )
+        return 0
     if len(args.thread_counts) > 1:
         return run_thread_counts(args)
     args.threads = args.thread_counts[0]
@@ -877,9 +904,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     memory = None
     if args.memory_size and not args.skip_rust:
-        memory = measure_memory(
-            args.memory_size, args.seed, args.pretrain_episodes, args.wp1_prefill
-        )
+        memory = memory_in_fresh_process(args)
         mib = 1 << 20
         print()
         print(

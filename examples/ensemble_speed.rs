@@ -41,7 +41,9 @@ fn main() {
     // `--only fused` or `--only reference`: that kernel in both columns (for a profiler's
     // or a CPU-time counter's view of one of them).
     let only = arg("--only", "both");
-    let (d, n, steps) = (11usize, 1000usize, 100usize);
+    // `--rows`: the dataset the minibatches are drawn from.
+    let n: usize = arg("--rows", "1000").parse().expect("--rows: an integer");
+    let (d, steps) = (11usize, 100usize);
     let cfg = EnsembleConfig::default();
     // Multiply-adds of one member's step: forward and weight gradient over every layer,
     // the back-propagated error over every layer but the first; 2 flops each.

@@ -7,11 +7,15 @@
 //!
 //! All parameters of one member live in one flat `Vec<f32>` (per layer: the weight matrix,
 //! `fan_in × fan_out` row-major, then the bias), so Adam is a single loop and the state
-//! serialises as plain vectors. Minibatch products go through `matrixmultiply`'s SGEMM
-//! (runtime-dispatched SIMD kernels); the single-input pass the maximiser calls thousands of
-//! times per plan is also compiled for AVX2 / AVX / NEON and picked at run time
-//! (`multiversion`). Members train in parallel with rayon, each with its own seeded RNG, so
-//! results do not depend on the number of threads.
+//! serialises as plain vectors. A member's whole Adam step (forward, backward, Adam) runs
+//! in one function compiled for the CPU's vector unit (AVX-512F, AVX2 + FMA, AVX or scalar,
+//! chosen at run time), its products through [`crate::kernel`]'s unpacked micro-kernel and
+//! Adam applied to each tile of a weight gradient as the product finishes it; the numbers
+//! are bit for bit those of the earlier path through `matrixmultiply`'s SGEMM, which stays
+//! as [`TrainKernel::Reference`] to compare against. The single-input pass the maximiser
+//! calls thousands of times per plan is also compiled for AVX2 / AVX / NEON and picked at
+//! run time (`multiversion`). Members train in parallel with rayon, each with its own seeded
+//! RNG, so results do not depend on the number of threads.
 
 use multiversion::multiversion;
 use rand::seq::index::sample;
