@@ -35,7 +35,7 @@ pub(crate) const KC: usize = 256;
 /// The vector unit the kernel runs on (chosen once per process).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
-    /// AVX-512F: 16 lanes, fused multiply-add.
+    /// AVX-512F: 16 lanes, fused multiply-add (built with Rust 1.89 or newer).
     Avx512,
     /// AVX2 with FMA: 8 lanes, fused.
     Avx2Fma,
@@ -52,6 +52,7 @@ impl Isa {
         *ISA.get_or_init(|| {
             #[cfg(target_arch = "x86_64")]
             {
+                #[cfg(has_avx512)]
                 if std::is_x86_feature_detected!("avx512f") {
                     return Isa::Avx512;
                 }
@@ -79,8 +80,10 @@ impl Isa {
     /// Every variant this build has, the fastest first.
     pub fn all() -> Vec<Isa> {
         let mut v = Vec::new();
+        #[cfg(all(target_arch = "x86_64", has_avx512))]
+        v.push(Isa::Avx512);
         #[cfg(target_arch = "x86_64")]
-        v.extend([Isa::Avx512, Isa::Avx2Fma, Isa::Avx]);
+        v.extend([Isa::Avx2Fma, Isa::Avx]);
         v.extend([Isa::Scalar { fused: true }, Isa::Scalar { fused: false }]);
         v
     }
@@ -90,7 +93,7 @@ impl Isa {
         #[cfg(target_arch = "x86_64")]
         {
             match self {
-                Isa::Avx512 => std::is_x86_feature_detected!("avx512f"),
+                Isa::Avx512 => cfg!(has_avx512) && std::is_x86_feature_detected!("avx512f"),
                 Isa::Avx2Fma => {
                     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
                 }
@@ -204,11 +207,13 @@ impl<const F: bool> Simd for Scalar<F> {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", has_avx512))]
 #[derive(Clone, Copy)]
 pub(crate) struct Avx512;
 
-#[cfg(target_arch = "x86_64")]
+// Compiled only by Rust 1.89 or newer, where these intrinsics are stable (`build.rs`).
+#[cfg(all(target_arch = "x86_64", has_avx512))]
+#[allow(clippy::incompatible_msrv)]
 impl Simd for Avx512 {
     type V = __m512;
     type Tail = Scalar<true>;
@@ -517,7 +522,7 @@ unsafe fn rows<S: Simd, const MR: usize, const NV: usize, E: Epilogue>(
     }
     macro_rules! rest {
         ($($r:literal),*) => {$(
-            if $r < MR && i + $r <= m {
+            if $r < MR && m - i >= $r {
                 tile::<S, $r, NV>(k, at(i), b, ldb, c.add(i * ldc), ldc, add_to_c);
                 if let Some((e, j)) = epi.as_mut() {
                     e.tile(i, *j, $r, cols);
@@ -639,7 +644,7 @@ macro_rules! multiversioned {
         $(#[$meta])*
         #[allow(clippy::too_many_arguments)]
         $vis unsafe fn $name(isa: $crate::kernel::Isa, $($p: $t),*) -> $r {
-            #[cfg(target_arch = "x86_64")]
+            #[cfg(all(target_arch = "x86_64", has_avx512))]
             #[target_feature(enable = "avx512f,avx2,fma,avx")]
             unsafe fn avx512($($p: $t),*) -> $r {
                 $body::<$crate::kernel::Avx512>($($p),*)
@@ -657,7 +662,7 @@ macro_rules! multiversioned {
             // SAFETY: the caller has checked that the CPU has `isa`'s features.
             unsafe {
                 match isa {
-                    #[cfg(target_arch = "x86_64")]
+                    #[cfg(all(target_arch = "x86_64", has_avx512))]
                     $crate::kernel::Isa::Avx512 => avx512($($p),*),
                     #[cfg(target_arch = "x86_64")]
                     $crate::kernel::Isa::Avx2Fma => avx2fma($($p),*),
@@ -666,8 +671,11 @@ macro_rules! multiversioned {
                     $crate::kernel::Isa::Scalar { fused: true } => {
                         $body::<$crate::kernel::Scalar<true>>($($p),*)
                     }
+                    $crate::kernel::Isa::Scalar { fused: false } => {
+                        $body::<$crate::kernel::Scalar<false>>($($p),*)
+                    }
                     #[allow(unreachable_patterns)]
-                    _ => $body::<$crate::kernel::Scalar<false>>($($p),*),
+                    other => unreachable!("{} is not in this build", other.name()),
                 }
             }
         }

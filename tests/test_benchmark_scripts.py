@@ -132,6 +132,27 @@ def test_agent_speed_quick_records_what_ran(tmp_path):
     assert v["torch_device"] == "cpu" and v["torch_threads"] == 1 and "cpu_model" in v
 
 
+def test_agent_speed_runs_each_thread_count_and_reports_the_kernel_and_memory(tmp_path):
+    out = tmp_path / "speed.json"
+    text = run("agent_speed.py", "--quick", "--threads", "1,2", "--skip-torch", "--json", str(out))
+    data = json.loads(out.read_text())
+    assert data["thread_counts"] == [1, 2] and set(data["by_threads"]) == {"1", "2"}
+    one, two = data["by_threads"]["1"], data["by_threads"]["2"]
+    assert one["config"]["threads"] == 1 and two["config"]["threads"] == 2
+    # The peak and the memory once (first run), the two training kernels in each.
+    assert one["peak"]["peak_gflops"] > 0 and two["peak"] is None
+    assert one["memory"]["bytes_per_sample_stored"] == 4 * (3 + 2 * 4 + 1)
+    assert two["memory"] is None
+    for payload in (one, two):
+        kernels = payload["training_kernels_s"]
+        assert kernels["identical"] is True and kernels["fused"] > 0
+        (row,) = payload["results"].values()
+        assert row["rust_observe_gflops"] > 0 and row["rust_breakdown_s"]["ensemble_train_0"] > 0
+    assert "every thread count together" in text
+    command = next(line for line in text.splitlines() if line.startswith("command:"))
+    assert not command.split()[1].startswith("/"), command
+
+
 def test_presets_writes_its_table_with_the_command_and_each_tasks_check(tmp_path):
     out = tmp_path / "presets"
     run(
