@@ -35,7 +35,8 @@ The same run also reports, for the Rust side:
   through the reference path (``Ensemble.train(kernel=...)``), alternating, with their
   GFLOP/s and whether the two trained the same ensemble bit for bit;
 * the GFLOP/s of ``observe`` at every size (the multiply-adds of the forward pass, the
-  weight gradients and the back-propagated errors, 2 flops each) and its share of the peak;
+  weight gradients and the back-propagated errors, 2 flops each) and its share of the peak
+  (per core: at 2 threads, of twice the single-core peak);
 * where the time per interaction goes as |D| grows: ``plan``, ``observe``, and, on an
   ensemble of the same shape and a dataset of the same size, ``Ensemble.train(x, y, 100)``
   (the training) and ``Ensemble.train(x, y, 0)`` (the argument conversion and the checks
@@ -664,13 +665,14 @@ def run_thread_counts(args: argparse.Namespace) -> int:
     print("# every thread count together")
     print(
         "| dataset size | threads | torch+SLSQP s/interaction | rust s/interaction "
-        "| speed-up | rust observe GFLOP/s | of the peak |"
+        "| speed-up | rust observe GFLOP/s | per core, of the single-core peak |"
     )
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for threads, payload in payloads.items():
         for size, row in payload["results"].items():
             gf = row.get("rust_observe_gflops")
-            share = gf / peak["peak_gflops"] if gf and peak.get("peak_gflops") else None
+            # Per core: the rate over `threads` cores against the single-core peak.
+            share = gf / threads / peak["peak_gflops"] if gf and peak.get("peak_gflops") else None
             print(
                 f"| {size} | {threads} "
                 f"| {fmt(row.get('torch', {}).get('median_interaction_s'))} "
