@@ -7,11 +7,15 @@
 //!
 //! All parameters of one member live in one flat `Vec<f32>` (per layer: the weight matrix,
 //! `fan_in × fan_out` row-major, then the bias), so Adam is a single loop and the state
-//! serialises as plain vectors. Minibatch products go through `matrixmultiply`'s SGEMM
-//! (runtime-dispatched SIMD kernels); the single-input pass the maximiser calls thousands of
-//! times per plan is also compiled for AVX2 / AVX / NEON and picked at run time
-//! (`multiversion`). Members train in parallel with rayon, each with its own seeded RNG, so
-//! results do not depend on the number of threads.
+//! serialises as plain vectors. A member's whole Adam step (forward, backward, Adam) runs
+//! in one function compiled for the CPU's vector unit (AVX-512F, AVX2 + FMA, AVX or scalar,
+//! chosen at run time), its products through [`crate::kernel`]'s unpacked micro-kernel and
+//! Adam applied to each tile of a weight gradient as the product finishes it; the numbers
+//! are bit for bit those of the earlier path through `matrixmultiply`'s SGEMM, which stays
+//! as [`TrainKernel::Reference`] to compare against. The single-input pass the maximiser
+//! calls thousands of times per plan is also compiled for AVX2 / AVX / NEON and picked at
+//! run time (`multiversion`). Members train in parallel with rayon, each with its own seeded
+//! RNG, so results do not depend on the number of threads.
 
 use multiversion::multiversion;
 use rand::seq::index::sample;
@@ -22,6 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, invalid, Error, Result};
 use crate::interrupt::Interrupt;
+use crate::kernel::{self, Simd, Strided};
 use crate::limits::{self, at_most, check_memory, ensemble_bytes};
 
 /// Settings of an ensemble. Defaults are the authors' (the paper's code). Missing fields take
@@ -221,6 +226,24 @@ impl Layout {
     }
 }
 
+/// Which implementation [`Ensemble::train_with`] trains the members with. Both give the
+/// same numbers, bit for bit (see [`crate::kernel`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum TrainKernel {
+    /// One function per member step compiled for the CPU's vector unit, products through
+    /// [`crate::kernel`]'s micro-kernel (the default).
+    #[default]
+    Fused,
+    /// The products through `matrixmultiply`'s SGEMM, the rest in portable code: the
+    /// implementation before the fused kernel, kept to compare against.
+    Reference,
+    /// [`TrainKernel::Fused`] compiled for a chosen vector unit rather than the best this
+    /// CPU has (for the tests and the speed comparison); one the CPU lacks is refused.
+    /// The numbers are the reference's only where the variant's multiply-add is fused or
+    /// not as `matrixmultiply`'s is on this CPU.
+    FusedOn(kernel::Isa),
+}
+
 /// N reward models trained together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Ensemble {
@@ -354,15 +377,30 @@ struct Workspace {
     /// Activations per hidden layer (`batch × dims[l + 1]`), the input for layer `l + 1`.
     a: Vec<Vec<f32>>,
     dz: Vec<f32>,
+    /// The fused kernel's error of the layer below while `dz` still holds this layer's.
+    dz_prev: Vec<f32>,
     da: Vec<f32>,
     grad: Vec<f32>,
+    /// The fused kernel's transposed error `dZᵀ` and back-propagated `dAᵀ` (`width × bt`).
+    dzt: Vec<f32>,
+    dat: Vec<f32>,
+    /// The minibatch padded to a whole number of vectors (the rows of `dzt`, `dat`).
+    bt: usize,
 }
 
 impl Workspace {
     fn new(layout: &Layout, batch: usize) -> Self {
         let nl = layout.n_layers();
         let widest = *layout.dims.iter().max().unwrap_or(&1);
+        // 16 lanes at most (AVX-512); padding to them suits every variant.
+        let bt = batch.div_ceil(16) * 16;
         Self {
+            dz: vec![0.0; bt * widest],
+            dz_prev: vec![0.0; bt * widest],
+            da: vec![0.0; bt * widest],
+            dzt: vec![0.0; widest * bt],
+            dat: vec![0.0; widest * bt],
+            bt,
             x: vec![0.0; batch * layout.dims[0]],
             y: vec![0.0; batch],
             z: (0..nl)
@@ -371,8 +409,6 @@ impl Workspace {
             a: (0..nl)
                 .map(|l| vec![0.0; batch * layout.dims[l + 1]])
                 .collect(),
-            dz: vec![0.0; batch * widest],
-            da: vec![0.0; batch * widest],
             grad: vec![0.0; layout.n_params],
         }
     }
@@ -487,22 +523,412 @@ fn train_step(
 /// `p -= lr / (1 - β₁ᵗ) · m / (sqrt(v) / sqrt(1 - β₂ᵗ) + ε)`. (The division by
 /// `sqrt(1 - β₂ᵗ)` is a multiplication by its inverse here: it differs from torch by at most
 /// an ulp and spares one of the two divisions that bound this loop.)
+#[inline(always)]
 fn adam_update(cfg: &EnsembleConfig, m: &mut Member, grad: &[f32]) {
-    let t = m.adam_t as i32;
-    let step = cfg.lr / (1.0 - cfg.beta1.powi(t));
-    let inv_bc2_sqrt = 1.0 / (1.0 - cfg.beta2.powi(t)).sqrt();
-    let (b1, b2, eps) = (cfg.beta1, cfg.beta2, cfg.eps);
-    for (((p, mm), vv), &g) in m
-        .params
-        .iter_mut()
-        .zip(m.adam_m.iter_mut())
-        .zip(m.adam_v.iter_mut())
-        .zip(grad)
-    {
-        *mm = b1 * *mm + (1.0 - b1) * g;
-        *vv = b2 * *vv + (1.0 - b2) * g * g;
-        *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
+    let adam = AdamStep::new(cfg, m.adam_t);
+    adam.apply(&mut m.params, &mut m.adam_m, &mut m.adam_v, grad);
+}
+
+/// Adam's constants for step `t`.
+struct AdamStep {
+    step: f32,
+    inv_bc2_sqrt: f32,
+    b1: f32,
+    b2: f32,
+    eps: f32,
+}
+
+impl AdamStep {
+    fn new(cfg: &EnsembleConfig, t: u64) -> Self {
+        let t = t as i32;
+        Self {
+            step: cfg.lr / (1.0 - cfg.beta1.powi(t)),
+            inv_bc2_sqrt: 1.0 / (1.0 - cfg.beta2.powi(t)).sqrt(),
+            b1: cfg.beta1,
+            b2: cfg.beta2,
+            eps: cfg.eps,
+        }
     }
+
+    /// The update of the parameters `p` with moments `m`, `v` and gradient `g`.
+    #[inline(always)]
+    fn apply(&self, p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32]) {
+        let (b1, b2, eps, step, inv_bc2_sqrt) =
+            (self.b1, self.b2, self.eps, self.step, self.inv_bc2_sqrt);
+        for (((p, mm), vv), &g) in p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(g) {
+            *mm = b1 * *mm + (1.0 - b1) * g;
+            *vv = b2 * *vv + (1.0 - b2) * g * g;
+            *p -= step * *mm / (vv.sqrt() * inv_bc2_sqrt + eps);
+        }
+    }
+}
+
+/// Adam on each finished tile of a weight gradient, while the tile is in the nearest cache
+/// (and its divisions overlap the next tile's multiply-adds). Pointers, since the product
+/// writes the gradient through one while this reads it.
+struct AdamTiles<'a> {
+    adam: &'a AdamStep,
+    p: *mut f32,
+    m: *mut f32,
+    v: *mut f32,
+    g: *const f32,
+    ld: usize,
+}
+
+impl kernel::Epilogue for AdamTiles<'_> {
+    #[inline(always)]
+    fn tile(&mut self, i: usize, j: usize, rows: usize, cols: usize) {
+        for r in i..i + rows {
+            let at = r * self.ld + j;
+            // SAFETY: the product calls this only for its output's tiles, inside the
+            // `fi × fo` layer these pointers start (checked by the caller's slices); the
+            // gradient's tile is written and no longer referenced.
+            unsafe {
+                self.adam.apply(
+                    std::slice::from_raw_parts_mut(self.p.add(at), cols),
+                    std::slice::from_raw_parts_mut(self.m.add(at), cols),
+                    std::slice::from_raw_parts_mut(self.v.add(at), cols),
+                    std::slice::from_raw_parts(self.g.add(at), cols),
+                );
+            }
+        }
+    }
+}
+
+/// [`forward_batch`] through the fused kernel's products (same numbers).
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn forward_fused<S: Simd>(
+    layout: &Layout,
+    params: &[f32],
+    slope: f32,
+    x: &[f32],
+    b: usize,
+    ws: &mut Workspace,
+) {
+    let nl = layout.n_layers();
+    for l in 0..nl {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let (w, bias) = (&params[wr], &params[br]);
+        let input: &[f32] = if l == 0 {
+            &x[..b * fi]
+        } else {
+            &ws.a[l - 1][..b * fi]
+        };
+        let z = &mut ws.z[l][..b * fo];
+        if fo == 1 {
+            for (zr, row) in z.iter_mut().zip(input.chunks_exact(fi)) {
+                *zr = bias[0] + dot(row, w);
+            }
+        } else {
+            for row in z.chunks_exact_mut(fo) {
+                row.copy_from_slice(bias);
+            }
+            let a = Strided {
+                ptr: input.as_ptr(),
+                rs: fi,
+                cs: 1,
+            };
+            let (w, c) = (w.as_ptr(), z.as_mut_ptr());
+            S::mm(b, fi, fo, a, w, fo, c, fo, true, &mut kernel::NoEpilogue);
+        }
+        if l + 1 < nl {
+            let a = &mut ws.a[l][..b * fo];
+            for (ai, &zi) in a.iter_mut().zip(ws.z[l][..b * fo].iter()) {
+                *ai = if zi > 0.0 { zi } else { slope * zi };
+            }
+        }
+    }
+}
+
+/// `dz = da ⊙ leaky'(z)`, as zipped slices so that it compiles to a vector select (an
+/// indexed loop over three buffers keeps its bounds checks and branches on the sign).
+#[inline(always)]
+fn leaky_backward(slope: f32, z: &[f32], da: &[f32], dz: &mut [f32]) {
+    for ((d, &zi), &ai) in dz.iter_mut().zip(z).zip(da) {
+        *d = if zi > 0.0 { ai } else { slope * ai };
+    }
+}
+
+/// [`train_step`] through the fused kernel: the same operations in the same order, the
+/// products through [`kernel::gemm`], the back-propagated error `dZ · Wᵀ` computed as
+/// `(W · dZᵀ)ᵀ` so that no weight matrix is read down its columns.
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn train_step_fused<S: Simd>(
+    layout: &Layout,
+    cfg: &EnsembleConfig,
+    m: &mut Member,
+    b: usize,
+    ws: &mut Workspace,
+) -> f32 {
+    let nl = layout.n_layers();
+    let x = std::mem::take(&mut ws.x);
+    forward_fused::<S>(layout, &m.params, cfg.leaky_slope, &x, b, ws);
+    let mut loss = 0.0f32;
+    let out = &ws.z[nl - 1][..b];
+    for i in 0..b {
+        let e = out[i] - ws.y[i];
+        loss += e * e;
+        ws.dz[i] = 2.0 * e / b as f32;
+    }
+    loss /= b as f32;
+    let bt = ws.bt;
+    m.adam_t += 1;
+    let adam = AdamStep::new(cfg, m.adam_t);
+    // Adam runs on each tile of a weight gradient as the product finishes it (one block of
+    // the shared index, as a minibatch of at most 256 rows is); each layer's error is
+    // propagated back first, through the weights before their update.
+    let adam_in_tiles = b <= kernel::KC;
+    for l in (0..nl).rev() {
+        let (fi, fo) = (layout.dims[l], layout.dims[l + 1]);
+        let (wr, br) = layout.ranges(l);
+        let input: &[f32] = if l == 0 {
+            &x[..b * fi]
+        } else {
+            &ws.a[l - 1][..b * fi]
+        };
+        let dz = &ws.dz[..b * fo];
+        let gb = &mut ws.grad[br.clone()];
+        gb.copy_from_slice(&dz[..fo]);
+        for row in dz[fo..].chunks_exact(fo) {
+            axpy(1.0, row, gb);
+        }
+        if l > 0 {
+            // dZ_prev (into `dz_prev`) = (dZ · Wᵀ) ⊙ leaky'(Z_prev).
+            let w = &m.params[wr.clone()];
+            let zp = &ws.z[l - 1][..b * fi];
+            let slope = cfg.leaky_slope;
+            if fo == 1 {
+                let da = &mut ws.da[..b * fi];
+                for (row, &d) in da.chunks_exact_mut(fi).zip(dz) {
+                    for (r, &wi) in row.iter_mut().zip(w) {
+                        *r = d * wi;
+                    }
+                }
+                leaky_backward(slope, zp, da, &mut ws.dz_prev[..b * fi]);
+            } else {
+                // dZᵀ (fo × bt; the rows of `ws.dz` past `b` are stale but finite and reach
+                // only the padding columns of dZᵀ and dAᵀ, which no output reads), then
+                // dAᵀ = W · dZᵀ (fi × bt), then dA = (dAᵀ)ᵀ.
+                let dzt = &mut ws.dzt[..fo * bt];
+                kernel::transpose::<S>(bt, fo, ws.dz.as_ptr(), fo, dzt.as_mut_ptr(), bt);
+                let a = Strided {
+                    ptr: w.as_ptr(),
+                    rs: fo,
+                    cs: 1,
+                };
+                let dat = &mut ws.dat[..fi * bt];
+                let (dzt, c) = (dzt.as_ptr(), dat.as_mut_ptr());
+                S::mm(
+                    fi,
+                    fo,
+                    bt,
+                    a,
+                    dzt,
+                    bt,
+                    c,
+                    bt,
+                    false,
+                    &mut kernel::NoEpilogue,
+                );
+                let da = &mut ws.da[..bt * fi];
+                kernel::transpose::<S>(fi, bt, dat.as_ptr(), bt, da.as_mut_ptr(), fi);
+                leaky_backward(slope, zp, &da[..b * fi], &mut ws.dz_prev[..b * fi]);
+            }
+        }
+        let dz = &ws.dz[..b * fo];
+        let gw = &mut ws.grad[wr.clone()];
+        let mut adam_done = false;
+        if fo == 1 {
+            gw.fill(0.0);
+            for (row, &d) in input.chunks_exact(fi).zip(dz) {
+                axpy(d, row, gw);
+            }
+        } else {
+            // dW = inputᵀ · dZ: input read as its transpose (element (i, r) at r·fi + i).
+            let a = Strided {
+                ptr: input.as_ptr(),
+                rs: 1,
+                cs: fi,
+            };
+            let (dzp, g) = (dz.as_ptr(), gw.as_mut_ptr());
+            if adam_in_tiles {
+                let mut tiles = AdamTiles {
+                    adam: &adam,
+                    p: m.params[wr.clone()].as_mut_ptr(),
+                    m: m.adam_m[wr.clone()].as_mut_ptr(),
+                    v: m.adam_v[wr.clone()].as_mut_ptr(),
+                    g,
+                    ld: fo,
+                };
+                S::mm(fi, b, fo, a, dzp, fo, g, fo, false, &mut tiles);
+                adam_done = true;
+            } else {
+                S::mm(fi, b, fo, a, dzp, fo, g, fo, false, &mut kernel::NoEpilogue);
+            }
+        }
+        let (p, mm, vv) = (&mut m.params, &mut m.adam_m, &mut m.adam_v);
+        if !adam_done {
+            let r = wr.clone();
+            adam.apply(
+                &mut p[r.clone()],
+                &mut mm[r.clone()],
+                &mut vv[r],
+                &ws.grad[wr],
+            );
+        }
+        let r = br.clone();
+        adam.apply(
+            &mut p[r.clone()],
+            &mut mm[r.clone()],
+            &mut vv[r],
+            &ws.grad[br],
+        );
+        if l > 0 {
+            std::mem::swap(&mut ws.dz, &mut ws.dz_prev);
+        }
+    }
+    ws.x = x;
+    loss
+}
+
+/// Copies minibatch `idx` (all rows when `b == n`) of `x`, `y` into `ws.x`, `ws.y`.
+#[inline(always)]
+fn draw_minibatch(x: &[f32], y: &[f32], d: usize, b: usize, mrng: &mut Pcg64, ws: &mut Workspace) {
+    let n = y.len();
+    if b == n {
+        ws.x[..n * d].copy_from_slice(x);
+        ws.y[..n].copy_from_slice(y);
+    } else {
+        for (r, idx) in sample(mrng, n, b).into_iter().enumerate() {
+            ws.x[r * d..(r + 1) * d].copy_from_slice(&x[idx * d..(idx + 1) * d]);
+            ws.y[r] = y[idx];
+        }
+    }
+}
+
+/// What one member's training needs: the data, the step count and the member's RNG seed.
+struct MemberJob<'a> {
+    layout: &'a Layout,
+    cfg: &'a EnsembleConfig,
+    x: &'a [f32],
+    y: &'a [f32],
+    d: usize,
+    b: usize,
+    steps: usize,
+    interrupt: Interrupt<'a>,
+}
+
+/// `job.steps` Adam steps of member `m` through the reference path (`matrixmultiply`);
+/// `None` when interrupted, else the last step's loss.
+fn train_member_reference(job: &MemberJob<'_>, m: &mut Member, seed: u64) -> Option<f32> {
+    let (layout, cfg, b) = (job.layout, job.cfg, job.b);
+    let mut mrng = Pcg64::seed_from_u64(seed);
+    let mut ws = Workspace::new(layout, b);
+    let mut last = 0.0;
+    for _ in 0..job.steps {
+        if job.interrupt.raised() {
+            return None;
+        }
+        draw_minibatch(job.x, job.y, job.d, b, &mut mrng, &mut ws);
+        if !m.prior.is_empty() {
+            // The trained network fits what the fixed prior leaves: y − β p(x).
+            let xs = std::mem::take(&mut ws.x);
+            forward_batch(layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
+            ws.x = xs;
+            let out = &ws.z[layout.n_layers() - 1][..b];
+            for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
+                *yi -= cfg.prior_scale * p;
+            }
+        }
+        last = train_step(layout, cfg, m, b, &mut ws);
+    }
+    Some(last)
+}
+
+/// [`train_member_reference`] through the fused kernel (the same numbers).
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn train_member_fused<S: Simd>(
+    job: &MemberJob<'_>,
+    m: &mut Member,
+    seed: u64,
+) -> Option<f32> {
+    let (layout, cfg, b) = (job.layout, job.cfg, job.b);
+    let mut mrng = Pcg64::seed_from_u64(seed);
+    let mut ws = Workspace::new(layout, b);
+    let mut last = 0.0;
+    for _ in 0..job.steps {
+        if job.interrupt.raised() {
+            return None;
+        }
+        draw_minibatch(job.x, job.y, job.d, b, &mut mrng, &mut ws);
+        if !m.prior.is_empty() {
+            let xs = std::mem::take(&mut ws.x);
+            forward_fused::<S>(layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
+            ws.x = xs;
+            let out = &ws.z[layout.n_layers() - 1][..b];
+            for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
+                *yi -= cfg.prior_scale * p;
+            }
+        }
+        last = train_step_fused::<S>(layout, cfg, m, b, &mut ws);
+    }
+    Some(last)
+}
+
+kernel::multiversioned! {
+    /// [`train_member_fused`] for this CPU's vector unit.
+    fn train_member_dispatch(job: &MemberJob<'_>, m: &mut Member, seed: u64) -> Option<f32>
+        = train_member_fused;
+}
+
+/// [`forward_fused`] over `rows` rows, the output written to `out` (plus `beta` times the
+/// prior's where `prior` is not empty): one member's predictions.
+///
+/// # Safety
+/// `S`'s CPU features are present.
+#[inline(always)]
+unsafe fn predict_rows_fused<S: Simd>(
+    layout: &Layout,
+    m: &Member,
+    cfg: &EnsembleConfig,
+    xs: &[f32],
+    rows: usize,
+    ws: &mut Workspace,
+    out: &mut Vec<f32>,
+) {
+    let last = layout.n_layers() - 1;
+    forward_fused::<S>(layout, &m.params, cfg.leaky_slope, xs, rows, ws);
+    let at = out.len();
+    out.extend_from_slice(&ws.z[last][..rows]);
+    if !m.prior.is_empty() {
+        forward_fused::<S>(layout, &m.prior, cfg.leaky_slope, xs, rows, ws);
+        for (p, &q) in out[at..].iter_mut().zip(&ws.z[last][..rows]) {
+            *p += cfg.prior_scale * q;
+        }
+    }
+}
+
+kernel::multiversioned! {
+    /// [`predict_rows_fused`] for this CPU's vector unit.
+    fn predict_rows(
+        layout: &Layout,
+        m: &Member,
+        cfg: &EnsembleConfig,
+        xs: &[f32],
+        rows: usize,
+        ws: &mut Workspace,
+        out: &mut Vec<f32>,
+    ) -> () = predict_rows_fused;
 }
 
 /// Value and input gradient of one member at one input, using the buffers of `sc`.
@@ -716,7 +1142,32 @@ impl Ensemble {
         rng: &mut Pcg64,
         interrupt: Interrupt<'_>,
     ) -> Result<f32> {
+        self.train_with(x, y, steps, rng, interrupt, TrainKernel::default())
+    }
+
+    /// [`Ensemble::train_interruptible`] through a chosen implementation (both give the
+    /// same numbers; the reference is kept for the tests and the speed comparison).
+    pub fn train_with(
+        &mut self,
+        x: &[f32],
+        y: &[f32],
+        steps: usize,
+        rng: &mut Pcg64,
+        interrupt: Interrupt<'_>,
+        kernel: TrainKernel,
+    ) -> Result<f32> {
         at_most("steps", steps, limits::MAX_TRAIN_STEPS)?;
+        let isa = match kernel {
+            TrainKernel::Fused => Some(kernel::Isa::detect()),
+            TrainKernel::Reference => None,
+            TrainKernel::FusedOn(isa) if isa.available() => Some(isa),
+            TrainKernel::FusedOn(isa) => {
+                return Err(invalid(
+                    "kernel",
+                    format!("this CPU lacks the features of {}", isa.name()),
+                ))
+            }
+        };
         let n = y.len();
         if n == 0 {
             return Err(invalid("y", "expected at least one training sample"));
@@ -745,44 +1196,25 @@ impl Ensemble {
             return Ok(f32::NAN);
         }
         let layout = self.layout();
-        let cfg = &self.config;
-        let b = cfg.batch_size.min(n);
-        let d = self.input_dim;
+        let job = MemberJob {
+            layout: &layout,
+            cfg: &self.config,
+            x,
+            y,
+            d: self.input_dim,
+            b: self.config.batch_size.min(n),
+            steps,
+            interrupt,
+        };
         let seeds: Vec<u64> = (0..self.members.len()).map(|_| rng.random()).collect();
         let losses: Vec<f32> = self
             .members
             .par_iter_mut()
             .zip(seeds)
-            .map(|(m, seed)| {
-                let mut mrng = Pcg64::seed_from_u64(seed);
-                let mut ws = Workspace::new(&layout, b);
-                let mut last = 0.0;
-                for _ in 0..steps {
-                    if interrupt.raised() {
-                        return None;
-                    }
-                    if b == n {
-                        ws.x[..n * d].copy_from_slice(x);
-                        ws.y[..n].copy_from_slice(y);
-                    } else {
-                        for (r, idx) in sample(&mut mrng, n, b).into_iter().enumerate() {
-                            ws.x[r * d..(r + 1) * d].copy_from_slice(&x[idx * d..(idx + 1) * d]);
-                            ws.y[r] = y[idx];
-                        }
-                    }
-                    if !m.prior.is_empty() {
-                        // The trained network fits what the fixed prior leaves: y − β p(x).
-                        let xs = std::mem::take(&mut ws.x);
-                        forward_batch(&layout, &m.prior, cfg.leaky_slope, &xs, b, &mut ws);
-                        ws.x = xs;
-                        let out = &ws.z[layout.n_layers() - 1][..b];
-                        for (yi, &p) in ws.y[..b].iter_mut().zip(out) {
-                            *yi -= cfg.prior_scale * p;
-                        }
-                    }
-                    last = train_step(&layout, cfg, m, b, &mut ws);
-                }
-                Some(last)
+            .map(|(m, seed)| match isa {
+                // SAFETY: `isa` is available (checked above).
+                Some(isa) => unsafe { train_member_dispatch(isa, &job, m, seed) },
+                None => train_member_reference(&job, m, seed),
             })
             .collect::<Option<Vec<f32>>>()
             .ok_or(Error::Interrupted)?;
@@ -822,33 +1254,19 @@ impl Ensemble {
                 for start in (0..n).step_by(chunk) {
                     let rows = chunk.min(n - start);
                     let xs = &x[start * self.input_dim..(start + rows) * self.input_dim];
-                    forward_batch(
-                        &layout,
-                        &m.params,
-                        self.config.leaky_slope,
-                        xs,
-                        rows,
-                        &mut ws,
-                    );
-                    let at = preds.len();
-                    preds.extend_from_slice(&ws.z[layout.n_layers() - 1][..rows]);
-                    if !m.prior.is_empty() {
-                        let beta = self.config.prior_scale;
-                        forward_batch(
+                    // SAFETY: `detect` found the variant's features.
+                    unsafe {
+                        predict_rows(
+                            kernel::Isa::detect(),
                             &layout,
-                            &m.prior,
-                            self.config.leaky_slope,
+                            m,
+                            &self.config,
                             xs,
                             rows,
                             &mut ws,
-                        );
-                        for (p, &q) in preds[at..]
-                            .iter_mut()
-                            .zip(&ws.z[layout.n_layers() - 1][..rows])
-                        {
-                            *p += beta * q;
-                        }
-                    }
+                            &mut preds,
+                        )
+                    };
                 }
                 preds
             })
@@ -1307,6 +1725,109 @@ mod tests {
         assert_eq!(run(1), run(3));
     }
 
+    /// Every bit of every member (weights, Adam moments, prior) and the returned loss.
+    fn bits(e: &Ensemble, loss: f32) -> Vec<u32> {
+        let mut out = vec![loss.to_bits()];
+        for m in &e.members {
+            for v in [&m.params, &m.adam_m, &m.adam_v, &m.prior] {
+                out.extend(v.iter().map(|x| x.to_bits()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fused_kernel_trains_bit_for_bit_as_the_reference() {
+        // Shapes that reach every path: the authors' (2 × 128, minibatch 30), odd widths
+        // (tail columns and rows), a layer wider than matrixmultiply's 256-term blocks,
+        // fewer rows than the minibatch, a minibatch of 1, one of more than 256 rows (its
+        // weight gradients summed in two blocks, Adam after them), randomised priors.
+        let cases: [(usize, &[usize], usize, usize, f32); 7] = [
+            (3, &[40, 24], 300, 400, 0.0),
+            (11, &[128, 128], 30, 200, 0.0),
+            (3, &[5, 7], 30, 100, 0.0),
+            (300, &[300, 70], 17, 80, 1.0),
+            (2, &[64, 33], 30, 12, 0.0),
+            (4, &[19], 1, 50, 0.5),
+            (6, &[128, 128, 128], 30, 300, 2.0),
+        ];
+        for (d, hidden, batch, n, prior_scale) in cases {
+            let cfg = EnsembleConfig {
+                n_members: 3,
+                hidden: hidden.to_vec(),
+                batch_size: batch,
+                prior_scale,
+                ..EnsembleConfig::default()
+            };
+            let x: Vec<f32> = (0..n * d).map(|i| (i as f32 * 0.713).sin()).collect();
+            let y: Vec<f32> = (0..n).map(|i| (i as f32 * 0.29).cos() * 3.0).collect();
+            let run = |kernel: TrainKernel| {
+                let mut rng = Pcg64::seed_from_u64(9);
+                let mut e = Ensemble::new(cfg.clone(), d, &mut rng).unwrap();
+                let mut loss = 0.0;
+                for _ in 0..3 {
+                    loss = e
+                        .train_with(&x, &y, 20, &mut rng, Interrupt::NEVER, kernel)
+                        .unwrap();
+                }
+                (bits(&e, loss), e)
+            };
+            let (reference, _) = run(TrainKernel::Reference);
+            let (fused, e) = run(TrainKernel::Fused);
+            let compare = |a: &[u32], b: &[u32], what: &str| {
+                let differ = a.iter().zip(b).filter(|(x, y)| x != y).count();
+                assert_eq!(
+                    differ,
+                    0,
+                    "input {d}, hidden {hidden:?}, batch {batch}, {what}: {differ} of {} \
+                     values differ",
+                    a.len()
+                );
+            };
+            let here = kernel::Isa::detect();
+            compare(&fused, &reference, here.name());
+            // Every variant this CPU can run: those that fuse the multiply-add as this
+            // CPU's matrixmultiply does give its numbers, the others agree with each other.
+            let fuses = |isa: kernel::Isa| {
+                !matches!(isa, kernel::Isa::Avx | kernel::Isa::Scalar { fused: false })
+            };
+            let mut unfused: Option<Vec<u32>> = None;
+            for isa in kernel::Isa::all().into_iter().filter(|i| i.available()) {
+                let (got, _) = run(TrainKernel::FusedOn(isa));
+                if fuses(isa) == fuses(here) {
+                    compare(&got, &reference, isa.name());
+                } else if let Some(u) = &unfused {
+                    compare(&got, u, isa.name());
+                } else {
+                    unfused = Some(got);
+                }
+            }
+            // Predictions through the fused forward pass agree with the single-input pass.
+            let p = e.predict_members(&x[..5 * d], 5).unwrap();
+            let single = e.predict(Head::Member(2), &x[..5 * d], 5).unwrap();
+            for r in 0..5 {
+                assert!((p[2 * 5 + r] - single[r]).abs() <= 1e-4 * (1.0 + single[r].abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn transposes_of_every_variant_are_exact() {
+        for isa in kernel::Isa::all().into_iter().filter(|i| i.available()) {
+            for (rows, cols) in [(32, 128), (17, 5), (128, 32), (1, 40), (48, 19)] {
+                let src: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+                let mut dst = vec![-1.0f32; rows * cols];
+                // SAFETY: `isa` is available; both buffers hold rows × cols elements.
+                unsafe { kernel::transpose_on(isa, rows, cols, &src, &mut dst) };
+                for i in 0..rows {
+                    for j in 0..cols {
+                        assert_eq!(dst[j * rows + i], src[i * cols + j], "{}", isa.name());
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn bad_inputs_are_rejected_with_the_argument_name() {
         let (mut e, mut rng) = ens(2, 6);
@@ -1322,5 +1843,18 @@ mod tests {
         };
         let err = Ensemble::new(cfg, 2, &mut rng).unwrap_err();
         assert!(err.to_string().starts_with("hidden:"), "{err}");
+        if let Some(&missing) = kernel::Isa::all().iter().find(|i| !i.available()) {
+            let err = e
+                .train_with(
+                    &[0.0, 1.0],
+                    &[1.0],
+                    1,
+                    &mut rng,
+                    Interrupt::NEVER,
+                    TrainKernel::FusedOn(missing),
+                )
+                .unwrap_err();
+            assert!(err.to_string().starts_with("kernel:"), "{err}");
+        }
     }
 }
