@@ -693,10 +693,15 @@ def run_thread_counts(args: argparse.Namespace) -> int:
         verdict = "met at every size and thread count" if not misses else f"MISSED at {misses}"
         print(f"target >= {TARGET_SPEEDUP:.0f}x over torch + SLSQP: {verdict}")
     print(f"benchmark wall time {wall:.1f} s (every thread count)")
+    from waypoint_rl.bench.runner import git_commit
+
+    git = git_commit()
+    print(f"git: {git['commit']}{' (dirty)' if git['dirty'] else ''}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(
                 {
+                    "git": git,
                     "thread_counts": args.thread_counts,
                     "target_speedup": TARGET_SPEEDUP,
                     "target_peak_fraction": TARGET_PEAK_FRACTION,
