@@ -63,16 +63,22 @@ fmt: venv
 	cargo fmt --all
 	$(VENV)/bin/ruff format .
 
+# The results are written beside their committed files and moved over them at the end, so the
+# tree the benchmark records as its provenance is the clean one it ran from.
 bench-speed: build
 	mkdir -p benchmarks/results
 	$(PY) benchmarks/agent_speed.py --sizes 30,300,1000,10000 --threads 1,2 \
-		--json benchmarks/results/agent_speed.json \
-		| tee benchmarks/results/agent_speed.txt
+		--json benchmarks/results/agent_speed.json.new | tee benchmarks/results/agent_speed.txt.new
+	mv benchmarks/results/agent_speed.json.new benchmarks/results/agent_speed.json
+	mv benchmarks/results/agent_speed.txt.new benchmarks/results/agent_speed.txt
 
 bench-wrapper: build
 	mkdir -p benchmarks/results
-	$(PY) -W ignore benchmarks/wrapper_overhead.py --json benchmarks/results/wrapper_overhead.json \
-		| tee benchmarks/results/wrapper_overhead.txt
+	$(PY) -W ignore benchmarks/wrapper_overhead.py \
+		--json benchmarks/results/wrapper_overhead.json.new \
+		| tee benchmarks/results/wrapper_overhead.txt.new
+	mv benchmarks/results/wrapper_overhead.json.new benchmarks/results/wrapper_overhead.json
+	mv benchmarks/results/wrapper_overhead.txt.new benchmarks/results/wrapper_overhead.txt
 
 bench-learning: build
 	mkdir -p benchmarks/results
