@@ -56,7 +56,7 @@ import numpy as np
 from waypoint_rl._core import SequentialBandit
 from waypoint_rl._extras import available, install_hint, require
 from waypoint_rl.config import is_count, real_array
-from waypoint_rl.envs import BanditEnv, WaypointEnv
+from waypoint_rl.envs import learner_spec_of
 from waypoint_rl.robots import ObsPart
 
 FORMAT = "waypoint_rl.ThompsonEnsemble"
@@ -105,28 +105,6 @@ def _versions() -> dict[str, str]:
         with contextlib.suppress(PackageNotFoundError):
             out[name] = version(name)
     return out
-
-
-def _json_able(v: Any) -> bool:
-    try:
-        json.dumps(v)
-    except TypeError:
-        return False
-    return True
-
-
-def _find_views(env: gym.Env) -> tuple[WaypointEnv | None, BanditEnv | None]:
-    """The outermost BanditEnv and the WaypointEnv in a wrapper chain."""
-    bandit = waypoint = None
-    e: Any = env
-    while e is not None:
-        if isinstance(e, BanditEnv) and bandit is None and waypoint is None:
-            bandit = e
-        if isinstance(e, WaypointEnv):
-            waypoint = e
-            break
-        e = getattr(e, "env", None)
-    return waypoint, bandit
 
 
 #: The entries of an env's spec that fix the learner's shape: a vector env's sub-envs must
@@ -178,57 +156,10 @@ def _vector_spec(env: gym.vector.VectorEnv) -> dict[str, Any]:
     return dict(first)
 
 
-def _env_spec(env: gym.Env) -> dict[str, Any]:
+def _env_spec(env: Any) -> dict[str, Any]:
     if _is_vector(env):
         return _vector_spec(env)
-    waypoint, bandit = _find_views(env)
-    if waypoint is None:
-        raise TypeError(
-            f"env: expected a WaypointEnv or BanditEnv (e.g. gym.make('waypoint_rl/MetaWorld-"
-            f"reach-v3')), possibly wrapped, got {env!r}"
-        )
-    robot = waypoint.robot
-    saved = getattr(waypoint, "_saved_kwargs", {})
-    wrapper_kwargs = {
-        k: (list(v) if isinstance(v, tuple) else v)
-        for k, v in saved.items()
-        if k not in ("robot", "robot_overrides") and _json_able(v)
-    }
-    return {
-        "mode": "bandit" if bandit is not None else "waypoint",
-        "anchors": None if waypoint.anchors is None else list(waypoint.anchors),
-        "anchor_box": waypoint.anchor_box.tolist(),
-        "wrapper_kwargs": wrapper_kwargs,
-        "num_waypoints": waypoint.num_waypoints,
-        "waypoint_dim": robot.waypoint_dim,
-        "gripper_index": None if robot.gripper_action is None else robot.waypoint_dim - 1,
-        "context": [[p.start, p.stop, p.key] for p in robot.context],
-        "context_low": list(robot.context_low),
-        "context_high": list(robot.context_high),
-        "env_id": None if env.spec is None else env.spec.id,
-        **_make_kwargs(env),
-    }
-
-
-def _make_kwargs(env: gym.Env) -> dict[str, Any]:
-    """``make_kwargs``: the kwargs of ``gym.make`` that built ``env`` beside the wrapper
-    settings (those are ``wrapper_kwargs``) — e.g. ``env_id`` and ``robot`` (an import path)
-    of ``waypoint_rl/Waypoint-v0``, ``env_kwargs`` and ``seed`` of a suite's id — so that
-    the env can be rebuilt from the agent file alone; ``unstored_make_kwargs``: the names of
-    those that cannot be stored (a ``robot`` given as an object)."""
-    from waypoint_rl.config import WaypointConfig
-
-    stored: dict[str, Any] = {}
-    unstored: list[str] = []
-    settings = set(WaypointConfig.names()) | {"render_mode"}
-    for k, v in ((env.spec.kwargs or {}) if env.spec is not None else {}).items():
-        if k in settings:
-            continue
-        if _json_able(v):
-            stored[k] = v
-        else:
-            unstored.append(k)
-    return {"make_kwargs": stored, "unstored_make_kwargs": unstored}
+    return learner_spec_of(env)
 
 
 def _split_vector_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:

@@ -33,6 +33,7 @@ import argparse
 import contextlib
 import csv
 import dataclasses
+import functools
 import json
 import shlex
 import sys
@@ -403,7 +404,27 @@ def make_train_env(
     if num_envs == 1:
         return make_env_or_exit(env_id, kwargs, name)
     make_env_or_exit(env_id, kwargs, name).close()  # its errors name the option, here too
-    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization, **kwargs)
+    if vectorization == "sync":
+        return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kwargs)
+    # Ctrl-C in a terminal reaches every process of the group: the sub-envs' processes ignore
+    # it, so the run's own handler stops between rounds and closes them in order.
+    fn = functools.partial(_sub_env_ignoring_ctrl_c, env_id, kwargs)
+    return gym.vector.AsyncVectorEnv([fn] * num_envs)
+
+
+def _sub_env_ignoring_ctrl_c(env_id: str, kwargs: dict[str, Any]) -> Any:
+    """One async sub-env; in a sub-env's own process (not in the parent, where
+    ``AsyncVectorEnv`` makes one too, to read its spaces) SIGINT is then ignored."""
+    import multiprocessing
+    import signal
+
+    import gymnasium as gym
+
+    import waypoint_rl  # noqa: F401  (registers the ids)
+
+    if multiprocessing.parent_process() is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return gym.make(env_id, **kwargs)
 
 
 def close_vector_env(env: Any) -> None:

@@ -18,6 +18,7 @@ would; non-finite ones raise ``ValueError``. The low-level control loop runs in 
 from __future__ import annotations
 
 import difflib
+import json
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -470,9 +471,7 @@ class WaypointEnv(gym.Wrapper, RecordConstructorArgs):
         """What a learner needs of this env, as plain data (waypoints, context parts and
         bounds, frames, the ids that rebuild it): a vector env's sub-envs are asked for it
         (``VectorEnv.call("learner_spec")``), since they may live in other processes."""
-        from waypoint_rl.agent import _env_spec
-
-        return _env_spec(self)
+        return learner_spec_of(self)
 
     def to_waypoint(self, action: np.ndarray, index: int | None = None) -> np.ndarray:
         """Workspace waypoint of a normalised action (clipped to [-1, 1] first), for waypoint
@@ -666,9 +665,7 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
         """What a learner needs of this env, as plain data (waypoints, context parts and
         bounds, frames, the ids that rebuild it): a vector env's sub-envs are asked for it
         (``VectorEnv.call("learner_spec")``), since they may live in other processes."""
-        from waypoint_rl.agent import _env_spec
-
-        return _env_spec(self)
+        return learner_spec_of(self)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -709,3 +706,79 @@ class BanditEnv(gym.Wrapper, RecordConstructorArgs):
             "truncated_inner": truncated_inner,
         }
         return self._context.copy(), float(ret), True, False, out
+
+
+def _json_able(v: Any) -> bool:
+    try:
+        json.dumps(v)
+    except TypeError:
+        return False
+    return True
+
+
+def _find_views(env: gym.Env) -> tuple[WaypointEnv | None, BanditEnv | None]:
+    """The outermost BanditEnv and the WaypointEnv in a wrapper chain."""
+    bandit = waypoint = None
+    e: Any = env
+    while e is not None:
+        if isinstance(e, BanditEnv) and bandit is None and waypoint is None:
+            bandit = e
+        if isinstance(e, WaypointEnv):
+            waypoint = e
+            break
+        e = getattr(e, "env", None)
+    return waypoint, bandit
+
+
+def learner_spec_of(env: gym.Env) -> dict[str, Any]:
+    """What a learner needs of a (possibly wrapped) WaypointEnv or BanditEnv, as plain data:
+    the view (waypoint or bandit), waypoints, frames, context parts and bounds, and the ids
+    and kwargs that rebuild it (``make_kwargs``)."""
+    waypoint, bandit = _find_views(env)
+    if waypoint is None:
+        raise TypeError(
+            f"env: expected a WaypointEnv or BanditEnv (e.g. gym.make('waypoint_rl/MetaWorld-"
+            f"reach-v3')), possibly wrapped, got {env!r}"
+        )
+    robot = waypoint.robot
+    saved = getattr(waypoint, "_saved_kwargs", {})
+    wrapper_kwargs = {
+        k: (list(v) if isinstance(v, tuple) else v)
+        for k, v in saved.items()
+        if k not in ("robot", "robot_overrides") and _json_able(v)
+    }
+    return {
+        "mode": "bandit" if bandit is not None else "waypoint",
+        "anchors": None if waypoint.anchors is None else list(waypoint.anchors),
+        "anchor_box": waypoint.anchor_box.tolist(),
+        "wrapper_kwargs": wrapper_kwargs,
+        "num_waypoints": waypoint.num_waypoints,
+        "waypoint_dim": robot.waypoint_dim,
+        "gripper_index": None if robot.gripper_action is None else robot.waypoint_dim - 1,
+        "context": [[p.start, p.stop, p.key] for p in robot.context],
+        "context_low": list(robot.context_low),
+        "context_high": list(robot.context_high),
+        "env_id": None if env.spec is None else env.spec.id,
+        **_make_kwargs(env),
+    }
+
+
+def _make_kwargs(env: gym.Env) -> dict[str, Any]:
+    """``make_kwargs``: the kwargs of ``gym.make`` that built ``env`` beside the wrapper
+    settings (those are ``wrapper_kwargs``) — e.g. ``env_id`` and ``robot`` (an import path)
+    of ``waypoint_rl/Waypoint-v0``, ``env_kwargs`` and ``seed`` of a suite's id — so that
+    the env can be rebuilt from the agent file alone; ``unstored_make_kwargs``: the names of
+    those that cannot be stored (a ``robot`` given as an object)."""
+    from waypoint_rl.config import WaypointConfig
+
+    stored: dict[str, Any] = {}
+    unstored: list[str] = []
+    settings = set(WaypointConfig.names()) | {"render_mode"}
+    for k, v in ((env.spec.kwargs or {}) if env.spec is not None else {}).items():
+        if k in settings:
+            continue
+        if _json_able(v):
+            stored[k] = v
+        else:
+            unstored.append(k)
+    return {"make_kwargs": stored, "unstored_make_kwargs": unstored}

@@ -251,7 +251,7 @@ def _planner(agent: Any) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def _waypoint_env(agent: Any, env: Any) -> Any:
-    from waypoint_rl.agent import _find_views
+    from waypoint_rl.envs import _find_views
 
     if env is None:
         env = getattr(agent, "env", None)
