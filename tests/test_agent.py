@@ -15,6 +15,7 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_run import cli
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -414,12 +415,6 @@ def test_same_seed_same_learning_run():
 
 
 # ---------------------------------------------------------------- the CLI
-
-
-def cli(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "waypoint_rl.cli", *args], capture_output=True, text=True, **kw
-    )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill", "ctrl-c"])

@@ -8,8 +8,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -17,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from arm_env import TIME_LIMIT, TOY_ARM_ID, ToyArmEnv, toy_arm_robot, yaw_of
+from cli_run import cli as run_cli
 
 import waypoint_rl  # noqa: F401  (registers the ids)
 from waypoint_rl import WaypointEnv
@@ -320,14 +319,7 @@ def cli(*args, cwd):
     """``waypoint-rl ARGS`` in a fresh process, with the repository on PYTHONPATH so that
     ``tests.arm_env`` (the arm's module) imports, as a user's own package would."""
     path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
-    return subprocess.run(
-        [sys.executable, "-m", "waypoint_rl.cli", *args],
-        cwd=cwd,
-        env={**os.environ, "PYTHONPATH": path},
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    return run_cli(*args, cwd=cwd, env={**os.environ, "PYTHONPATH": path}, timeout=300)
 
 
 TINY = ["--set", "n_members=2", "--set", "hidden=[16]", "--set", "train_steps=5"]

@@ -21,6 +21,7 @@ import zipfile
 
 import gymnasium as gym
 import pytest
+from cli_run import cli
 
 import waypoint_rl  # noqa: F401  (registers the ids)
 from waypoint_rl import ThompsonEnsemble
@@ -214,12 +215,6 @@ def test_save_load_and_resume_on_a_vector_env(tmp_path):
     resumed.set_env(gym.make(REACH, **ENV_KW))
     row = resumed.run_episode(explore=False, seed=123)
     assert row["waypoints_executed"] == 2
-
-
-def cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "waypoint_rl.cli", *args], capture_output=True, text=True
-    )
 
 
 def test_the_cli_trains_and_resumes_on_k_envs(tmp_path):
