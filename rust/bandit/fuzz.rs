@@ -182,6 +182,12 @@ fn failed_observations_and_sample_additions_change_nothing() {
         Err(Error::Interrupted)
     );
     assert_eq!(b, before);
+    let two = [traj.clone(), traj.clone()].concat();
+    assert_eq!(
+        b.observe_batch_interruptible(&[0.0, 0.3], &two, &[1.0, 2.0], it),
+        Err(Error::Interrupted)
+    );
+    assert_eq!(b, before);
     assert_eq!(
         b.plan_interruptible(&[0.2], true, None, it).err(),
         Some(Error::Interrupted)

@@ -141,6 +141,21 @@ impl Dataset {
         }
     }
 
+    /// What [`Dataset::rewind`] needs to undo pushes and a standardisation: the row count,
+    /// the best row and the targets' mean and standard deviation (no copy of the rows).
+    fn mark(&self) -> (usize, Option<usize>, (f32, f32)) {
+        (self.len(), self.best, self.norm)
+    }
+
+    /// The dataset as it was at `mark`: the rows pushed since dropped, its best row and
+    /// standardisation restored (a failed observation leaves the dataset as it was).
+    fn rewind(&mut self, (len, best, norm): (usize, Option<usize>, (f32, f32))) {
+        self.x.truncate(len * self.input_dim);
+        self.y.truncate(len);
+        self.best = best;
+        self.norm = norm;
+    }
+
     /// The last `n` inputs of the best row: its last waypoint (`n` = the waypoint's
     /// dimension: "the best waypoint seen so far") or its whole trajectory.
     fn best_tail(&self, n: usize) -> Option<Vec<f64>> {
@@ -813,15 +828,17 @@ impl SequentialBandit {
                 ),
             ));
         }
-        // What the rest may change, restored if it fails (it can only be interrupted).
-        let backup = (
-            self.datasets[i].clone(),
+        // What the rest may change, restored if it fails (it can only be interrupted); the
+        // dataset only grows, so a mark rewinds it without a copy of its rows.
+        let (mark, ensemble, rng) = (
+            self.datasets[i].mark(),
             self.ensembles[i].clone(),
             self.rng.clone(),
         );
         let trained = self.record_and_train(i, &x, target, it);
         if let Err(e) = trained {
-            (self.datasets[i], self.ensembles[i], self.rng) = backup;
+            self.datasets[i].rewind(mark);
+            (self.ensembles[i], self.rng) = (ensemble, rng);
             return Err(e);
         }
         self.episode += 1;
@@ -895,8 +912,8 @@ impl SequentialBandit {
             ));
         }
         let rows = self.sample_rows(contexts, trajectories, per, returns)?;
-        let backup = (
-            self.datasets[i].clone(),
+        let (mark, ensemble, rng) = (
+            self.datasets[i].mark(),
             self.ensembles[i].clone(),
             self.rng.clone(),
         );
@@ -916,7 +933,8 @@ impl SequentialBandit {
             self.train_current_for(self.config.train_steps.saturating_mul(rounds), it)
         });
         if let Err(e) = trained {
-            (self.datasets[i], self.ensembles[i], self.rng) = backup;
+            self.datasets[i].rewind(mark);
+            (self.ensembles[i], self.rng) = (ensemble, rng);
             return Err(e);
         }
         self.episode += k;
