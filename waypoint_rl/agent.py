@@ -162,6 +162,20 @@ def _env_spec(env: Any) -> dict[str, Any]:
     return learner_spec_of(env)
 
 
+def check_num_envs(k: int, episodes_per_waypoint: Sequence[int], name: str = "env") -> None:
+    """A vector env plans one episode per sub-env a round, and a round never spans two
+    waypoints: ``k`` sub-envs more than a waypoint's episodes raise ``ValueError`` (naming
+    ``name``)."""
+    episodes = list(episodes_per_waypoint)
+    fewest = min(episodes)
+    if k > fewest:
+        raise ValueError(
+            f"{name}: a vector env of {k} sub-envs plans {k} episodes a round, but waypoint "
+            f"{episodes.index(fewest) + 1} has only {fewest} episodes (a round never spans "
+            f"two waypoints); use num_envs <= {fewest}"
+        )
+
+
 def _split_vector_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
     """A vector env's info (a dict of per-env arrays, each with its ``_key`` mask; nested
     dicts alike) as one dict per sub-env. Under SAME_STEP autoreset a sub-env that ended
@@ -257,19 +271,8 @@ class ThompsonEnsemble:
             )
 
     def _check_num_envs(self, env: Any) -> None:
-        """A vector env plans one episode per sub-env a round, and a round never spans two
-        waypoints: more sub-envs than a waypoint's episodes are refused."""
-        if not _is_vector(env):
-            return
-        k = int(env.num_envs)
-        episodes = self.bandit.config()["episodes_per_waypoint"]
-        fewest = min(episodes)
-        if k > fewest:
-            raise ValueError(
-                f"env: a vector env of {k} sub-envs plans {k} episodes a round, but waypoint "
-                f"{episodes.index(fewest) + 1} has only {fewest} episodes (a round never spans "
-                f"two waypoints); use num_envs <= {fewest}"
-            )
+        if _is_vector(env):
+            check_num_envs(int(env.num_envs), self.bandit.config()["episodes_per_waypoint"])
 
     @property
     def num_envs(self) -> int:

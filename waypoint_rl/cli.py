@@ -208,19 +208,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         ckpt = run / "checkpoints" / "latest.zip"
         num_envs = config.get("num_envs", 1) if args.num_envs is None else args.num_envs
         vectorization = args.vectorization or config.get("vectorization", "async")
-        if ckpt.exists():
-            agent = ThompsonEnsemble.load(ckpt)
+        agent = ThompsonEnsemble.load(ckpt) if ckpt.exists() else None
+        if agent is not None:
             # a vector env no larger than the episodes left (a round runs one on each)
             left = agent.total_episodes_planned - agent.num_episodes
             num_envs = max(1, min(num_envs, left))
-            env = make_train_env(
-                config["env_id"], config["env_kwargs"], config["env_id"], num_envs, vectorization
-            )
+        env = make_train_env(
+            config["env_id"], config["env_kwargs"], config["env_id"], num_envs, vectorization
+        )
+        if agent is not None:
             agent.set_env(env)
         else:  # killed before the first checkpoint: start over, same config
-            env = make_train_env(
-                config["env_id"], config["env_kwargs"], config["env_id"], num_envs, vectorization
-            )
             agent = ThompsonEnsemble(
                 env,
                 seed=config["seed"],
@@ -249,13 +247,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         num_envs = 1 if args.num_envs is None else args.num_envs
         vectorization = args.vectorization or "async"
         per_waypoint = settings["episodes_per_waypoint"]
-        fewest = min(per_waypoint) if isinstance(per_waypoint, list) else per_waypoint
-        if isinstance(num_envs, int) and num_envs > max(fewest, 1):
-            raise SystemExit(
-                f"--num-envs {num_envs}: a round runs one episode on each sub-env and never "
-                f"spans two waypoints, but a waypoint has {fewest} episodes; use num_envs <= "
-                f"{fewest}"
-            )
+        if isinstance(num_envs, int) and isinstance(per_waypoint, int | list):
+            # refused before a sub-env's process is spawned
+            from waypoint_rl.agent import check_num_envs
+
+            try:
+                check_num_envs(
+                    num_envs,
+                    per_waypoint if isinstance(per_waypoint, list) else [per_waypoint],
+                    name=f"--num-envs {num_envs}",
+                )
+            except ValueError as e:
+                raise SystemExit(str(e)) from None
         env = make_train_env(env_id, env_kwargs, args.env, num_envs, vectorization)
         run.mkdir(parents=True, exist_ok=True)
         agent = ThompsonEnsemble(env, seed=args.seed, method=method, **settings)
@@ -430,8 +433,11 @@ def _sub_env_ignoring_ctrl_c(env_id: str, kwargs: dict[str, Any]) -> Any:
 def close_vector_env(env: Any) -> None:
     """Close a vector env; sub-env processes a Ctrl-C already ended (it reaches the whole
     process group) are terminated instead of asked, so closing never fails the run."""
+    import gymnasium as gym
+
     try:
-        env.close()
+        # a bounded wait: a Ctrl-C that landed mid-step can leave a reply never read
+        env.close(**({"timeout": 10} if isinstance(env, gym.vector.AsyncVectorEnv) else {}))
     except Exception:
         with contextlib.suppress(Exception):
             env.close_extras(terminate=True)
