@@ -294,6 +294,8 @@ def test_bad_names_specs_and_overrides_raise_value_errors_naming_them():
         TaskSpec("metaworld", "reach-v3", num_waypoints=1, success_bonus=float("nan"))
     with pytest.raises(ValueError, match="anchors"):
         TaskSpec("metaworld", "reach-v3", num_waypoints=2, anchors=("goal", "goal", "goal"))
+    with pytest.raises(ValueError, match=r"grip_steps: expected an integer >= 0, got 2\.5"):
+        TaskSpec("metaworld", "reach-v3", num_waypoints=1, grip_steps=2.5)
     with pytest.raises(ValueError, match="exceed the env's limit of 500"):
         make_lowlevel_env(TaskSpec("metaworld", "reach-v3", num_waypoints=11), seed=0)
     with pytest.raises(ValueError, match="budget"):
@@ -343,3 +345,14 @@ def test_baselines_learn_to_reach_with_a_small_budget(name, budget):
         agent.train(budget)
         after = agent.evaluate(20, seed=1_000_000)
     assert after["mean_return"] > 1.5 * before["mean_return"] > 0, (before, after)
+
+
+def test_grip_steps_reach_the_waypoint_view_and_leave_old_specs_as_they_were():
+    spec = TaskSpec("metaworld", "reach-v3", num_waypoints=1, grip_steps=15)
+    assert spec.waypoint_config.grip_steps == 15 and spec.to_dict()["grip_steps"] == 15
+    assert TaskSpec(**spec.to_dict()) == spec
+    env = make_waypoint_env(spec, seed=0)
+    assert env.get_wrapper_attr("config").grip_steps == 15
+    env.close()
+    # at WaypointEnv's default the field is left out, so committed results hash as before
+    assert "grip_steps" not in TaskSpec("metaworld", "reach-v3", num_waypoints=1).to_dict()

@@ -272,6 +272,81 @@ def test_two_straight_segments_do_not_open_the_door():
     assert solved <= 1, solved
 
 
+def _table1_env(task: str, **changes):
+    """The waypoint view of ``task`` exactly as the ``robosuite-table1`` suite sets it up."""
+    from waypoint_rl.baselines.tasks import make_waypoint_env
+    from waypoint_rl.bench.suites import get_suite, task_spec
+
+    (raw,) = [t for t in get_suite("robosuite-table1").tasks if t["task"] == task]
+    return make_waypoint_env(task_spec({**raw, **changes}), seed=0)
+
+
+def _stack_returns(env: gym.Env, seeds: range) -> list[float]:
+    to_action = env.get_wrapper_attr("to_action")
+    returns = []
+    for seed in seeds:
+        _, info = env.reset(seed=seed)
+        a, b = info["context"][:3], info["context"][3:6]
+        # grasp cube A, carry it 8 cm above cube B's centre and let go
+        ret = sum(
+            env.step(to_action(np.array(w)))[1]
+            for w in ([*a[:2], a[2] - 0.005, 1.0], [*b[:2], b[2] + 0.08, -1.0])
+        )
+        returns.append(ret)
+    return returns
+
+
+def test_scripted_waypoints_earn_the_papers_stack_return_with_the_suites_set_up():
+    """The paper's Stack return (70.37 ± 3.56, Table I, T = 2) is within reach of the
+    suite's set-up in every seeded episode — and only with its 15 gripper steps: with
+    WaypointEnv's default 10 the cube is let go too late to earn it."""
+    env = _table1_env("Stack")
+    returns = _stack_returns(env, range(4))
+    assert min(returns) > 70.37, returns
+    short = _stack_returns(_table1_env("Stack", grip_steps=10), range(2))
+    assert max(short) < 70.37, short
+
+
+def test_scripted_waypoints_earn_the_papers_nut_assembly_return_with_the_suites_set_up():
+    """The paper's NutAssembly return (190.14 ± 11.7, Table I, T = 2) is within reach of the
+    suite's set-up: grasp the round nut by its handle, carry it above the round peg, let
+    go — the nut drops onto the peg in every seeded episode."""
+    env = _table1_env("NutAssemblyRound")
+    to_action = env.get_wrapper_attr("to_action")
+    rs = env.unwrapped.rs_env
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        centre = info["context"][:3]  # read at reset, before the nut settles 6 cm lower
+        handle = rs.sim.data.site_xpos[rs.sim.model.site_name2id("RoundNut_handle_site")]
+        peg = rs.sim.data.body_xpos[rs.sim.model.body_name2id("peg2")]  # the round peg
+        offset = handle - centre
+        ret = 0.0
+        for w in (
+            [handle[0], handle[1], handle[2] - 0.06, 1.0],
+            [peg[0] + offset[0], peg[1] + offset[1], 1.0, -1.0],
+        ):
+            _, r, _, _, info = env.step(to_action(np.array(w)))
+            ret += r
+        assert info["success"] and ret > 190.14, (seed, ret)
+
+
+def test_the_table1_suite_gives_both_views_the_authors_reward():
+    from waypoint_rl.baselines.tasks import make_lowlevel_env
+    from waypoint_rl.bench.suites import get_suite, task_spec
+
+    for raw in get_suite("robosuite-table1").tasks:
+        spec = task_spec(raw)
+        assert spec.env_kwargs == {"reward": "authors"} and spec.grip_steps == 15
+        assert spec.waypoint_config.grip_steps == 15
+        low = make_lowlevel_env(spec, seed=0)
+        wrapper = low.get_wrapper_attr("compute").__self__
+        assert type(wrapper).__name__.startswith("Authors")
+        low.reset(seed=0)
+        _, r, *_ = low.step(np.zeros(low.action_space.shape, np.float32))
+        assert r == pytest.approx(wrapper.compute())
+        low.close()
+
+
 # ---------------------------------------------------------------- the authors' rewards
 
 

@@ -57,11 +57,12 @@ WAYPOINT_FIELDS = (
     "success",
     "anchors",
     "anchor_box",
+    "grip_steps",
 )
 _DEFAULT = WaypointConfig()
 #: Fields left out of ``to_dict`` at their default (added after results were committed: a
 #: spec that does not use them hashes as it did before they existed).
-OPTIONAL_FIELDS = {"success": _DEFAULT.success}
+OPTIONAL_FIELDS = {"success": _DEFAULT.success, "grip_steps": _DEFAULT.grip_steps}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +83,10 @@ class TaskSpec:
             ``("object", "goal")``; None = the workspace box. A single string is accepted.
         anchor_box: half-extent in metres of an anchored waypoint's offset box.
         env_kwargs: passed to the suite's env maker (Meta-World: ``metaworld.make_mt_envs``;
-            robosuite: ``robosuite.make``; generic: ``gym.make(env_id, …)``).
+            robosuite: ``robosuite.make``; generic: ``gym.make(env_id, …)``). Its
+            ``"reward"`` picks the reward in both views: Meta-World's
+            ``waypoint_rl.robots.metaworld.REWARDS``; robosuite's ``"authors"`` (the
+            authors' reward changes, ``waypoint_rl.robots.robosuite_rewards``).
         env_id: generic only: the registered Gymnasium id of the arm (``module:Id`` imports
             the module that registers it).
         robot: generic only: the import path of its robot interface or of a factory
@@ -90,6 +94,12 @@ class TaskSpec:
         success: when an episode counts as a success, in both views, in training records
             and in the evaluation: ``"any"`` (at any low-level step, as Meta-World scores
             it) or ``"final"`` (at its last low-level step).
+        grip_steps: the waypoint view's last low-level steps of each segment in which the
+            arm holds still while the gripper executes the waypoint's command (inside
+            ``steps_per_waypoint``; ``WaypointEnv``'s default 10). The authors' controller
+            used the last 10 to 15; the robosuite tasks that release an object at the end
+            of a segment (Stack, NutAssemblyRound) need 15 to earn the paper's return with
+            scripted waypoints (``tests/test_robosuite.py``).
 
     Raises ``ValueError`` naming the field for an unknown suite or task or a bad number.
 
@@ -109,6 +119,7 @@ class TaskSpec:
     env_id: str | None = None
     robot: str | None = None
     success: str = _DEFAULT.success
+    grip_steps: int = _DEFAULT.grip_steps
 
     def __post_init__(self) -> None:
         if self.suite_env not in SUITE_ENVS:
@@ -234,14 +245,17 @@ def make_waypoint_env(spec: TaskSpec, seed: int) -> gym.Env:
         )
         return _flat(env)
     extra: dict[str, Any] = {}
+    env_kwargs = dict(spec.env_kwargs)
     if spec.suite_env == "robosuite":
         extra["gym_wrapper"] = True  # flat observations, as the SB3 / rsl-rl MLP policies need
+        if "reward" in env_kwargs:  # the reward wrapper's, not robosuite.make's
+            extra["reward"] = env_kwargs.pop("reward")
     return gym.make(
         env_id(spec.suite_env, spec.task),
         **extra,
         **{k: getattr(spec, k) for k in WAYPOINT_FIELDS},
         seed=int(seed),
-        env_kwargs=dict(spec.env_kwargs),
+        env_kwargs=env_kwargs,
     )
 
 
@@ -262,7 +276,12 @@ def make_lowlevel_env(spec: TaskSpec, seed: int) -> gym.Env:
 
         kwargs = dict(spec.env_kwargs)
         kwargs.setdefault("horizon", spec.episode_steps)
-        inner_rs = rs.make_env(spec.task, seed=int(seed), gym_wrapper=True, **kwargs)
+        reward = kwargs.pop("reward", None)
+        inner_rs: gym.Env = rs.make_env(spec.task, seed=int(seed), gym_wrapper=True, **kwargs)
+        if reward is not None:  # the same reward as the waypoint view's
+            from waypoint_rl.robots.robosuite_rewards import reward_wrapper
+
+            inner_rs = reward_wrapper(inner_rs, reward)
         return SuccessBonus(
             inner_rs, spec.success_bonus, success_key="success", success=spec.success
         )
