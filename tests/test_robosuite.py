@@ -330,6 +330,41 @@ def test_scripted_waypoints_earn_the_papers_nut_assembly_return_with_the_suites_
         assert info["success"] and ret > 190.14, (seed, ret)
 
 
+def _pickplace_returns(env: gym.Env, seeds: range) -> tuple[list[float], int]:
+    """Scripted pick-and-place of the can: (above it,) grasp it 2 cm below the centre read at
+    reset, carry it 25 cm above its target in the other bin and let go."""
+    to_action = env.get_wrapper_attr("to_action")
+    rs = env.unwrapped.rs_env
+    returns, solved = [], 0
+    for seed in seeds:
+        _, info = env.reset(seed=seed)
+        c = info["context"][:3]
+        t = rs.target_bin_placements[rs.object_to_id["can"]]
+        plan = [[*c[:2], c[2] - 0.02, 1.0], [*t[:2], t[2] + 0.25, -1.0]]
+        if env.get_wrapper_attr("num_waypoints") == 3:
+            plan.insert(0, [*c[:2], c[2] + 0.1, -1.0])
+        ret = 0.0
+        for w in plan:
+            _, r, _, _, info = env.step(to_action(np.array(w)))
+            ret += r
+        returns.append(ret)
+        solved += bool(info["success"])
+    return returns, solved
+
+
+def test_scripted_waypoints_earn_the_papers_pickplace_return_with_three_waypoints():
+    """The paper's Pick-and-Place return (89.24 ± 2.87, Table I) is within reach of the
+    suite's three waypoints (approach the can from above, grasp it, carry it to its bin)
+    in 150 steps; the same grasp and carry without the approach from above knocks the can
+    over on some seeded start states and earns less."""
+    env = _table1_env("PickPlaceCan")
+    returns, solved = _pickplace_returns(env, range(6))
+    assert solved == 6 and np.mean(returns) > 89.24, returns
+    two = _table1_env("PickPlaceCan", num_waypoints=2)
+    returns, solved = _pickplace_returns(two, range(6))
+    assert solved <= 4 and np.mean(returns) < 89.24, returns
+
+
 def test_the_table1_suite_gives_both_views_the_authors_reward():
     from waypoint_rl.baselines.tasks import make_lowlevel_env
     from waypoint_rl.bench.suites import get_suite, task_spec
