@@ -187,3 +187,28 @@ def test_presets_writes_its_table_with_the_command_and_each_tasks_check(tmp_path
     chosen = coffee["candidates"][coffee["chosen"]]
     assert len(chosen["scripted"]["successes"]) == 2 and coffee["derive_used"] == 3
     assert chosen["preset"]["num_waypoints"] <= 2 and set(data["git"]) >= {"commit", "dirty"}
+
+
+def test_tail_stages_writes_one_row_per_seed_with_every_stage(tmp_path):
+    out = tmp_path / "stages"
+    text = run(
+        "tail_stages.py",
+        "--suite",
+        "metaworld-push-success",
+        "--seeds",
+        "0",
+        "--episodes",
+        "4",
+        "--eval",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    )
+    data = json.loads((out / "stages.json").read_text())
+    (row,) = data["runs"]
+    for k in ("waypoint1_engine", "waypoint1_search", "after_freeze", "final"):
+        assert row[k] in (0.0, 0.5, 1.0)
+    assert data["meta"]["settings"]["execute_tail"] is True and data["meta"]["git"]
+    assert "| 0 |" in text and "tail_stages.py" in (out / "stages.md").read_text()
