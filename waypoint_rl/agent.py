@@ -176,6 +176,33 @@ def check_num_envs(k: int, episodes_per_waypoint: Sequence[int], name: str = "en
         )
 
 
+def _episode_row(
+    episode: int,
+    waypoint: int,
+    plan: tuple[str, int | None],
+    outcome: tuple[Any, Any, Any],
+    total_low_level_steps: int,
+    executed: Any,
+    seed: Any,
+) -> dict[str, Any]:
+    """One row of ``episode_log`` (as ``run_episode`` and a vector env's round write it):
+    ``plan`` is the (phase, member) the plan came from, ``outcome`` the episode's (return,
+    success, low-level steps)."""
+    (phase, member), (ret, success, steps) = plan, outcome
+    return {
+        "episode": int(episode),
+        "waypoint": int(waypoint),
+        "phase": phase,
+        "member": -1 if member is None else int(member),
+        "return": float(ret),
+        "success": bool(success),
+        "low_level_steps": int(steps),
+        "total_low_level_steps": int(total_low_level_steps),
+        "waypoints_executed": int(executed),
+        "seed": int(seed),
+    }
+
+
 def _split_vector_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
     """A vector env's info (a dict of per-env arrays, each with its ``_key`` mask; nested
     dicts alike) as one dict per sub-env. Under SAME_STEP autoreset a sub-env that ended
@@ -457,18 +484,15 @@ class ThompsonEnsemble:
                 if term or trunc:
                     break
             steps, success = info["total_low_level_steps"], bool(info["success"])
-        row = {
-            "episode": episode,
-            "waypoint": phase_index + 1 if explore else self.spec["num_waypoints"],
-            "phase": phase,
-            "member": -1 if member is None else member,
-            "return": float(ret),
-            "success": bool(success),
-            "low_level_steps": int(steps),
-            "total_low_level_steps": self.num_low_level_steps + (int(steps) if explore else 0),
-            "waypoints_executed": executed,
-            "seed": int(seed),
-        }
+        row = _episode_row(
+            episode,
+            phase_index + 1 if explore else self.spec["num_waypoints"],
+            (phase, member),
+            (ret, success, steps),
+            self.num_low_level_steps + (int(steps) if explore else 0),
+            executed,
+            seed,
+        )
         if explore:
             # The episode is logged before the learner gets it and unlogged if that fails, so
             # whenever an interrupt (Ctrl-C) lands, every observed episode is in
@@ -569,18 +593,15 @@ class ThompsonEnsemble:
             total += int(steps[e])
             _, phase, member = plans[e]
             rows.append(
-                {
-                    "episode": first + e,
-                    "waypoint": phase_index + 1,
-                    "phase": phase,
-                    "member": -1 if member is None else int(member),
-                    "return": float(ret[e]),
-                    "success": bool(last[e].get("success", False)),
-                    "low_level_steps": int(steps[e]),
-                    "total_low_level_steps": total,
-                    "waypoints_executed": int(executed[e]),
-                    "seed": int(seeds[e]),
-                }
+                _episode_row(
+                    first + e,
+                    phase_index + 1,
+                    (phase, member),
+                    (ret[e], last[e].get("success", False), steps[e]),
+                    total,
+                    executed[e],
+                    seeds[e],
+                )
             )
         # Logged before the learner gets them and unlogged if that fails (as run_episode).
         self.episode_log.extend(rows)
