@@ -108,20 +108,30 @@ def _env(task: str, reward: str = "dense") -> Any:
     return gym.make(f"waypoint_rl/MetaWorld-{task}", **preset(task), **kwargs)
 
 
+def anchor_positions(env: Any, context: np.ndarray, k: int) -> list[np.ndarray | None]:
+    """The anchor position at reset (metres) of each of ``k`` waypoints, read from
+    ``context``; None for a workspace-frame waypoint. Waypoints past the last named anchor
+    keep the last one, as the wrapper does."""
+    robot = env.get_wrapper_attr("robot")
+    names = env.get_wrapper_attr("config").anchors
+    out: list[np.ndarray | None] = []
+    for j in range(k):
+        name = None if names is None else names[min(j, len(names) - 1)]
+        if name is None:
+            out.append(None)
+        else:
+            i = robot.anchors[name]
+            out.append(np.asarray(context[i : i + 3], dtype=np.float64))
+    return out
+
+
 def offsets(env: Any, context: np.ndarray, waypoints: list[np.ndarray]) -> np.ndarray:
     """The executed waypoints' positions relative to their anchors at reset (metres; the
     workspace position itself for a workspace-frame waypoint)."""
-    robot = env.get_wrapper_attr("robot")
-    names = env.get_wrapper_attr("config").anchors
     out = []
-    for k, w in enumerate(waypoints):
-        name = None if names is None else names[min(k, len(names) - 1)]
+    for w, anchor in zip(waypoints, anchor_positions(env, context, len(waypoints)), strict=True):
         w = np.asarray(w[:3], dtype=np.float64)
-        if name is None:
-            out.append(w)
-        else:
-            i = robot.anchors[name]
-            out.append(w - context[i : i + 3])
+        out.append(w if anchor is None else w - anchor)
     return np.array(out)
 
 
@@ -162,18 +172,15 @@ def positions(env: Any, context: np.ndarray, actions: np.ndarray) -> np.ndarray:
     ``context`` (the anchor at reset plus the offset, clipped to the waypoint box, as the
     wrapper executes them). Offsets alone would mislead where the box clips them."""
     robot = env.get_wrapper_attr("robot")
-    names = env.get_wrapper_attr("config").anchors
     box = _box(env)
     lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
     out = []
-    for k, a in enumerate(actions):
-        name = None if names is None else names[min(k, len(names) - 1)]
+    for a, anchor in zip(actions, anchor_positions(env, context, len(actions)), strict=True):
         a = np.clip(a[:3], -1.0, 1.0)
-        if name is None:
+        if anchor is None:
             out.append(lo + (a + 1.0) * 0.5 * (hi - lo))
         else:
-            i = robot.anchors[name]
-            out.append(np.clip(context[i : i + 3] + a * box, lo, hi))
+            out.append(np.clip(anchor + a * box, lo, hi))
     return np.array(out)
 
 
