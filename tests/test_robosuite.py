@@ -365,12 +365,53 @@ def test_scripted_waypoints_earn_the_papers_pickplace_return_with_three_waypoint
     assert solved <= 4 and np.mean(returns) < 89.24, returns
 
 
+def _latched_door_opened(env: gym.Env, seeds: range) -> tuple[list[float], int]:
+    """Scripted: (above the handle,) onto it and close, turn it down 1.4 rad's worth of its
+    arc, pull along the door's opening arc. The directions come from the context: the
+    door's yaw is the angle of its handle-to-door vector."""
+    to_action = env.get_wrapper_attr("to_action")
+    lo, hi = env.get_wrapper_attr("waypoint_low"), env.get_wrapper_attr("waypoint_high")
+    down = (lo[3:6] + hi[3:6]) / 2
+    returns, opened = [], 0
+    for seed in seeds:
+        _, info = env.reset(seed=seed)
+        handle, door = info["context"][:3], info["context"][3:6]
+        yaw = np.arctan2(*(door - handle)[1::-1]) - np.arctan2(-0.099, -0.052)
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        turned = handle + 1.4 * rot @ [0.057, 0.0, -0.105]  # a 1-rad turn moves it this much
+        pulled = turned + 2.0 * rot @ [-0.042, 0.086, 0.0]  # a 0.3-rad opening, this much
+        plan = [[*handle, *down, 1], [*turned, *down, 1], [*pulled, *down, 1]]
+        if env.get_wrapper_attr("num_waypoints") == 4:
+            above = handle + np.array([0.0, 0.0, 0.1])
+            plan.insert(0, [*above, *down, -1])
+        ret = 0.0
+        for w in plan:
+            _, r, _, _, info = env.step(to_action(np.array(w)))
+            ret += r
+        returns.append(ret)
+        opened += bool(info["success"])
+    return returns, opened
+
+
+def test_scripted_waypoints_open_the_latched_door_with_four_waypoints():
+    """The paper's Door-latch return (48.70 ± 2.58, Table I) is within reach of the suite's
+    four waypoints (200 steps): the door opens in every seeded episode. Without the
+    approach from above the grasp slips in most of them."""
+    returns, opened = _latched_door_opened(_table1_env("Door"), range(4))
+    assert opened == 4 and min(returns) > 48.70, returns
+    returns, opened = _latched_door_opened(_table1_env("Door", num_waypoints=3), range(4))
+    assert opened <= 1, returns
+
+
 def test_the_table1_suite_gives_both_views_the_authors_reward():
     from waypoint_rl.baselines.tasks import make_lowlevel_env
     from waypoint_rl.bench.suites import get_suite, task_spec
 
     for raw in get_suite("robosuite-table1").tasks:
         spec = task_spec(raw)
+        if raw["task"] == "Door":  # the authors kept robosuite's reward
+            assert spec.env_kwargs == {}
+            continue
         assert spec.env_kwargs == {"reward": "authors"} and spec.grip_steps == 15
         assert spec.waypoint_config.grip_steps == 15
         low = make_lowlevel_env(spec, seed=0)
