@@ -272,6 +272,17 @@ def test_two_straight_segments_do_not_open_the_door():
     assert solved <= 1, solved
 
 
+def _execute(env: gym.Env, plan: list) -> tuple[float, dict]:
+    """Steps ``env`` through scripted waypoints (workspace coordinates); returns the
+    episode's return and the last info."""
+    to_action = env.get_wrapper_attr("to_action")
+    ret, info = 0.0, {}
+    for w in plan:
+        _, r, _, _, info = env.step(to_action(np.array(w)))
+        ret += r
+    return ret, info
+
+
 def _table1_env(task: str, **changes):
     """The waypoint view of ``task`` exactly as the ``robosuite-table1`` suite sets it up."""
     from waypoint_rl.baselines.tasks import make_waypoint_env
@@ -282,16 +293,12 @@ def _table1_env(task: str, **changes):
 
 
 def _stack_returns(env: gym.Env, seeds: range) -> list[float]:
-    to_action = env.get_wrapper_attr("to_action")
     returns = []
     for seed in seeds:
         _, info = env.reset(seed=seed)
         a, b = info["context"][:3], info["context"][3:6]
         # grasp cube A, carry it 8 cm above cube B's centre and let go
-        ret = sum(
-            env.step(to_action(np.array(w)))[1]
-            for w in ([*a[:2], a[2] - 0.005, 1.0], [*b[:2], b[2] + 0.08, -1.0])
-        )
+        ret, _ = _execute(env, [[*a[:2], a[2] - 0.005, 1.0], [*b[:2], b[2] + 0.08, -1.0]])
         returns.append(ret)
     return returns
 
@@ -312,7 +319,6 @@ def test_scripted_waypoints_earn_the_papers_nut_assembly_return_with_the_suites_
     suite's set-up: grasp the round nut by its handle, carry it above the round peg, let
     go — the nut drops onto the peg in every seeded episode."""
     env = _table1_env("NutAssemblyRound")
-    to_action = env.get_wrapper_attr("to_action")
     rs = env.unwrapped.rs_env
     for seed in range(3):
         _, info = env.reset(seed=seed)
@@ -320,20 +326,19 @@ def test_scripted_waypoints_earn_the_papers_nut_assembly_return_with_the_suites_
         handle = rs.sim.data.site_xpos[rs.sim.model.site_name2id("RoundNut_handle_site")]
         peg = rs.sim.data.body_xpos[rs.sim.model.body_name2id("peg2")]  # the round peg
         offset = handle - centre
-        ret = 0.0
-        for w in (
-            [handle[0], handle[1], handle[2] - 0.06, 1.0],
-            [peg[0] + offset[0], peg[1] + offset[1], 1.0, -1.0],
-        ):
-            _, r, _, _, info = env.step(to_action(np.array(w)))
-            ret += r
+        ret, info = _execute(
+            env,
+            [
+                [handle[0], handle[1], handle[2] - 0.06, 1.0],
+                [peg[0] + offset[0], peg[1] + offset[1], 1.0, -1.0],
+            ],
+        )
         assert info["success"] and ret > 190.14, (seed, ret)
 
 
 def _pickplace_returns(env: gym.Env, seeds: range) -> tuple[list[float], int]:
     """Scripted pick-and-place of the can: (above it,) grasp it 2 cm below the centre read at
     reset, carry it 25 cm above its target in the other bin and let go."""
-    to_action = env.get_wrapper_attr("to_action")
     rs = env.unwrapped.rs_env
     returns, solved = [], 0
     for seed in seeds:
@@ -343,10 +348,7 @@ def _pickplace_returns(env: gym.Env, seeds: range) -> tuple[list[float], int]:
         plan = [[*c[:2], c[2] - 0.02, 1.0], [*t[:2], t[2] + 0.25, -1.0]]
         if env.get_wrapper_attr("num_waypoints") == 3:
             plan.insert(0, [*c[:2], c[2] + 0.1, -1.0])
-        ret = 0.0
-        for w in plan:
-            _, r, _, _, info = env.step(to_action(np.array(w)))
-            ret += r
+        ret, info = _execute(env, plan)
         returns.append(ret)
         solved += bool(info["success"])
     return returns, solved
@@ -369,7 +371,6 @@ def _latched_door_opened(env: gym.Env, seeds: range) -> tuple[list[float], int]:
     """Scripted: (above the handle,) onto it and close, turn it down 1.4 rad's worth of its
     arc, pull along the door's opening arc. The directions come from the context: the
     door's yaw is the angle of its handle-to-door vector."""
-    to_action = env.get_wrapper_attr("to_action")
     lo, hi = env.get_wrapper_attr("waypoint_low"), env.get_wrapper_attr("waypoint_high")
     down = (lo[3:6] + hi[3:6]) / 2
     returns, opened = [], 0
@@ -384,10 +385,7 @@ def _latched_door_opened(env: gym.Env, seeds: range) -> tuple[list[float], int]:
         if env.get_wrapper_attr("num_waypoints") == 4:
             above = handle + np.array([0.0, 0.0, 0.1])
             plan.insert(0, [*above, *down, -1])
-        ret = 0.0
-        for w in plan:
-            _, r, _, _, info = env.step(to_action(np.array(w)))
-            ret += r
+        ret, info = _execute(env, plan)
         returns.append(ret)
         opened += bool(info["success"])
     return returns, opened
