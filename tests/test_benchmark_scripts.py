@@ -212,3 +212,15 @@ def test_tail_stages_writes_one_row_per_seed_with_every_stage(tmp_path):
         assert row[k] in (0.0, 0.5, 1.0)
     assert data["meta"]["settings"]["execute_tail"] is True and data["meta"]["git"]
     assert "| 0 |" in text and "tail_stages.py" in (out / "stages.md").read_text()
+
+
+def test_tail_guess_writes_a_row_per_first_and_second_waypoint(tmp_path):
+    out = tmp_path / "guess"
+    text = run("tail_guess.py", "--episodes", "2", "--rewards", "success", "--out", str(out))
+    data = json.loads((out / "tail_guess.json").read_text())
+    pairs = {(r["first"], r["second"]) for r in data["rows"]}
+    assert len(data["rows"]) == 6 and len(pairs) == 6
+    assert all(r["success"] in (0.0, 0.5, 1.0) for r in data["rows"])
+    # a success-only return is never negative and carries the bonus of each success
+    assert all(r["mean_return"] >= 500 * r["success"] for r in data["rows"])
+    assert data["meta"]["git"] and "| success | uniform | tail |" in text
