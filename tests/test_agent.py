@@ -129,7 +129,8 @@ def test_an_episode_interrupted_before_observe_leaves_the_learner_as_it_was():
             InterruptOnce(env, at), seed=4, **small(episodes_per_waypoint=[6, 6])
         )
 
-    straight, interrupted = make(at=-1), make(at=8)  # step 8: inside episode 7 (waypoint 2)
+    # Step 14: inside episode 7 (waypoint 2; each episode runs both waypoints, the tail too)
+    straight, interrupted = make(at=-1), make(at=14)
     straight.learn(total_episodes=10)
     with pytest.raises(KeyboardInterrupt):
         interrupted.learn(total_episodes=10)
@@ -266,26 +267,28 @@ def test_sb3_callbacks_run_and_can_stop_training(tmp_path):
     )
     agent.learn(total_episodes=8, callback=CallbackList([counter, eval_cb]))
     assert counter.starts == 1 and counter.ends == 1
-    assert counter.steps == agent.num_timesteps == 8  # one waypoint per episode while learning wp 1
+    # both waypoints every episode: the default executes the tail while waypoint 1 learns
+    assert counter.steps == agent.num_timesteps == 16
     assert np.isfinite(eval_cb.last_mean_reward)  # it evaluated (at step 5)
     assert (tmp_path / "best" / "best_model.zip").exists()
     ThompsonEnsemble.load(tmp_path / "best" / "best_model.zip")
     stopper = CountingCallback(stop_after=3)
     agent.learn(total_episodes=10, callback=[stopper])
-    assert stopper.steps == 3 and agent.num_episodes == 11
+    # stopped at the third step, in the second episode (two steps each), once it is observed
+    assert stopper.steps == 3 and agent.num_episodes == 10
 
 
 def test_learn_by_timesteps_and_by_the_whole_schedule():
     env = gym.make(
         "waypoint_rl/MetaWorld-reach-v3", num_waypoints=2, steps_per_waypoint=10, grip_steps=2
     )
-    agent = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]))
+    agent = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]), execute_tail=False)
     agent.learn(total_timesteps=7)  # 5 one-waypoint episodes, then two-waypoint ones
     assert agent.num_timesteps >= 7 and agent.num_episodes == 6
     agent.learn(reset_num_timesteps=False)  # the rest of the schedule
     assert agent.bandit.done and agent.num_episodes == 10
     assert agent.num_timesteps == 5 + 5 * 2
-    tail = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]), execute_tail=True)
+    tail = ThompsonEnsemble(env, seed=2, **small(episodes_per_waypoint=[5, 5]))  # the default
     tail.learn(total_timesteps=7)  # two-waypoint episodes: the first and the tail
     assert tail.num_timesteps == 8 and tail.num_episodes == 4
     tail.learn(reset_num_timesteps=False)
@@ -376,6 +379,9 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "noise_episodes": 180,
         "prior_scale": 3.0,
         "joint_plan": True,
+        "execute_tail": True,
+        "carry_tail_episodes": True,
+        "learn_on_prefix": True,
     }
     assert json.dumps(default_settings()) == json.dumps(ours)
     assert json.dumps(ThompsonEnsemble(reach_env(), seed=0).settings) == json.dumps(ours)

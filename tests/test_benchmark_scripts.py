@@ -85,9 +85,10 @@ def test_diagnose_records_the_executed_waypoints_under_a_flat_reward(tmp_path):
     (r,) = data["runs"]
     assert r["reward"] == "success" and len(r["series"]) == 16
     for e in r["series"]:
-        # While waypoint i is learned, i of them run; each within its anchor's box.
+        # The whole trajectory runs (the default executes the tail while waypoint 1 is
+        # learned); each waypoint within its anchor's box.
         o = np.asarray(e["executed_offsets"])
-        assert o.shape == (e["waypoint"], 3)
+        assert o.shape == (2, 3)
         assert np.all(np.abs(o) <= np.asarray(r["box"]) + 1e-6)
     md = (diag / "diagnosis.md").read_text()
     assert "reward 'success'" in md and "Thompson's choices spread" in md

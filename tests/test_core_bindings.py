@@ -32,9 +32,15 @@ def small_bandit(**overrides) -> SequentialBandit:
     )
 
 
-def reward(context: np.ndarray, trajectory: np.ndarray) -> float:
+def segments(context: np.ndarray, trajectory: np.ndarray) -> list[float]:
+    """The return of each executed waypoint, in order (the default method learns a waypoint
+    before the last on its own prefix, so it is told each waypoint's share)."""
     target = np.array([context[0] - 0.5, 0.2 * context[1], 0.1, 1.0])
-    return float(-np.sum((trajectory - target) ** 2))
+    return [float(-np.sum((w - target) ** 2)) for w in trajectory]
+
+
+def reward(context: np.ndarray, trajectory: np.ndarray) -> float:
+    return float(sum(segments(context, trajectory)))
 
 
 def run(bandit: SequentialBandit, episodes: int, seed: int) -> list[np.ndarray]:
@@ -43,19 +49,20 @@ def run(bandit: SequentialBandit, episodes: int, seed: int) -> list[np.ndarray]:
     for _ in range(episodes):
         context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
         trajectory = bandit.plan(context)
-        bandit.observe(context, trajectory, reward(context, trajectory))
+        bandit.observe(context, trajectory, segments(context, trajectory))
         plans.append(trajectory)
     return plans
 
 
 def test_plan_returns_float64_waypoints_inside_the_box_one_per_learned_waypoint():
     # `execute_tail` executes the waypoints not learned yet too, at the centre of the box
-    # with the gripper held; without it a plan has one row per started waypoint.
-    tail = small_bandit(gripper_index=3, execute_tail=True).plan(np.array([0.5, 0.0]))
+    # with the gripper held a plan has one row per started waypoint.
+    # (on in the default method); without it a plan has one row per started waypoint.
+    tail = small_bandit(gripper_index=3).plan(np.array([0.5, 0.0]))
     assert tail.shape == (2, 4) and tail[1].tolist() == [0.0, 0.0, 0.15, tail[0, 3]]
+    off = small_bandit(execute_tail=False).plan(np.array([0.5, 0.0]))
+    assert off.dtype == np.float64 and off.shape == (1, 4)
     bandit = small_bandit()
-    trajectory = bandit.plan(np.array([0.5, 0.0]))
-    assert trajectory.dtype == np.float64 and trajectory.shape == (1, 4)
     plans = run(bandit, 25, seed=0)
     assert bandit.current_waypoint == 1 and bandit.episode_in_waypoint == 5
     assert plans[-1].shape == (2, 4)
@@ -67,7 +74,7 @@ def test_plan_returns_float64_waypoints_inside_the_box_one_per_learned_waypoint(
 def test_lists_and_integer_arrays_are_accepted_as_array_likes():
     bandit = small_bandit()
     trajectory = bandit.plan([1, 0])
-    bandit.observe([1, 0], trajectory.tolist(), 1)
+    bandit.observe([1, 0], trajectory.tolist(), [1, 0])
     assert bandit.total_episodes == 1
 
 
@@ -101,7 +108,7 @@ def test_bytes_round_trip_continues_exactly_as_never_stopping():
             first = SequentialBandit.from_bytes(first.to_bytes())
         context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
         trajectory = first.plan(context)
-        first.observe(context, trajectory, reward(context, trajectory))
+        first.observe(context, trajectory, segments(context, trajectory))
         got.append(trajectory)
     assert all(np.array_equal(x, y) for x, y in zip(expected, got, strict=True))
     assert first.to_bytes() == straight.to_bytes()
@@ -241,7 +248,7 @@ def test_config_reports_the_authors_defaults_under_the_paper_method():
     assert cfg["prior_scale"] == 0.0
 
 
-def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_plans():
+def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_tail():
     paper = SequentialBandit.default_settings("paper")
     ours = SequentialBandit.default_settings()
     assert SequentialBandit.methods() == ["default", "paper"]
@@ -252,6 +259,9 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_
         "noise_episodes": 180,
         "prior_scale": 3.0,
         "joint_plan": True,
+        "execute_tail": True,
+        "carry_tail_episodes": True,
+        "learn_on_prefix": True,
     }
     bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
     assert SequentialBandit(*bounds).config()["prior_scale"] == 3.0
@@ -281,6 +291,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_and_joint_
         ({"joint_plan": 1}, TypeError, "joint_plan: "),
         ({"execute_tail": "yes"}, TypeError, "execute_tail: "),
         ({"carry_tail_episodes": 0}, TypeError, "carry_tail_episodes: "),
+        ({"learn_on_prefix": None}, TypeError, "learn_on_prefix: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -329,6 +340,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "joint_plan": False,
         "execute_tail": False,
         "carry_tail_episodes": False,
+        "learn_on_prefix": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float
@@ -585,7 +597,7 @@ while not bandit.done:
     context = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)])
     trajectory = bandit.plan(context)
     target = np.array([context[0] - 0.5, 0.2 * context[1], 0.1, 1.0])
-    bandit.observe(context, trajectory, float(-np.sum((trajectory - target) ** 2)))
+    bandit.observe(context, trajectory, -np.sum((trajectory - target) ** 2, axis=1))
     plans.append(trajectory)
 plans.append(bandit.plan([0.5, 0.5], explore=False))
 out = Path(sys.argv[1])
@@ -615,9 +627,48 @@ def test_plans_and_learner_do_not_depend_on_the_thread_count(tmp_path):
         plans = out.with_suffix(".plans").read_bytes()
         got[threads] = (plans, out.with_suffix(".bandit").read_bytes(), proc.stdout.strip())
     (plans1, bytes1, count1), (plans2, bytes2, count2) = got[1], got[2]
-    assert len(plans1) == (20 * 1 + 20 * 2 + 2) * 4 * 8  # 40 plans and a greedy one, float64
+    # 40 plans of 2 rows (the tail executed) and a greedy one, float64
+    assert len(plans1) == (20 * 2 + 20 * 2 + 2) * 4 * 8
     assert len(set(np.frombuffer(plans1).tolist())) > 100  # not one plan again and again
     assert plans1 == plans2
     assert bytes1 == bytes2
     if count1 != "unknown":  # Linux: rayon started one worker thread, then two
         assert int(count2) == int(count1) + 1
+
+
+def test_learn_on_prefix_needs_each_segments_return_while_a_waypoint_before_the_last_learns():
+    bandit = small_bandit()
+    context = np.array([0.5, 0.0])
+    trajectory = bandit.plan(context)
+    assert trajectory.shape == (2, 4)  # the tail runs too
+    before = bandit.to_bytes()
+    with pytest.raises(ValueError, match=r"^ret: expected the return of each executed"):
+        bandit.observe(context, trajectory, 1.0)
+    with pytest.raises(ValueError, match=r"^ret: expected 1 to 2 segment returns"):
+        bandit.observe(context, trajectory, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"^ret: expected a number .* or shape \(s,\)"):
+        bandit.observe(context, trajectory, [[1.0, 2.0]])
+    with pytest.raises(ValueError, match=r"^ret: expected finite values"):
+        bandit.observe(context, trajectory, [1.0, np.nan])
+    with pytest.raises(ValueError, match=r"^returns: expected the return of each executed"):
+        bandit.observe_batch(context[None], trajectory[None], [1.0])
+    assert bandit.to_bytes() == before
+    # Without the tail (or with learn_on_prefix off) a total is all the learner needs.
+    small_bandit(learn_on_prefix=False).observe(context, trajectory, 1.0)
+    small_bandit(execute_tail=False).observe(context, trajectory[:1], 1.0)
+
+
+def test_a_batch_takes_each_episodes_segment_returns():
+    rng = np.random.default_rng(4)
+    batch = small_bandit()
+    contexts = np.column_stack([rng.uniform(0, 1, 3), rng.uniform(-1, 1, 3)])
+    trajectories = np.stack([p for p, _, _ in batch.plan_batch(contexts, explore=True)])
+    rets = np.array([segments(c, t) for c, t in zip(contexts, trajectories, strict=True)])
+    before = batch.to_bytes()
+    with pytest.raises(ValueError, match=r"^returns: expected the return of each executed"):
+        batch.observe_batch(contexts, trajectories, rets.sum(axis=1))
+    with pytest.raises(ValueError, match=r"^returns: expected shape \(n,\) .* or \(n, s\)"):
+        batch.observe_batch(contexts, trajectories, rets[..., None])
+    assert batch.to_bytes() == before
+    batch.observe_batch(contexts, trajectories, rets)
+    assert batch.total_episodes == 3

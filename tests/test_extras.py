@@ -103,7 +103,8 @@ def test_thompson_ensemble_learns_saves_and_loads_without_sb3(tmp_path):
         return True
 
     agent.learn(total_episodes=6, callback=[count], on_episode=rows.append, log_interval=3)
-    assert len(steps) == 6 and all(s == 10 for s in steps), steps
+    # two steps an episode: the default executes the tail while waypoint 1 learns
+    assert len(steps) == 12 and all(s == 10 for s in steps), steps
     assert isinstance(agent.logger, PlainLogger)
     # A falsy result stops training after that step, as SB3 reads a function callback.
     calls = []
@@ -112,8 +113,8 @@ def test_thompson_ensemble_learns_saves_and_loads_without_sb3(tmp_path):
         callback=lambda local, glob: calls.append(1) or len(calls) < 2,
         reset_num_timesteps=False,
     )
-    assert len(calls) == 2 and agent.num_episodes == 8
-    agent.learn(total_episodes=4, reset_num_timesteps=False)  # into the second waypoint
+    assert len(calls) == 2 and agent.num_episodes == 7
+    agent.learn(total_episodes=5, reset_num_timesteps=False)  # into the second waypoint
     assert agent.num_episodes == 12 and agent.bandit.current_waypoint == 1
     path = agent.save("agent.zip")
     again = ThompsonEnsemble.load(path, env=env)
@@ -166,7 +167,7 @@ def test_thompson_ensemble_learns_saves_and_loads_without_sb3(tmp_path):
         callback=lambda local, glob: calls.append(1) or len(calls) < 2,
         reset_num_timesteps=False,
     )
-    agent.learn(total_episodes=4, reset_num_timesteps=False)
+    agent.learn(total_episodes=5, reset_num_timesteps=False)
     with zipfile.ZipFile(tmp_path / "agent.zip") as zf:
         assert zf.read("bandit.bin") == agent.bandit.to_bytes()
 

@@ -339,7 +339,8 @@ def test_cli_train_resume_and_eval_on_the_registered_arm(tmp_path):
     with (run / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [int(r["waypoint"]) for r in rows] == [1, 1, 2, 2, 3, 3]
-    assert [int(r["low_level_steps"]) for r in rows] == [25, 25, 50, 50, 75, 75]
+    # the whole trajectory runs in every episode (the default executes the tail)
+    assert [int(r["low_level_steps"]) for r in rows] == [75] * 6
     assert (run / "agent.zip").exists() and json.loads((run / "eval.json").read_text())[
         "episodes"
     ] == 2
@@ -625,9 +626,8 @@ def test_make_agent_trains_and_evaluates_on_a_generic_task(agent):
     with make_agent(agent, spec, seed=0, overrides=overrides, budget=3) as a:
         a.train(3)
         result = a.evaluate(2, seed=1_000)
-    assert [h["low_level_steps"] for h in a.history] == (
-        [25, 50, 75] if agent == "ours" else [75] * 3
-    )
+    # every agent runs whole episodes (ours executes the tail while a waypoint learns)
+    assert [h["low_level_steps"] for h in a.history] == [75] * 3
     assert len(result["returns"]) == 2 and result["low_level_steps"] == 75
 
 

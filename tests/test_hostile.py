@@ -393,9 +393,11 @@ def test_named_absurd_settings_are_quick_value_errors(name):
 
 
 def test_add_samples_and_observe_refuse_what_does_not_fit_float32_and_change_nothing():
-    b = SequentialBandit([-1.0], [1.0], [-1.0, -1.0], [1.0, 1.0], min_samples=1)
+    b = SequentialBandit([-1.0], [1.0], [-1.0, -1.0], [1.0, 1.0], num_waypoints=1, min_samples=1)
     before = b.to_bytes()
-    with pytest.raises(ValueError, match="returns"):
+    with pytest.raises(
+        ValueError, match=r"^returns: return 1000.* overflows float32 \(at index 1\)"
+    ):
         b.add_samples([[0.0], [0.1]], [[[0.0, 0.0]], [[0.1, 0.1]]], [1.0, 1e39])
     with pytest.raises(ValueError, match="ret"):
         b.observe([0.0], [[0.0, 0.0]], 1e39)
@@ -528,7 +530,7 @@ def test_smaller_hostile_inputs_are_refused_by_name(name):
 def test_what_the_stricter_checks_still_accept():
     b = SequentialBandit([-1.0], [1.0], [-1.0, -1.0], [1.0, 1.0])
     for context in ([True], [1], np.array([0.5], dtype=np.float32), np.asfortranarray([0.5])):
-        assert b.plan(context).shape == (1, 2)  # the first waypoint is being learned
+        assert b.plan(context).shape == (2, 2)  # the first waypoint is learned, the tail runs
     env = _reach(render_mode="rgb_array")
     env.reset(seed=np.int64(3))
     env.reset(seed=0, options={})
@@ -546,8 +548,8 @@ INTERRUPT_CHILD = textwrap.dedent(
     if what == "observe":
         b = E.SequentialBandit(
             [-1.0] * 4, [1.0] * 4, [-1.0] * 3, [1.0] * 3,
-            min_samples=1, train_steps=1_000_000, n_members=8, hidden=[256, 256],
-            batch_size=256, reset_prob=0.0,
+            num_waypoints=1, min_samples=1, train_steps=1_000_000, n_members=8,
+            hidden=[256, 256], batch_size=256, reset_prob=0.0,
         )
         for i in range(300):
             b.add_samples([[0.1 * (i % 7)] * 4], [[[0.1, 0.2, 0.3]]], [float(i % 5)])

@@ -82,9 +82,10 @@ def test_rounds_of_k_follow_the_schedule_and_sync_and_async_agree():
         "mean+noise"
     ] * 2 + ["mean"] * 2
     assert len({r["member"] for r in log if r["phase"] == "thompson"}) >= 2
-    assert [r["waypoints_executed"] for r in log] == [1] * 12 + [2] * 12
+    # Both waypoints run in every episode (the default executes the tail).
+    assert [r["waypoints_executed"] for r in log] == [2] * 24
     # The counters: one timestep per executed waypoint, the low-level steps of each episode.
-    assert sync.num_timesteps == single.num_timesteps == 12 * 1 + 12 * 2
+    assert sync.num_timesteps == single.num_timesteps == 24 * 2
     assert sync.num_low_level_steps == sum(r["low_level_steps"] for r in log)
     assert log[-1]["total_low_level_steps"] == sync.num_low_level_steps
     assert sync.bandit.done
@@ -103,8 +104,10 @@ def test_a_bandit_view_vector_env_learns_whole_trajectories():
         **ENV_KW,
     )
     agent = trained(env)
-    assert [r["waypoints_executed"] for r in agent.episode_log] == [1] * 12 + [2] * 12
+    assert [r["waypoints_executed"] for r in agent.episode_log] == [2] * 24  # the tail too
     assert agent.num_timesteps == 24  # one step per trajectory
+    prefix = trained(env, execute_tail=False)  # without the tail: the prefix only
+    assert [r["waypoints_executed"] for r in prefix.episode_log] == [1] * 12 + [2] * 12
     single = trained(gym.make("waypoint_rl/MetaWorldBandit-reach-v3", **ENV_KW))
     assert [r["seed"] for r in agent.episode_log] == [r["seed"] for r in single.episode_log]
 
@@ -177,7 +180,9 @@ def test_an_interrupted_round_leaves_the_learner_as_it_was():
 
     straight = ThompsonEnsemble(make(-1), seed=4, **small())
     straight.learn(total_episodes=18)
-    interrupted = ThompsonEnsemble(make(14), seed=4, **small())  # inside the round of 12-14
+    # Each round is 2 vector steps of 3 sub-envs (the tail runs too): call 26 is inside the
+    # round of episodes 12-14.
+    interrupted = ThompsonEnsemble(make(26), seed=4, **small())
     with pytest.raises(KeyboardInterrupt):
         interrupted.learn(total_episodes=18)
     assert interrupted.num_episodes == 12
@@ -196,10 +201,10 @@ def test_callbacks_see_each_vector_step_and_can_stop_training():
 
     agent = ThompsonEnsemble(vec(3), seed=0, **small())
     agent.learn(callback=callback)
-    # one report per vector step of the first waypoint (one step each): stopped at the
-    # third, after its round was observed
+    # one report per vector step (two a round: the tail runs too): stopped at the third,
+    # the first step of the second round, once that round was observed
     assert seen == [(3, 3)] * 3
-    assert agent.num_episodes == 9
+    assert agent.num_episodes == 6
 
 
 def test_save_load_and_resume_on_a_vector_env(tmp_path):

@@ -139,10 +139,13 @@ class SequentialBandit:
         the plan's random choices come from it and the learner is left unchanged."""
     def reseed(self, seed: int) -> None:
         """Restart the learner's random stream from `seed` (data and models are kept)."""
-    def observe(self, context: ArrayLike, trajectory: ArrayLike, ret: float) -> None:
-        """Record an executed trajectory and its return; train; advance the schedule."""
+    def observe(self, context: ArrayLike, trajectory: ArrayLike, ret: float | ArrayLike) -> None:
+        """Record an executed trajectory and its return (a number, or each executed
+        segment's return in order: needed by `learn_on_prefix` while a waypoint before the
+        last is learned); train; advance the schedule."""
     def add_samples(self, contexts: ArrayLike, trajectories: ArrayLike, returns: ArrayLike) -> None:
-        """Append (n, c) contexts, (n, k, d) trajectories, (n,) returns without training."""
+        """Append (n, c) contexts, (n, k, d) trajectories, (n,) returns (or (n, s) segment
+        returns) without training."""
     def predict_return(
         self, context: ArrayLike, trajectory: ArrayLike, waypoint: int | None = None
     ) -> FloatArray:

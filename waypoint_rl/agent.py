@@ -461,6 +461,7 @@ class ThompsonEnsemble:
         trajectory = self.bandit.plan(context, explore=explore)
         phase, member = self.bandit.last_phase, self.bandit.last_member
         ret, steps, success, executed = 0.0, 0, False, 0
+        segments: list[float] = []  # each executed waypoint's return, in order
         if self.spec["mode"] == "bandit":
             full = np.zeros((self.spec["num_waypoints"], self.spec["waypoint_dim"]), np.float32)
             full[: len(trajectory)] = trajectory
@@ -470,6 +471,7 @@ class ThompsonEnsemble:
                 info["success"],
                 info["num_executed"],
             )
+            segments = [float(r) for r in info.get("segment_returns", [ret])]
             timesteps = 1
             yield_info = [(ret, True, info)]
         else:
@@ -477,6 +479,7 @@ class ThompsonEnsemble:
             for j in range(len(trajectory)):
                 _, r, term, trunc, info = env.step(trajectory[j].astype(np.float32))
                 ret += r
+                segments.append(float(r))
                 executed += 1
                 timesteps += 1
                 done = term or trunc or j == len(trajectory) - 1
@@ -501,7 +504,8 @@ class ThompsonEnsemble:
             # is interrupted leaves the learner as it was, and them too.
             self.episode_log.append(row)
             try:
-                self.bandit.observe(context, trajectory, float(ret))
+                # The segments sum to `ret`; `learn_on_prefix` needs them one by one.
+                self.bandit.observe(context, trajectory, segments or [float(ret)])
             except BaseException:
                 self.episode_log.pop()
                 raise
@@ -553,6 +557,7 @@ class ThompsonEnsemble:
         trajs = np.stack([p[0] for p in plans])  # (n, rows, d)
         rows_n = trajs.shape[1]
         ret = np.zeros(n)
+        segments = np.zeros((n, max(rows_n, 1)))  # each episode's return per waypoint
         executed = np.zeros(n, dtype=np.int64)
         last: list[dict[str, Any]] = [{} for _ in range(n)]
         reports = []
@@ -562,6 +567,10 @@ class ThompsonEnsemble:
             _, r, _, _, vinfo = env.step(full)
             infos = _split_vector_info(vinfo, big_k)[:n]
             ret[:] = np.asarray(r, dtype=np.float64)[:n]
+            segments = np.zeros((n, rows_n))
+            for e, i in enumerate(infos):
+                seg = i.get("segment_returns", [ret[e]])[:rows_n]
+                segments[e, : len(seg)] = seg
             last = infos
             executed[:] = [int(i["num_executed"]) for i in infos]
             steps = np.array([int(i["low_level_steps"]) for i in infos])
@@ -578,6 +587,7 @@ class ThompsonEnsemble:
                 r = np.where(live, np.asarray(r, dtype=np.float64)[:n], 0.0)
                 ended = live & (np.asarray(term)[:n] | np.asarray(trunc)[:n] | (j == rows_n - 1))
                 ret += r
+                segments[:, j] = r
                 executed += live
                 timesteps += live
                 for e in np.flatnonzero(live):
@@ -606,7 +616,7 @@ class ThompsonEnsemble:
         # Logged before the learner gets them and unlogged if that fails (as run_episode).
         self.episode_log.extend(rows)
         try:
-            self.bandit.observe_batch(contexts, trajs, ret)
+            self.bandit.observe_batch(contexts, trajs, segments)
         except BaseException:
             del self.episode_log[-n:]
             raise

@@ -23,14 +23,21 @@ def _targets(context: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first, second
 
 
-def demo_return(context: np.ndarray, trajectory: np.ndarray) -> float:
-    """Return of a trajectory on the demo task (higher is better, at most 3)."""
+def demo_segments(context: np.ndarray, trajectory: np.ndarray) -> list[float]:
+    """The return each executed waypoint of `trajectory` earns on the demo task, in order
+    (the second pays only once the first is within 0.25 of its target)."""
     first, second = _targets(context)
     d1 = float(np.linalg.norm(trajectory[0] - first))
-    ret = 1.0 - d1**2
-    if len(trajectory) > 1 and d1 < 0.25:
-        ret += 2.0 * (1.0 - float(np.sum((trajectory[1] - second) ** 2)))
-    return ret
+    segments = [1.0 - d1**2]
+    if len(trajectory) > 1:
+        pays = d1 < 0.25
+        segments.append(2.0 * (1.0 - float(np.sum((trajectory[1] - second) ** 2))) if pays else 0.0)
+    return segments
+
+
+def demo_return(context: np.ndarray, trajectory: np.ndarray) -> float:
+    """Return of a trajectory on the demo task (higher is better, at most 3)."""
+    return float(sum(demo_segments(context, trajectory)))
 
 
 def run_demo(episodes: int, seed: int, out=sys.stdout) -> dict[str, float]:
@@ -58,9 +65,9 @@ def run_demo(episodes: int, seed: int, out=sys.stdout) -> dict[str, float]:
     while not bandit.done:
         context = rng.uniform(-1, 1, size=2)
         trajectory = bandit.plan(context)
-        ret = demo_return(context, trajectory)
-        bandit.observe(context, trajectory, ret)
-        returns.append(ret)
+        segments = demo_segments(context, trajectory)  # the default learns on its prefix
+        bandit.observe(context, trajectory, segments)
+        returns.append(sum(segments))
     elapsed = time.perf_counter() - start
     contexts = np.random.default_rng(seed + 1).uniform(-1, 1, size=(50, 2))
     greedy = [demo_return(c, bandit.plan(c, explore=False)) for c in contexts]

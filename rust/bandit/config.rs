@@ -201,9 +201,22 @@ pub struct Settings {
     /// the gripper held) — they are samples of the new waypoint's reward model too, so its
     /// phase starts from what the last one found instead of from nothing. Its ensemble is
     /// trained on them when the phase starts, and the phase skips `random_episodes`: it
-    /// samples the posterior from its first interaction.
+    /// samples the posterior from its first interaction (not with `learn_on_prefix`, which
+    /// carries each episode with its return up to the new waypoint and keeps the random
+    /// episodes).
     #[serde(deserialize_with = "strict_bool")]
     pub carry_tail_episodes: bool,
+    /// With `execute_tail`: a waypoint other than the last is still learned on the return
+    /// of its own prefix (the segments up to it, Algorithm 1's target), though the whole
+    /// trajectory runs; what the rest of the episode earned is kept for the later
+    /// waypoints. With `carry_tail_episodes`, every episode of an earlier waypoint then
+    /// joins waypoint j's dataset with its return up to waypoint j (the whole return at the
+    /// last), and the carried phase keeps its random episodes (the carried rows never
+    /// varied its own waypoint). Its observations need the return of each executed segment
+    /// (`observe` with a sequence of returns). No effect without `execute_tail`: every
+    /// waypoint is then learned on its prefix anyway.
+    #[serde(deserialize_with = "strict_bool")]
+    pub learn_on_prefix: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -213,7 +226,7 @@ pub struct Settings {
 pub const METHODS: [&str; 2] = ["default", "paper"];
 
 impl Default for Settings {
-    /// The `"default"` method: the authors' set-up ([`Settings::paper`]) with three
+    /// The `"default"` method: the authors' set-up ([`Settings::paper`]) with four
     /// changes, each measured one at a time on five Meta-World tasks
     /// (`benchmarks/ablation.py`; README "The default learner and the paper's"): the
     /// posterior is sampled for most of each waypoint's budget (30 random interactions of
@@ -225,7 +238,12 @@ impl Default for Settings {
     /// first value measured; 3 escapes the local optima it left on drawer-open and push,
     /// README "The default learner and the paper's"); and plans are made over the
     /// whole trajectory on the latest ensemble (`joint_plan`), so an earlier waypoint is
-    /// chosen for what the later ones can earn after it.
+    /// chosen for what the later ones can earn after it; and the whole trajectory runs in
+    /// every episode (`execute_tail`), each waypoint still learned on the return of its own
+    /// prefix (`learn_on_prefix`), every episode carried to the later waypoints' datasets
+    /// with its return up to each of them (`carry_tail_episodes`), so the whole-trajectory
+    /// model starts from every episode run so far (README "The default learner and the
+    /// paper's").
     fn default() -> Self {
         Self {
             random_episodes: 30,
@@ -233,6 +251,9 @@ impl Default for Settings {
             noise_episodes: 180,
             prior_scale: 3.0,
             joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            learn_on_prefix: true,
             ..Self::paper()
         }
     }
@@ -293,6 +314,7 @@ impl Settings {
             joint_plan: false,
             execute_tail: false,
             carry_tail_episodes: false,
+            learn_on_prefix: false,
             seed: 0,
         }
     }
@@ -363,6 +385,28 @@ pub struct PlanConfig {
     /// Added in state format 4, as is the next.
     pub execute_tail: bool,
     pub carry_tail_episodes: bool,
+    /// Added in state format 5.
+    pub learn_on_prefix: bool,
+}
+
+/// [`PlanConfig`] as state format 4 stored it (read as a learner without
+/// `learn_on_prefix`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanConfigV4 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+}
+
+impl From<PlanConfigV4> for PlanConfig {
+    fn from(v: PlanConfigV4) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: false,
+        }
+    }
 }
 
 /// [`PlanConfig`] as state format 3 stored it (read as a learner without `execute_tail`).
@@ -505,6 +549,7 @@ impl BanditConfig {
             joint_plan,
             execute_tail,
             carry_tail_episodes,
+            learn_on_prefix,
             seed,
         } = settings;
         Self {
@@ -552,6 +597,7 @@ impl BanditConfig {
                 joint_plan,
                 execute_tail,
                 carry_tail_episodes,
+                learn_on_prefix,
             },
         }
     }
@@ -598,6 +644,7 @@ impl BanditConfig {
             joint_plan: self.plan.joint_plan,
             execute_tail: self.plan.execute_tail,
             carry_tail_episodes: self.plan.carry_tail_episodes,
+            learn_on_prefix: self.plan.learn_on_prefix,
             seed: self.seed,
         }
     }
@@ -927,6 +974,7 @@ mod tests {
             joint_plan: true,
             execute_tail: true,
             carry_tail_episodes: true,
+            learn_on_prefix: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

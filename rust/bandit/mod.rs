@@ -91,16 +91,23 @@ struct Dataset {
     best: Option<usize>,
     /// Mean and standard deviation the ensemble's targets were last standardised with.
     norm: (f32, f32),
+    /// Scaled returns each row earned up to each later waypoint, `later_dim` per row
+    /// (`learn_on_prefix` with `carry_tail_episodes`: what the rows' targets become once
+    /// they are carried to those waypoints; added in state format 5).
+    later_dim: usize,
+    later: Vec<f32>,
 }
 
 impl Dataset {
-    fn new(input_dim: usize) -> Self {
+    fn with_later(input_dim: usize, later_dim: usize) -> Self {
         Self {
             input_dim,
             x: Vec::new(),
             y: Vec::new(),
             best: None,
             norm: (0.0, 1.0),
+            later_dim,
+            later: Vec::new(),
         }
     }
 
@@ -131,9 +138,12 @@ impl Dataset {
         self.y.len()
     }
 
-    fn push(&mut self, input: &[f32], target: f32) {
+    /// Appends a row: its input, its target and its `later_dim` later returns.
+    fn push(&mut self, input: &[f32], target: f32, later: &[f32]) {
+        debug_assert_eq!(later.len(), self.later_dim);
         self.x.extend_from_slice(input);
         self.y.push(target);
+        self.later.extend_from_slice(later);
         let row = self.y.len() - 1;
         match self.best {
             Some(b) if self.y[b] >= target => {}
@@ -152,6 +162,7 @@ impl Dataset {
     fn rewind(&mut self, (len, best, norm): (usize, Option<usize>, (f32, f32))) {
         self.x.truncate(len * self.input_dim);
         self.y.truncate(len);
+        self.later.truncate(len * self.later_dim);
         self.best = best;
         self.norm = norm;
     }
@@ -166,6 +177,41 @@ impl Dataset {
                 .map(|&v| v as f64)
                 .collect()
         })
+    }
+}
+
+/// The return of an observed episode: its total, or the return of each executed segment
+/// (waypoint by waypoint, in order: their sum is the total). A waypoint learned on its
+/// own prefix while the whole trajectory runs (`learn_on_prefix`) needs the segments.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Returns<'a> {
+    Total(f64),
+    Segments(&'a [f64]),
+}
+
+/// Later returns a row of waypoint `j`'s dataset keeps: the waypoints after `j`, when
+/// episodes are carried with their return up to each waypoint (`learn_on_prefix` with
+/// `execute_tail` and `carry_tail_episodes`); none otherwise.
+fn later_dim(config: &BanditConfig, j: usize) -> usize {
+    let p = config.plan;
+    if p.execute_tail && p.carry_tail_episodes && p.learn_on_prefix {
+        config.num_waypoints.saturating_sub(j + 1)
+    } else {
+        0
+    }
+}
+
+/// A checked sample of the current waypoint: its model input, its scaled target and the
+/// later returns its dataset keeps.
+type SampleRow = (Vec<f32>, f32, Vec<f32>);
+
+/// `e` with ` (at index r)` after its message (a batch's argument error, located).
+fn at_index(e: crate::error::Error, r: usize) -> crate::error::Error {
+    match e {
+        crate::error::Error::InvalidArgument { name, msg } => {
+            invalid(name, format!("{msg} (at index {r})"))
+        }
+        other => other,
     }
 }
 
@@ -264,7 +310,7 @@ impl SequentialBandit {
         let ensemble = Ensemble::new(config.ensemble.clone(), dim, &mut rng)?;
         Ok(Self {
             ensembles: vec![ensemble],
-            datasets: vec![Dataset::new(dim)],
+            datasets: vec![Dataset::with_later(dim, later_dim(&config, 0))],
             config,
             waypoint: 0,
             episode: 0,
@@ -328,7 +374,11 @@ impl SequentialBandit {
         // A waypoint whose dataset starts with the last one's episodes (`carry_tail_episodes`)
         // is sampled from its posterior as soon as its ensemble is trained: those episodes
         // already cover the box the random phase would have explored blindly.
-        let carried = c.plan.execute_tail && c.plan.carry_tail_episodes && self.waypoint > 0;
+        // (Not with `learn_on_prefix`: its carried rows never varied the new waypoint.)
+        let carried = c.plan.execute_tail
+            && c.plan.carry_tail_episodes
+            && !c.plan.learn_on_prefix
+            && self.waypoint > 0;
         if (e < c.random_episodes && !carried) || !trained {
             Phase::Random
         } else if e < c.thompson_episodes {
@@ -797,28 +847,48 @@ impl SequentialBandit {
         ret: f64,
         it: Interrupt<'_>,
     ) -> Result<()> {
+        self.observe_returns(context, trajectory, Returns::Total(ret), it)
+    }
+
+    /// [`SequentialBandit::observe_interruptible`] with the episode's return as a total or
+    /// as the return of each executed segment ([`Returns`]).
+    pub fn observe_returns(
+        &mut self,
+        context: &[f64],
+        trajectory: &[f64],
+        ret: Returns<'_>,
+        it: Interrupt<'_>,
+    ) -> Result<()> {
+        self.observe_one("ret", context, trajectory, ret, it)
+    }
+
+    /// [`SequentialBandit::observe_returns`], its return errors naming `name`.
+    fn observe_one(
+        &mut self,
+        name: &str,
+        context: &[f64],
+        trajectory: &[f64],
+        ret: Returns<'_>,
+        it: Interrupt<'_>,
+    ) -> Result<()> {
         let ctx = self.normalized_context(context)?;
-        if !ret.is_finite() {
-            return Err(invalid(
-                "ret",
-                format!("expected a finite return, got {ret}"),
-            ));
+        match ret {
+            Returns::Total(r) if !r.is_finite() => {
+                return Err(invalid(name, format!("expected a finite return, got {r}")));
+            }
+            Returns::Segments(s) => check_finite(name, s)?,
+            Returns::Total(_) => {}
         }
         if self.done() {
-            self.check_trajectory(trajectory, 1)?;
+            let rows = self.check_trajectory(trajectory, 1)?;
+            self.targets(name, ret, rows)?;
             self.total_episodes += 1;
             return Ok(());
         }
         let i = self.waypoint;
-        self.check_trajectory(trajectory, i + 1)?;
+        let rows = self.check_trajectory(trajectory, i + 1)?;
         let x = self.model_input(&ctx, trajectory, i + 1);
-        let target = (ret * self.config.return_scale) as f32;
-        if !target.is_finite() {
-            return Err(invalid(
-                "ret",
-                format!("return {ret} × return_scale overflows float32"),
-            ));
-        }
+        let (target, later) = self.targets(name, ret, rows)?;
         if self.datasets[i].len() >= limits::MAX_DATASET_ROWS {
             return Err(invalid(
                 "trajectory",
@@ -835,7 +905,7 @@ impl SequentialBandit {
             self.ensembles[i].clone(),
             self.rng.clone(),
         );
-        let trained = self.record_and_train(i, &x, target, it);
+        let trained = self.record_and_train(i, &x, target, &later, it);
         if let Err(e) = trained {
             self.datasets[i].rewind(mark);
             (self.ensembles[i], self.rng) = (ensemble, rng);
@@ -867,7 +937,31 @@ impl SequentialBandit {
         returns: &[f64],
         it: Interrupt<'_>,
     ) -> Result<()> {
-        let k = returns.len();
+        self.observe_batch_returns(contexts, trajectories, returns, None, it)
+    }
+
+    /// [`SequentialBandit::observe_batch_interruptible`] with `segments = Some(s)`:
+    /// `returns` holds `k × s` values, each episode's segment returns (zeros past the
+    /// segments an episode executed), as [`Returns::Segments`]; `None`: `k` totals.
+    pub fn observe_batch_returns(
+        &mut self,
+        contexts: &[f64],
+        trajectories: &[f64],
+        returns: &[f64],
+        segments: Option<usize>,
+        it: Interrupt<'_>,
+    ) -> Result<()> {
+        let s = segments.unwrap_or(1);
+        if s == 0 || returns.len() % s != 0 {
+            return Err(invalid(
+                "returns",
+                format!(
+                    "expected shape (k, {s}) (the segment returns of each episode), got {} values",
+                    returns.len()
+                ),
+            ));
+        }
+        let k = returns.len() / s;
         let c = self.config.context_dim();
         let d = self.config.waypoint_dim();
         if k == 0 || contexts.len() != k * c {
@@ -889,13 +983,21 @@ impl SequentialBandit {
             ));
         }
         let per = trajectories.len() / k;
+        fn one(r: &[f64], segments: Option<usize>) -> Returns<'_> {
+            match segments {
+                Some(_) => Returns::Segments(r),
+                None => Returns::Total(r[0]),
+            }
+        }
         if k == 1 {
-            return self.observe_interruptible(contexts, trajectories, returns[0], it);
+            let ret = one(returns, segments);
+            return self.observe_one("returns", contexts, trajectories, ret, it);
         }
         check_finite("returns", returns)?;
         if self.done() {
-            for t in trajectories.chunks_exact(per) {
-                self.check_trajectory(t, 1)?;
+            for (t, r) in trajectories.chunks_exact(per).zip(returns.chunks_exact(s)) {
+                let rows = self.check_trajectory(t, 1)?;
+                self.targets("returns", one(r, segments), rows)?;
             }
             self.total_episodes += k as u64;
             return Ok(());
@@ -911,7 +1013,7 @@ impl SequentialBandit {
                 ),
             ));
         }
-        let rows = self.sample_rows(contexts, trajectories, per, returns)?;
+        let rows = self.sample_rows(contexts, trajectories, per, returns, segments)?;
         let (mark, ensemble, rng) = (
             self.datasets[i].mark(),
             self.ensembles[i].clone(),
@@ -919,8 +1021,8 @@ impl SequentialBandit {
         );
         let before = self.datasets[i].len();
         let mut recorded = Ok(());
-        for (j, (x, target)) in rows.iter().enumerate() {
-            recorded = self.record(i, x, *target, j);
+        for (j, (x, target, later)) in rows.iter().enumerate() {
+            recorded = self.record(i, x, (*target, later), j);
             if recorded.is_err() {
                 break;
             }
@@ -951,16 +1053,87 @@ impl SequentialBandit {
         i: usize,
         x: &[f32],
         target: f32,
+        later: &[f32],
         it: Interrupt<'_>,
     ) -> Result<()> {
-        self.record(i, x, target, 0)?;
+        self.record(i, x, (target, later), 0)?;
         self.train_current(it)
+    }
+
+    /// The scaled training target of the current waypoint's model, and the later returns
+    /// its dataset keeps ([`later_dim`]), from an episode's returns (`rows` waypoints
+    /// executed; missing segments of an episode that ended early earned nothing). `name`
+    /// is the argument an error names.
+    fn targets(&self, name: &str, ret: Returns<'_>, rows: usize) -> Result<(f32, Vec<f32>)> {
+        let c = &self.config;
+        let t = c.num_waypoints;
+        let i = self.waypoint.min(t - 1);
+        let prefix = !self.done() && c.plan.execute_tail && c.plan.learn_on_prefix && i + 1 < t;
+        let scaled = |v: f64| -> Result<f32> {
+            let y = (v * c.return_scale) as f32;
+            if y.is_finite() {
+                Ok(y)
+            } else {
+                Err(invalid(
+                    name,
+                    format!("return {v} × return_scale overflows float32"),
+                ))
+            }
+        };
+        match ret {
+            Returns::Total(r) if prefix => Err(invalid(
+                name,
+                format!(
+                    "expected the return of each executed waypoint's segment (1 to {rows} \
+                     values, in order), got one total: with learn_on_prefix waypoint {} is \
+                     learned on the return of its own prefix while the whole trajectory runs \
+                     (total {r})",
+                    i + 1
+                ),
+            )),
+            Returns::Total(r) => Ok((scaled(r)?, Vec::new())),
+            Returns::Segments(s) => {
+                if s.is_empty() || s.len() > rows {
+                    return Err(invalid(
+                        name,
+                        format!(
+                            "expected 1 to {rows} segment returns (one per executed waypoint), \
+                             got {}",
+                            s.len()
+                        ),
+                    ));
+                }
+                // Summed left to right, as a caller adding the segments in order would.
+                let mut cum = Vec::with_capacity(t);
+                let mut acc = 0.0;
+                for m in 0..t.max(s.len()) {
+                    if let Some(&v) = s.get(m) {
+                        acc += v;
+                    }
+                    cum.push(acc);
+                }
+                if !prefix {
+                    return Ok((scaled(acc)?, Vec::new()));
+                }
+                let later = cum[i + 1..i + 1 + later_dim(c, i)]
+                    .iter()
+                    .map(|&v| scaled(v))
+                    .collect::<Result<Vec<f32>>>()?;
+                Ok((scaled(cum[i])?, later))
+            }
+        }
     }
 
     /// Line 11 for the episode `ahead` episodes after the next one: the sample joins the
     /// dataset and, early on, now and then one random member is re-initialised (diversity).
-    fn record(&mut self, i: usize, x: &[f32], target: f32, ahead: usize) -> Result<()> {
-        self.datasets[i].push(x, target);
+    fn record(
+        &mut self,
+        i: usize,
+        x: &[f32],
+        (target, later): (f32, &[f32]),
+        ahead: usize,
+    ) -> Result<()> {
+        self.datasets[i].push(x, target, later);
         if self.episode + ahead < self.config.reset_until
             && self.config.reset_prob > 0.0
             && self.rng.random_bool(self.config.reset_prob)
@@ -1002,14 +1175,16 @@ impl SequentialBandit {
             let dim = self.config.context_dim() + (self.waypoint + 1) * d;
             let e = Ensemble::new(self.config.ensemble.clone(), dim, &mut self.rng)?;
             self.ensembles.push(e);
-            let mut data = Dataset::new(dim);
+            let mut data = Dataset::with_later(dim, later_dim(&self.config, self.waypoint));
             let plan = self.config.plan;
             if plan.execute_tail && plan.carry_tail_episodes {
                 // Each episode of the last waypoint executed this one at the centre of its
-                // box (normalised 0) with the gripper held: the same sample, one row wider.
+                // box (normalised 0) with the gripper held: the same sample, one row wider;
+                // with `learn_on_prefix`, its target the return it earned up to this
+                // waypoint (the first of its later returns).
                 let prev = &self.datasets[self.waypoint - 1];
                 let mut row = Vec::with_capacity(dim);
-                for (x, &y) in prev.x.chunks_exact(prev.input_dim).zip(&prev.y) {
+                for (r, (x, &y)) in prev.x.chunks_exact(prev.input_dim).zip(&prev.y).enumerate() {
                     row.clear();
                     row.extend_from_slice(x);
                     let start = row.len();
@@ -1017,11 +1192,16 @@ impl SequentialBandit {
                     if let Some(g) = self.config.gripper_index {
                         row[start + g] = x[prev.input_dim - d + g];
                     }
-                    data.push(&row, y);
+                    if prev.later_dim > 0 {
+                        let later = &prev.later[r * prev.later_dim..(r + 1) * prev.later_dim];
+                        data.push(&row, later[0], &later[1..]);
+                    } else {
+                        data.push(&row, y, &[]);
+                    }
                 }
             }
             self.datasets.push(data);
-            if plan.execute_tail && plan.carry_tail_episodes {
+            if plan.execute_tail && plan.carry_tail_episodes && !plan.learn_on_prefix {
                 // Trained on them now, so the waypoint's first plan samples its posterior.
                 self.train_current(Interrupt::NEVER)?;
             }
@@ -1039,8 +1219,10 @@ impl SequentialBandit {
         trajectories: &[f64],
         per: usize,
         returns: &[f64],
-    ) -> Result<Vec<(Vec<f32>, f32)>> {
-        let (i, n, c) = (self.waypoint, returns.len(), self.config.context_dim());
+        segments: Option<usize>,
+    ) -> Result<Vec<SampleRow>> {
+        let s = segments.unwrap_or(1);
+        let (i, n, c) = (self.waypoint, returns.len() / s, self.config.context_dim());
         if self.datasets[i].len().saturating_add(n) > limits::MAX_DATASET_ROWS {
             return Err(invalid(
                 "returns",
@@ -1052,18 +1234,18 @@ impl SequentialBandit {
             ));
         }
         let mut rows = Vec::with_capacity(n);
-        for (r, &ret) in returns.iter().enumerate() {
-            let target = (ret * self.config.return_scale) as f32;
-            if !target.is_finite() {
-                return Err(invalid(
-                    "returns",
-                    format!("return {ret} × return_scale overflows float32 (at index {r})"),
-                ));
-            }
+        for (r, ret) in returns.chunks_exact(s).enumerate() {
             let ctx = self.normalized_context(&contexts[r * c..(r + 1) * c])?;
             let t = &trajectories[r * per..(r + 1) * per];
-            self.check_trajectory(t, i + 1)?;
-            rows.push((self.model_input(&ctx, t, i + 1), target));
+            let executed = self.check_trajectory(t, i + 1)?;
+            let ret = match segments {
+                Some(_) => Returns::Segments(ret),
+                None => Returns::Total(ret[0]),
+            };
+            let (target, later) = self
+                .targets("returns", ret, executed)
+                .map_err(|e| at_index(e, r))?;
+            rows.push((self.model_input(&ctx, t, i + 1), target, later));
         }
         Ok(rows)
     }
@@ -1079,13 +1261,37 @@ impl SequentialBandit {
         k: usize,
         returns: &[f64],
     ) -> Result<()> {
+        self.add_samples_returns(contexts, trajectories, k, returns, None)
+    }
+
+    /// [`SequentialBandit::add_samples`] with `segments = Some(s)`: `returns` holds `n × s`
+    /// values, each sample's segment returns (as [`SequentialBandit::observe_batch_returns`];
+    /// what `learn_on_prefix` needs for a waypoint before the last).
+    pub fn add_samples_returns(
+        &mut self,
+        contexts: &[f64],
+        trajectories: &[f64],
+        k: usize,
+        returns: &[f64],
+        segments: Option<usize>,
+    ) -> Result<()> {
         if self.done() {
             return Err(invalid(
                 "trajectories",
                 "every waypoint is already learned and frozen",
             ));
         }
-        let n = returns.len();
+        let s = segments.unwrap_or(1);
+        if s == 0 || returns.len() % s != 0 {
+            return Err(invalid(
+                "returns",
+                format!(
+                    "expected shape (n, {s}) (the segment returns of each sample), got {} values",
+                    returns.len()
+                ),
+            ));
+        }
+        let n = returns.len() / s;
         let c = self.config.context_dim();
         let d = self.config.waypoint_dim();
         let i = self.waypoint;
@@ -1109,9 +1315,9 @@ impl SequentialBandit {
         check_finite("trajectories", trajectories)?;
         check_finite("returns", returns)?;
         // Every sample is checked (as `observe` checks one) before any is added.
-        let rows = self.sample_rows(contexts, trajectories, k * d, returns)?;
-        for (x, target) in rows {
-            self.datasets[i].push(&x, target);
+        let rows = self.sample_rows(contexts, trajectories, k * d, returns, segments)?;
+        for (x, target, later) in rows {
+            self.datasets[i].push(&x, target, &later);
         }
         Ok(())
     }
@@ -1176,6 +1382,12 @@ pub(super) mod tests {
         c.noise_episodes = 10_000;
         c.reset_prob = 0.0;
         c.seed = seed;
+        // The tests below were written for whole-trajectory plans without the tail; the
+        // tail's own tests switch it on.
+        c.plan = PlanConfig {
+            joint_plan: true,
+            ..PlanConfig::default()
+        };
         c
     }
 
@@ -1377,6 +1589,113 @@ pub(super) mod tests {
     }
 
     #[test]
+    fn learn_on_prefix_learns_each_waypoint_on_its_prefix_and_carries_the_returns_up_to_the_next() {
+        // Three waypoints of (x, gripper), the tail at the centre as with `execute_tail`.
+        let mut c = config(1, 2, 3, vec![20, 20, 20], 4);
+        c.waypoint_low = vec![-1.0, 0.0];
+        c.waypoint_high = vec![1.0, 2.0];
+        c.gripper_index = Some(1);
+        c.plan.execute_tail = true;
+        c.plan.carry_tail_episodes = true;
+        c.plan.learn_on_prefix = true;
+        c.min_samples = 5;
+        c.return_scale = 0.5;
+        let segments = |e: usize| [1.0 + e as f64, 10.0, 100.0 * e as f64];
+        let mut b = SequentialBandit::new(c).unwrap();
+        for e in 0..40 {
+            let ctx = [0.1 * (e % 7) as f64 - 0.3];
+            let plan = b.plan(&ctx, true).unwrap();
+            let i = b.current_waypoint();
+            assert_eq!(plan.num_waypoints, 3);
+            let t = &plan.trajectory;
+            if i < 2 {
+                // A total cannot say what the prefix earned: refused, nothing changed.
+                let before = b.clone();
+                let err = b.observe(&ctx, t, 5.0).unwrap_err().to_string();
+                assert!(
+                    err.starts_with("ret: expected the return of each executed"),
+                    "{err}"
+                );
+                assert_eq!(b, before);
+                // More segments than executed waypoints neither.
+                let err = b
+                    .observe_returns(&ctx, t, Returns::Segments(&[1.0; 4]), Interrupt::NEVER)
+                    .unwrap_err()
+                    .to_string();
+                assert!(err.contains("expected 1 to 3 segment returns"), "{err}");
+                assert_eq!(b, before);
+            }
+            let s = segments(e % 20);
+            b.observe_returns(&ctx, t, Returns::Segments(&s), Interrupt::NEVER)
+                .unwrap();
+            if e < 20 {
+                // Waypoint 1's target: its own segment; kept: the returns up to 2 and 3.
+                let d = &b.datasets[0];
+                assert_eq!(d.y[e], (0.5 * s[0]) as f32);
+                let later = &d.later[2 * e..2 * e + 2];
+                assert_eq!(
+                    later,
+                    [
+                        (0.5 * (s[0] + s[1])) as f32,
+                        (0.5 * (s[0] + s[1] + s[2])) as f32
+                    ]
+                );
+            }
+            if e == 19 || e == 39 {
+                let (prev, next) = (&b.datasets[i], &b.datasets[i + 1]);
+                assert_eq!((prev.len(), next.len()), (20 * (i + 1), 20 * (i + 1)));
+                for r in 0..prev.len() {
+                    let (p, n) = (
+                        &prev.x[r * prev.input_dim..(r + 1) * prev.input_dim],
+                        &next.x[r * next.input_dim..(r + 1) * next.input_dim],
+                    );
+                    // The row extended by the tail it executed; its target the return it
+                    // earned up to the new waypoint.
+                    assert_eq!(&n[..prev.input_dim], p);
+                    assert_eq!(&n[prev.input_dim..], &[0.0, p[prev.input_dim - 1]]);
+                    assert_eq!(next.y[r], prev.later[r * prev.later_dim]);
+                    assert_eq!(
+                        next.later[r * next.later_dim..(r + 1) * next.later_dim],
+                        prev.later[r * prev.later_dim + 1..(r + 1) * prev.later_dim]
+                    );
+                }
+                assert_eq!(next.later_dim, 1 - i);
+                // Not trained yet, and the random episodes are kept: the carried rows
+                // never varied the new waypoint.
+                assert_eq!(b.ensembles[i + 1].train_steps(), 0);
+                assert_eq!(b.next_phase(), Phase::Random);
+            }
+        }
+        // The last waypoint learns on the whole return: a total will do.
+        assert_eq!(b.current_waypoint(), 2);
+        let plan = b.plan(&[0.0], true).unwrap();
+        b.observe(&[0.0], &plan.trajectory, 3.0).unwrap();
+        assert_eq!(*b.datasets[2].y.last().unwrap(), 1.5);
+        // A batch of segment returns records what single observations would.
+        let mut one = b.clone();
+        let mut batch = b.clone();
+        let p = one.plan(&[0.2], true).unwrap();
+        one.observe_returns(
+            &[0.2],
+            &p.trajectory,
+            Returns::Segments(&[1.0, 2.0]),
+            Interrupt::NEVER,
+        )
+        .unwrap();
+        batch
+            .observe_batch_returns(
+                &[0.2],
+                &p.trajectory,
+                &[1.0, 2.0],
+                Some(2),
+                Interrupt::NEVER,
+            )
+            .unwrap();
+        assert_eq!(one.datasets, batch.datasets);
+        assert_eq!(*one.datasets[2].y.last().unwrap(), 1.5);
+    }
+
+    #[test]
     fn with_the_tail_executed_a_flat_prefix_is_learned_in_its_own_phase() {
         // `flat_prefix_return` pays nothing for the first waypoint alone. Executed with the
         // second at the centre (0), a first waypoint below -0.4 earns twice as much.
@@ -1386,6 +1705,7 @@ pub(super) mod tests {
                 joint_plan: false,
                 execute_tail: true,
                 carry_tail_episodes: false,
+                learn_on_prefix: false,
             };
             let mut b = SequentialBandit::new(c).unwrap();
             let mut ctx_rng = Pcg64::seed_from_u64(7);

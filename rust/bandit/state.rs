@@ -9,17 +9,19 @@
 //!
 //! Versions: 1 (the first), 2 (randomised prior functions: `EnsembleConfig::prior_scale` and
 //! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
-//! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`). Older data still loads, as a learner
+//! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
+//! (`PlanConfig::learn_on_prefix` and each dataset's later returns). Older data still loads, as a learner
 //! without the later features that continues exactly as it would have
-//! (`rust/testdata/bandit-v{1,2,3}.bin`, the golden learner as each of those engines wrote
-//! it, are the committed tests of it; version 2 differs from 3 only by the missing
-//! `PlanConfig`, read as the paper's, and 3 from 4 by the two missing settings, read as
-//! off).
+//! (`rust/testdata/bandit-v{1,2,3,4}.bin`, the golden learner as each of those engines
+//! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
+//! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
+//! and 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
+//! later returns, read as none).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::config::PlanConfigV3;
+use super::config::{PlanConfigV3, PlanConfigV4};
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -27,7 +29,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 4;
+pub const STATE_FORMAT_VERSION: u32 = 5;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -37,7 +39,7 @@ const OLDEST_READABLE: u32 = 1;
 struct SequentialBanditOld<E, M, P = ()> {
     config: BanditConfig<E, P>,
     ensembles: Vec<M>,
-    datasets: Vec<Dataset>,
+    datasets: Vec<DatasetV4>,
     waypoint: usize,
     episode: usize,
     total_episodes: u64,
@@ -50,6 +52,39 @@ type SequentialBanditV1 = SequentialBanditOld<ensemble_v1::EnsembleConfig, ensem
 type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
 /// Version 3: a `PlanConfig` without `execute_tail`.
 type SequentialBanditV3 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV3>;
+/// Version 4: a `PlanConfig` without `learn_on_prefix`.
+type SequentialBanditV4 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV4>;
+
+/// A dataset as versions 1 to 4 stored it: no later returns.
+#[derive(Deserialize)]
+struct DatasetV4 {
+    input_dim: usize,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    best: Option<usize>,
+    norm: (f32, f32),
+}
+
+impl From<DatasetV4> for Dataset {
+    fn from(v: DatasetV4) -> Self {
+        let DatasetV4 {
+            input_dim,
+            x,
+            y,
+            best,
+            norm,
+        } = v;
+        Self {
+            input_dim,
+            x,
+            y,
+            best,
+            norm,
+            later_dim: 0,
+            later: Vec::new(),
+        }
+    }
+}
 
 /// What an older planner configuration reads as today.
 trait OldPlan {
@@ -69,6 +104,12 @@ impl OldPlan for PlanConfigV3 {
     }
 }
 
+impl OldPlan for PlanConfigV4 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
 impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy>
     From<SequentialBanditOld<E, M, P>> for SequentialBandit
 {
@@ -77,7 +118,7 @@ impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy>
         Self {
             config: v.config.upgrade(Into::into, plan),
             ensembles: v.ensembles.into_iter().map(Into::into).collect(),
-            datasets: v.datasets,
+            datasets: v.datasets.into_iter().map(Into::into).collect(),
             waypoint: v.waypoint,
             episode: v.episode,
             total_episodes: v.total_episodes,
@@ -142,6 +183,9 @@ impl SequentialBandit {
             3 => bincode::deserialize::<SequentialBanditV3>(payload)
                 .map_err(malformed)?
                 .into(),
+            4 => bincode::deserialize::<SequentialBanditV4>(payload)
+                .map_err(malformed)?
+                .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
         };
         state
@@ -192,8 +236,15 @@ impl SequentialBandit {
             let ok = ds.input_dim == dim
                 && rows <= limits::MAX_DATASET_ROWS
                 && rows.checked_mul(dim) == Some(ds.x.len())
+                && ds.later_dim == super::later_dim(c, j)
+                && rows.checked_mul(ds.later_dim) == Some(ds.later.len())
                 && ds.best.map_or(rows == 0, |b| b < rows)
-                && ds.x.iter().chain(&ds.y).all(|v| v.is_finite())
+                && ds
+                    .x
+                    .iter()
+                    .chain(&ds.y)
+                    .chain(&ds.later)
+                    .all(|v| v.is_finite())
                 && ds.norm.0.is_finite()
                 && ds.norm.1.is_finite()
                 && ds.norm.1 > 0.0;
@@ -213,8 +264,9 @@ mod tests {
     use rand_pcg::Pcg64;
 
     use super::super::tests::{config, run, two_step_return};
-    use super::super::{BanditConfig, Bounds, Episodes, Plan, Settings};
+    use super::super::{BanditConfig, Bounds, Episodes, Plan, Returns, Settings};
     use super::*;
+    use crate::interrupt::Interrupt;
 
     #[test]
     fn save_load_continue_equals_never_stopping() {
@@ -326,6 +378,7 @@ mod tests {
             joint_plan: plan.joint_plan,
             execute_tail: plan.execute_tail,
             carry_tail_episodes: plan.carry_tail_episodes,
+            learn_on_prefix: plan.learn_on_prefix,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -390,6 +443,7 @@ mod tests {
             joint_plan: true,
             execute_tail: true,
             carry_tail_episodes: true,
+            learn_on_prefix: false,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -401,8 +455,72 @@ mod tests {
     }
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan and execute_tail on)
-    /// .to_bytes()` in format version 4.
-    const GOLDEN: (usize, u32, u64) = (8743, 0x44d2_c65b, 0x2407_7093_e3f6_9608);
+    /// .to_bytes()` in format version 5 (the same learner as version 4 wrote in 8743
+    /// bytes: `rust/testdata/bandit-v4.bin`; 33 more for `learn_on_prefix` and each
+    /// dataset's empty later returns).
+    const GOLDEN: (usize, u32, u64) = (8776, 0xdaae_edcc, 0xd861_ff7e_62cb_4de8);
+
+    /// `rust/testdata/bandit-v4.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on as the version-4 engine wrote it (commit
+    /// 0ef52fc; its golden test pinned the same length and CRC-32): it loads with
+    /// `learn_on_prefix` off and plans and learns as it did.
+    #[test]
+    fn version_4_learners_load_and_continue_as_they_would_have() {
+        let v4: &[u8] = include_bytes!("../testdata/bandit-v4.bin");
+        assert_eq!((v4.len(), crc32fast::hash(v4)), (8743, 0x44d2_c65b));
+        assert_eq!(u32::from_le_bytes([v4[8], v4[9], v4[10], v4[11]]), 4);
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            learn_on_prefix: false,
+        };
+        let mut loaded = SequentialBandit::from_bytes(v4).unwrap();
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+    }
+
+    /// A learner with `learn_on_prefix` saves its datasets' later returns: it loads as it
+    /// was, and a stored later-return count that does not match the configuration is
+    /// refused.
+    #[test]
+    fn later_returns_round_trip_and_are_checked() {
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            learn_on_prefix: true,
+        };
+        let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
+        for e in 0..4 {
+            let c = [0.1 * e as f64, 0.05];
+            let p = b.plan(&c, true).unwrap();
+            b.observe_returns(
+                &c,
+                &p.trajectory,
+                Returns::Segments(&[0.5, e as f64]),
+                Interrupt::NEVER,
+            )
+            .unwrap();
+        }
+        // Targets: the first segment, scaled by 0.5; later: both segments, scaled.
+        assert_eq!(b.datasets[0].y, vec![0.25; 4]);
+        assert_eq!(b.datasets[0].later, vec![0.25, 0.75, 1.25, 1.75]);
+        let bytes = b.to_bytes().unwrap();
+        assert_eq!(SequentialBandit::from_bytes(&bytes).unwrap(), b);
+        let mut bad = b.clone();
+        bad.datasets[0].later_dim = 0;
+        bad.datasets[0].later.clear();
+        let err = SequentialBandit::from_bytes(&bad.to_bytes().unwrap()).unwrap_err();
+        assert!(err.to_string().contains("waypoint 0's dataset"), "{err}");
+    }
 
     /// `rust/testdata/bandit-v1.bin` is the golden learner as the version-1 engine wrote it
     /// (length 8464, CRC-32 0x19f6463e; bandit.rs of commit 09a6220 wrote the same bytes).

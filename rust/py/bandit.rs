@@ -5,10 +5,10 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use super::convert::{
-    array2, at_most_entries, count, detached, flat, from_kwargs_over, guarded, interruptible,
-    seed_of, to_dict, to_py, ArrayIn,
+    array2, at_most_entries, count, detached, flat, flat_rows, from_kwargs_over, guarded,
+    interruptible, seed_of, to_dict, to_py, total_or_segments, ArrayIn,
 };
-use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings, METHODS};
+use crate::bandit::{BanditConfig, Bounds, Phase, Returns, SequentialBandit, Settings, METHODS};
 use crate::limits;
 
 /// The sequential waypoint bandit of the paper (Algorithm 1): plan a trajectory of
@@ -151,7 +151,8 @@ impl PyBandit {
     }
 
     /// Records a batch of executed episodes — `contexts` (k, context_dim), `trajectories`
-    /// (k, rows, waypoint_dim) with rows >= current_waypoint + 1, `returns` (k,) — then
+    /// (k, rows, waypoint_dim) with rows >= current_waypoint + 1, `returns` (k,), or (k, s)
+    /// for each episode's segment returns (zeros past the segments it executed) — then
     /// trains once, with the Adam steps of k single observations, and advances the schedule
     /// by k. k = 1 is exactly `observe`. Everything is checked first; a failed or
     /// interrupted call leaves the learner as it was.
@@ -164,25 +165,27 @@ impl PyBandit {
     ) -> PyResult<()> {
         let c = self.inner.config().context_dim();
         let d = self.inner.config().waypoint_dim();
-        let (rv, _) = flat("returns", &returns, &[None])?;
-        let k = rv.len();
+        let (rv, k, segments) = flat_rows("returns", &returns)?;
         let (cv, _) = flat("contexts", &contexts, &[Some(k), Some(c)])?;
         let (tv, _) = flat("trajectories", &trajectories, &[Some(k), None, Some(d)])?;
         let inner = &mut self.inner;
         interruptible(py, move |it| {
-            inner.observe_batch_interruptible(&cv, &tv, &rv, it)
+            inner.observe_batch_returns(&cv, &tv, &rv, segments, it)
         })
     }
 
     /// Records the executed `trajectory` (k, waypoint_dim) with k >= current_waypoint + 1
-    /// and its return `ret` for `context`, trains, and advances the schedule.
+    /// and its return `ret` for `context` — a number, or the return of each executed
+    /// segment in order (which `learn_on_prefix` needs while a waypoint before the last is
+    /// learned) — trains, and advances the schedule.
     fn observe(
         &mut self,
         py: Python<'_>,
         context: ArrayIn<'_>,
         trajectory: ArrayIn<'_>,
-        ret: f64,
+        ret: ArrayIn<'_>,
     ) -> PyResult<()> {
+        let ret = total_or_segments("ret", &ret)?;
         let (cv, _) = flat(
             "context",
             &context,
@@ -194,11 +197,18 @@ impl PyBandit {
             &[None, Some(self.inner.config().waypoint_dim())],
         )?;
         let inner = &mut self.inner;
-        interruptible(py, move |it| inner.observe_interruptible(&cv, &tv, ret, it))
+        interruptible(py, move |it| {
+            let ret = match &ret {
+                Ok(segments) => Returns::Segments(segments),
+                Err(total) => Returns::Total(*total),
+            };
+            inner.observe_returns(&cv, &tv, ret, it)
+        })
     }
 
     /// Appends `contexts` (n, context_dim), `trajectories` (n, k, waypoint_dim) and
-    /// `returns` (n,) to the current waypoint's dataset, without training.
+    /// `returns` (n,), or (n, s) for each sample's segment returns, to the current
+    /// waypoint's dataset, without training.
     fn add_samples(
         &mut self,
         contexts: ArrayIn<'_>,
@@ -208,11 +218,12 @@ impl PyBandit {
         guarded(|| {
             let c = self.inner.config().context_dim();
             let d = self.inner.config().waypoint_dim();
-            let (rv, _) = flat("returns", &returns, &[None])?;
-            let n = rv.len();
+            let (rv, n, segments) = flat_rows("returns", &returns)?;
             let (cv, _) = flat("contexts", &contexts, &[Some(n), Some(c)])?;
             let (tv, ts) = flat("trajectories", &trajectories, &[Some(n), None, Some(d)])?;
-            self.inner.add_samples(&cv, &tv, ts[1], &rv).map_err(to_py)
+            self.inner
+                .add_samples_returns(&cv, &tv, ts[1], &rv, segments)
+                .map_err(to_py)
         })
     }
 

@@ -233,6 +233,36 @@ pub fn flat(
     Ok((v, shape))
 }
 
+/// An argument of shape (n,) or (n, s), flattened: its values, n, and s for the second
+/// form (per-sample returns, or each sample's segment returns).
+pub fn flat_rows(name: &str, a: &ArrayIn<'_>) -> PyResult<(Vec<f64>, usize, Option<usize>)> {
+    let shape = a.real(name)?.as_array().shape().to_vec();
+    match shape[..] {
+        [n] => Ok((flat(name, a, &[None])?.0, n, None)),
+        [n, s] => Ok((flat(name, a, &[None, None])?.0, n, Some(s))),
+        _ => Err(PyValueError::new_err(format!(
+            "{name}: expected shape (n,) (one return per sample) or (n, s) (each sample's \
+             segment returns), got {}",
+            shape_str(&shape)
+        ))),
+    }
+}
+
+/// A return argument: a number (`Ok(Err(total))`, its finiteness left to the engine) or a
+/// 1-D sequence of segment returns (`Ok(Ok(values))`).
+pub fn total_or_segments(name: &str, a: &ArrayIn<'_>) -> PyResult<Result<Vec<f64>, f64>> {
+    let view = a.real(name)?.as_array();
+    match view.ndim() {
+        0 => Ok(Err(view.iter().copied().next().unwrap_or(f64::NAN))),
+        1 => Ok(Ok(flat(name, a, &[None])?.0)),
+        _ => Err(PyValueError::new_err(format!(
+            "{name}: expected a number (the episode's return) or shape (s,) (the return of \
+             each executed segment), got {}",
+            shape_str(view.shape())
+        ))),
+    }
+}
+
 /// An integer argument `v >= min` as a count (ValueError naming `name` otherwise).
 pub fn count(name: &str, v: i64, min: i64) -> PyResult<usize> {
     if v < min {
