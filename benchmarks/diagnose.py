@@ -26,6 +26,12 @@ Reproduce::
     .venv/bin/python benchmarks/diagnose.py --tasks reach-v3,button-press-topdown-v3,push-v3,\\
         drawer-open-v3,pick-place-v3 --seeds 0,1,2 --episodes 200 --workers 2 \\
         --out benchmarks/results/diagnosis
+
+``--suite NAME`` diagnoses a packaged benchmark suite's runs instead (e.g. ``robosuite-paper``
+``--tasks Lift``): the learner is the bench agent ``ours`` (``--method paper``:
+``ours-paper``) built as ``waypoint-rl bench`` builds it, on the suite's env, with the
+suite's budget and evaluation episodes, so a run is the bench's run of the same seed (the
+evaluation is checked against a results file given by ``--expect``).
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ import time
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from importlib.metadata import version
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
@@ -87,18 +93,48 @@ ORACLES: dict[str, Callable[[np.ndarray], list[tuple[np.ndarray, float]]]] = {
     "window-close-v3": lambda c: [(np.r_[0.19, 0, -0.04], 1.0), (np.r_[0, 0, -0.04], 1.0)],
 }
 
+#: Scripted waypoints of suite tasks whose waypoints are in the workspace frame (positions in
+#: metres, not offsets): robosuite Lift, the grasp 1 cm below the cube's centre and the lift
+#: 20 cm above it (tests/test_robosuite.py shows it earns more than the paper's 68.83).
+ORACLES["Lift"] = lambda c: [(c[0:3] + np.r_[0, 0, -0.01], 1.0), (c[0:3] + np.r_[0, 0, 0.2], 1.0)]
+
+
+def _version(package: str) -> str:
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "not installed"
+
 
 def versions() -> dict[str, str]:
     """The versions a probe's result depends on."""
     return {
         "waypoint_rl": version("waypoint_rl"),
         "metaworld": version("metaworld"),
+        "robosuite": _version("robosuite"),
         "mujoco": version("mujoco"),
         "python": platform.python_version(),
     }
 
 
-def _env(task: str, reward: str = "dense") -> Any:
+def suite_task(suite: str, task: str) -> dict[str, Any]:
+    """A packaged suite's task: its TaskSpec fields, training budget and evaluation
+    episodes."""
+    from waypoint_rl.bench.suites import get_suite
+
+    s = get_suite(suite)
+    fields = next((t for t in s.tasks if t["task"] == task), None)
+    if fields is None:
+        raise SystemExit(f"--tasks: {task!r} is not a task of suite {suite!r} ({s.task_names})")
+    return {"fields": fields, "episodes": s.episodes_for(fields), "eval": s.eval_episodes}
+
+
+def _env(task: str, reward: str = "dense", suite: str | None = None, seed: int = 0) -> Any:
+    if suite is not None:
+        from waypoint_rl.baselines.tasks import make_waypoint_env
+        from waypoint_rl.bench.suites import task_spec
+
+        return make_waypoint_env(task_spec(suite_task(suite, task)["fields"]), seed)
     import gymnasium as gym
 
     import waypoint_rl  # noqa: F401  (registers the ids)
@@ -164,6 +200,12 @@ def choice_spread(run: dict[str, Any], waypoint: int, half: int) -> float:
 
 
 def _box(env: Any) -> np.ndarray:
+    """The half-width (metres) of the box a waypoint's position is drawn from: the anchor
+    box, or half the workspace box where the waypoints are in the workspace frame."""
+    if env.get_wrapper_attr("config").anchors is None:
+        robot = env.get_wrapper_attr("robot")
+        lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+        return (hi - lo) / 2.0
     return np.asarray(env.get_wrapper_attr("anchor_box"), dtype=np.float64)
 
 
@@ -184,21 +226,28 @@ def positions(env: Any, context: np.ndarray, actions: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def oracle_actions(task: str, context: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """The scripted waypoints as the agent's normalised actions (anchored frames)."""
-    return np.array(
-        [np.r_[np.clip(off / box, -1, 1), grip] for off, grip in ORACLES[task](context)]
-    )
-
-
-def scripted_success(task: str, episodes: int) -> float:
-    """Success rate of the scripted waypoints on seeded episodes (seeds PROBE_SEED + i)."""
-    env = _env(task)
+def oracle_actions(task: str, context: np.ndarray, env: Any) -> np.ndarray:
+    """The scripted waypoints as the agent's normalised actions: an offset over the anchor
+    box where the waypoint has an anchor, a position over the workspace box where not."""
+    robot = env.get_wrapper_attr("robot")
+    lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
     box = _box(env)
+    script = ORACLES[task](context)
+    out = []
+    for (p, grip), anchor in zip(script, anchor_positions(env, context, len(script)), strict=True):
+        a = 2.0 * (p - lo) / (hi - lo) - 1.0 if anchor is None else p / box
+        out.append(np.r_[np.clip(a, -1, 1), grip])
+    return np.array(out)
+
+
+def scripted_success(task: str, episodes: int, suite: str | None = None) -> float:
+    """Success rate of the scripted waypoints on seeded episodes (seeds PROBE_SEED + i)."""
+    warnings.filterwarnings("ignore")
+    env = _env(task, suite=suite)
     wins = 0
     for i in range(episodes):
         _, info = env.reset(seed=PROBE_SEED + 10_000 + i)
-        for a in oracle_actions(task, info["context"], box):
+        for a in oracle_actions(task, info["context"], env):
             _, _, _, _, info = env.step(a.astype(np.float32))
         wins += bool(info["success"])
     env.close()
@@ -208,12 +257,13 @@ def scripted_success(task: str, episodes: int) -> float:
 def run_one(
     task: str,
     seed: int,
-    episodes: int,
+    episodes: int | None,
     probes: int,
-    eval_episodes: int,
+    eval_episodes: int | None,
     settings: dict[str, Any] | None = None,
     method: str = "paper",
     reward: str = "dense",
+    suite: str | None = None,
 ) -> dict:
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
     warnings.filterwarnings("ignore")
@@ -222,18 +272,40 @@ def run_one(
     from waypoint_rl.cli import evaluate
 
     t0 = time.perf_counter()
-    env = _Record(_env(task, reward))
-    agent = ThompsonEnsemble(
-        env,
-        seed=seed,
-        method=method,
-        **{**scaled_schedule(episodes, method), **(settings or {})},
-    )
+    bench = None
+    if suite is None:
+        env = _Record(_env(task, reward))
+        agent = ThompsonEnsemble(
+            env,
+            seed=seed,
+            method=method,
+            **{**scaled_schedule(episodes, method), **(settings or {})},
+        )
+        total = None
+    else:
+        # The bench's agent, as `waypoint-rl bench` makes it (its settings resolved from the
+        # suite's budget and the overrides), rebuilt on a recording copy of its env.
+        from waypoint_rl.baselines.ours import _VECTOR
+        from waypoint_rl.baselines.registry import make_agent
+        from waypoint_rl.bench.suites import budget_of, task_spec
+
+        st = suite_task(suite, task)
+        total = st["episodes"] if episodes is None else budget_of(st["fields"], episodes)
+        eval_episodes = st["eval"] if eval_episodes is None else eval_episodes
+        reward = st["fields"].get("env_kwargs", {}).get("reward", "the task's own")
+        name = "ours" if method == "default" else f"ours-{method}"
+        bench = make_agent(name, task_spec(st["fields"]), seed, settings, budget=total)
+        used = {k: v for k, v in bench.config.items() if k not in ("budget", "method", *_VECTOR)}
+        episodes = int(used["episodes_per_waypoint"])
+        bench.env.close()
+        env = _Record(_env(task, suite=suite, seed=seed))
+        agent = ThompsonEnsemble(env, seed=seed, method=method, **used)
+        bench.env, bench.agent = env, agent
     box = _box(env)
-    probe_env = _env(task, reward)
+    probe_env = _env(task, reward, suite, seed)
     contexts = [probe_env.reset(seed=PROBE_SEED + j)[1]["context"] for j in range(probes)]
+    oracles = [oracle_actions(task, c, probe_env) for c in contexts]
     probe_env.close()
-    oracles = [oracle_actions(task, c, box) for c in contexts]
     t_max = len(oracles[0])
     series: list[dict[str, Any]] = []
 
@@ -268,12 +340,25 @@ def run_one(
             }
         )
 
-    agent.learn(on_episode=probe)
-    train_s = time.perf_counter() - t0
-    result = evaluate(agent, eval_episodes, seed=1_000_000)
+    if bench is None:
+        agent.learn(on_episode=probe)
+        train_s = time.perf_counter() - t0
+        result = evaluate(agent, eval_episodes, seed=1_000_000)
+    else:  # as the bench trains and evaluates it
+        from waypoint_rl.bench.results import EVAL_SEED
+
+        agent.learn(total_episodes=total, on_episode=probe, reset_num_timesteps=False)
+        train_s = time.perf_counter() - t0
+        result = bench.evaluate(eval_episodes, seed=EVAL_SEED)
+        bench.env = None  # closed below
+        bench.close()
     env.close()
     return {
         "task": task,
+        "suite": suite,
+        "agent": None if bench is None else bench.name,
+        "eval_episodes": eval_episodes,
+        "train_episodes": len(series),
         "seed": seed,
         "num_waypoints": t_max,
         "reward": reward,
@@ -364,6 +449,24 @@ def plot(task: str, runs: list[dict[str, Any]], tolerance: float, path: Path) ->
     plt.close(fig)
 
 
+def _records(path: str, runs: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any]]:
+    """The evaluations of the finished bench records in ``path`` of the diagnosed runs (the
+    same suite, agent, task, seed, training and evaluation episodes), by (task, seed)."""
+    want = {
+        (r["suite"], r["agent"], r["task"], r["seed"], r["train_episodes"], r["eval_episodes"])
+        for r in runs
+    }
+    out = {}
+    for line in Path(path).read_text().splitlines():
+        if not line.strip():
+            continue
+        r = json.loads(line)
+        key = (r.get("suite"), r.get("agent"), r.get("task"), r.get("seed"))
+        if r.get("status") == "ok" and (*key, r.get("episodes"), r.get("eval_episodes")) in want:
+            out[(r["task"], int(r["seed"]))] = r["eval"]
+    return out
+
+
 def _cell(v: Any) -> str:
     if v is None:
         return "—"
@@ -376,10 +479,17 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", default=",".join(TASKS))
     p.add_argument("--seeds", default="0,1,2")
-    p.add_argument("--episodes", type=int, default=200, help="episodes per waypoint")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="episodes per waypoint (default 200; with --suite, the suite's budget)",
+    )
     p.add_argument("--probes", type=int, default=10, help="fixed probe contexts")
     p.add_argument("--tolerance", type=float, default=0.03, help="metres: 'found'")
-    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument(
+        "--eval-episodes", type=int, default=None, help="default 50; with --suite, the suite's"
+    )
     p.add_argument("--scripted-episodes", type=int, default=20)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument(
@@ -401,15 +511,36 @@ def main(argv: list[str] | None = None) -> int:
         choices=("dense", "object-goal", "success"),
         help="the tasks' reward (waypoint_rl.robots.metaworld.REWARDS; dense: Meta-World's)",
     )
+    p.add_argument(
+        "--suite",
+        default=None,
+        help="diagnose a packaged bench suite's runs (e.g. robosuite-paper): the bench's agent, "
+        "env, budget and evaluation (--episodes and --eval-episodes change the last two; "
+        "--reward does not apply)",
+    )
+    p.add_argument(
+        "--expect",
+        default=None,
+        metavar="RESULTS.jsonl",
+        help="with --suite: the bench results holding the same runs; each run's evaluation "
+        "is shown beside the record's (equal: the diagnosed run is the benchmark's)",
+    )
     p.add_argument("--out", default="benchmarks/results/diagnosis")
     args = p.parse_args(argv)
     from waypoint_rl.cli import parse_settings
 
     settings = parse_settings(args.set)
+    if args.suite is None:
+        args.episodes = 200 if args.episodes is None else args.episodes
+        args.eval_episodes = 50 if args.eval_episodes is None else args.eval_episodes
     tasks = [t for t in args.tasks.split(",") if t]
+    if args.suite is None and args.expect is not None:
+        raise SystemExit("--expect: only with --suite (the bench records of the same runs)")
     for t in tasks:
         if t not in ORACLES:
             raise SystemExit(f"--tasks: {t!r} has no scripted waypoints (one of {list(ORACLES)})")
+        if args.suite is not None:
+            suite_task(args.suite, t)  # refuses a task the suite lacks
     seeds = [int(s) for s in args.seeds.split(",") if s]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -418,7 +549,9 @@ def main(argv: list[str] | None = None) -> int:
     git = git_commit(Path(__file__).resolve().parent)  # the tree the runs start from
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        scripted = {t: pool.submit(scripted_success, t, args.scripted_episodes) for t in tasks}
+        scripted = {
+            t: pool.submit(scripted_success, t, args.scripted_episodes, args.suite) for t in tasks
+        }
         futures = [
             pool.submit(
                 run_one,
@@ -430,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
                 settings,
                 args.method,
                 args.reward,
+                args.suite,
             )
             for t in tasks
             for s in seeds
@@ -437,6 +571,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [f.result() for f in futures]
         scripted_rate = {t: f.result() for t, f in scripted.items()}
     wall = time.perf_counter() - t0
+    expected = _records(args.expect, runs) if args.expect else {}
     command = " ".join([".venv/bin/python", "benchmarks/diagnose.py", *sys.argv[1:]])
     meta = {
         "command": command,
@@ -444,6 +579,8 @@ def main(argv: list[str] | None = None) -> int:
         "episodes_per_waypoint": args.episodes,
         "method": args.method,
         "reward": args.reward,
+        "suite": args.suite,
+        "expect": args.expect,
         "settings": settings,
         "probes": args.probes,
         "probe_seed": PROBE_SEED,
@@ -454,14 +591,27 @@ def main(argv: list[str] | None = None) -> int:
         "versions": versions(),
     }
     (out / "diagnosis.json").write_text(json.dumps({"meta": meta, "runs": runs}))
+    if args.suite is None:
+        setup = (
+            f"Budget: {args.episodes} episodes per waypoint, method {args.method!r} with its "
+            "schedule scaled" + (f", with {json.dumps(settings)}" if settings else "") + "; "
+            f"the tasks' presets (object frames, success bonus 500), reward {args.reward!r}. "
+        )
+    else:
+        setup = (
+            f"The bench suite {args.suite!r}: its agent {runs[0]['agent']!r}"
+            + (f" with {json.dumps(settings)}" if settings else "")
+            + ", env, budget ("
+            + ", ".join(sorted({f"{r['task']} {r['episodes_per_waypoint']}" for r in runs}))
+            + " episodes per waypoint) and evaluation "
+            f"({runs[0]['eval_episodes']} episodes from the bench's evaluation seed), as "
+            "`waypoint-rl bench` runs them. "
+        )
     lines = [
         "# Diagnosis: what the learner believed and did",
         "",
         f"Command: `{command}`  ",
-        f"Budget: {args.episodes} episodes per waypoint, method {args.method!r} with its "
-        "schedule scaled" + (f", with {json.dumps(settings)}" if settings else "") + "; the "
-        f"tasks' presets (object frames, success bonus 500), reward {args.reward!r}. "
-        "Probes: the greedy plan on "
+        setup + "Probes: the greedy plan on "
         f"{args.probes} fixed contexts (reset seeds {PROBE_SEED}…) after every training "
         f"episode. 'Found': the greedy waypoint within {args.tolerance * 100:.0f} cm of the "
         "scripted one (mean over probes). Spread: standard deviation of the members' "
@@ -479,6 +629,32 @@ def main(argv: list[str] | None = None) -> int:
         + ", ".join(f"{t} {100 * r:.0f} %" for t, r in scripted_rate.items())
         + ".",
         "",
+    ]
+    if expected:
+        lines += [
+            f"The same runs in `{args.expect}` (the benchmark's records): evaluation here "
+            "against there.",
+            "",
+            "| task | seed | eval return here | in the record | eval success here | "
+            "in the record |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for run in runs:
+            rec = expected.get((run["task"], run["seed"]))
+            there = (
+                ("—", "—")
+                if rec is None
+                else (
+                    f"{rec['mean_return']:.2f}",
+                    f"{100 * rec['success_rate']:.0f} %",
+                )
+            )
+            lines.append(
+                f"| {run['task']} | {run['seed']} | {run['eval_return']:.2f} | {there[0]} | "
+                f"{100 * run['eval_success']:.0f} % | {there[1]} |"
+            )
+        lines.append("")
+    lines += [
         "| task | seed | eval success | waypoint | found at (phase) | lost at (phase) | "
         "near at end | final dist (m) | min dist (m) | final spread | belief gap | "
         "Thompson's choices spread (1st / 2nd half, of uniform) |",

@@ -94,6 +94,54 @@ def test_diagnose_records_the_executed_waypoints_under_a_flat_reward(tmp_path):
     assert "reward 'success'" in md and "Thompson's choices spread" in md
 
 
+def test_diagnose_a_suite_run_is_the_benchmarks_run(tmp_path):
+    """``--suite``: the bench's agent on the suite's env (robosuite Lift, workspace-frame
+    waypoints); the diagnosed run evaluates exactly as the bench's record of the same seed
+    and budget, and the workspace-frame scripted waypoints lift the cube."""
+    results = tmp_path / "bench.jsonl"
+    bench = subprocess.run(
+        [
+            *(str(Path(sys.executable).parent / "waypoint-rl"), "bench"),
+            *("--suite", "robosuite-paper", "--tasks", "Lift", "--agents", "ours"),
+            *("--seeds", "1", "--workers", "0", "--episodes-per-waypoint", "3"),
+            *("--eval-episodes", "2", "--out", str(results), "--no-progress", "--no-strips"),
+        ],
+        cwd=tmp_path,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert bench.returncode == 0, bench.stdout[-2000:] + bench.stderr[-4000:]
+    (record,) = [json.loads(x) for x in results.read_text().splitlines()]
+    diag = tmp_path / "diag"
+    run(
+        "diagnose.py",
+        *("--suite", "robosuite-paper", "--tasks", "Lift", "--seeds", "0", "--method"),
+        *("default", "--episodes", "3", "--eval-episodes", "2", "--probes", "1"),
+        *("--scripted-episodes", "2", "--workers", "1", "--expect", str(results)),
+        *("--out", str(diag)),
+    )
+    data = json.loads((diag / "diagnosis.json").read_text())
+    (r,) = data["runs"]
+    assert (r["suite"], r["agent"], r["train_episodes"]) == ("robosuite-paper", "ours", 6)
+    assert r["eval_return"] == record["eval"]["mean_return"]
+    assert data["meta"]["scripted_success"]["Lift"] == 1.0
+    md = (diag / "diagnosis.md").read_text()
+    assert f"| Lift | 0 | {r['eval_return']:.2f} | {record['eval']['mean_return']:.2f} |" in md
+    # Not a run of the file: the comparison says so instead of matching another budget.
+    other = tmp_path / "other"
+    run(
+        "diagnose.py",
+        *("--suite", "robosuite-paper", "--tasks", "Lift", "--seeds", "0", "--method"),
+        *("default", "--episodes", "2", "--eval-episodes", "2", "--probes", "1"),
+        *("--scripted-episodes", "1", "--workers", "1", "--expect", str(results)),
+        *("--out", str(other)),
+    )
+    assert "| Lift | 0 |" in (other / "diagnosis.md").read_text()
+    assert "| — | " in (other / "diagnosis.md").read_text()
+
+
 def test_myopia_probe_writes_its_table(tmp_path):
     out = tmp_path / "myopia"
     run("myopia.py", "--tasks", "drawer-open-v3", "--grid", "2", "--seeds", "0", "--out", str(out))
