@@ -189,6 +189,17 @@ pub enum Returns<'a> {
     Segments(&'a [f64]),
 }
 
+impl<'a> Returns<'a> {
+    /// One episode's row of a batch of returns: its segments when the batch carries a
+    /// segment count, else its total (the row's one value).
+    fn of_row(row: &'a [f64], segments: Option<usize>) -> Self {
+        match segments {
+            Some(_) => Returns::Segments(row),
+            None => Returns::Total(row[0]),
+        }
+    }
+}
+
 /// Later returns a row of waypoint `j`'s dataset keeps: the waypoints after `j`, when
 /// episodes are carried with their return up to each waypoint (`learn_on_prefix` with
 /// `execute_tail` and `carry_tail_episodes`); none otherwise.
@@ -983,21 +994,15 @@ impl SequentialBandit {
             ));
         }
         let per = trajectories.len() / k;
-        fn one(r: &[f64], segments: Option<usize>) -> Returns<'_> {
-            match segments {
-                Some(_) => Returns::Segments(r),
-                None => Returns::Total(r[0]),
-            }
-        }
         if k == 1 {
-            let ret = one(returns, segments);
+            let ret = Returns::of_row(returns, segments);
             return self.observe_one("returns", contexts, trajectories, ret, it);
         }
         check_finite("returns", returns)?;
         if self.done() {
             for (t, r) in trajectories.chunks_exact(per).zip(returns.chunks_exact(s)) {
                 let rows = self.check_trajectory(t, 1)?;
-                self.targets("returns", one(r, segments), rows)?;
+                self.targets("returns", Returns::of_row(r, segments), rows)?;
             }
             self.total_episodes += k as u64;
             return Ok(());
@@ -1238,12 +1243,8 @@ impl SequentialBandit {
             let ctx = self.normalized_context(&contexts[r * c..(r + 1) * c])?;
             let t = &trajectories[r * per..(r + 1) * per];
             let executed = self.check_trajectory(t, i + 1)?;
-            let ret = match segments {
-                Some(_) => Returns::Segments(ret),
-                None => Returns::Total(ret[0]),
-            };
             let (target, later) = self
-                .targets("returns", ret, executed)
+                .targets("returns", Returns::of_row(ret, segments), executed)
                 .map_err(|e| at_index(e, r))?;
             rows.push((self.model_input(&ctx, t, i + 1), target, later));
         }
