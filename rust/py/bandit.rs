@@ -8,7 +8,7 @@ use super::convert::{
     array2, at_most_entries, count, detached, flat, flat_rows, from_kwargs_over, guarded,
     interruptible, seed_of, to_dict, to_py, total_or_segments, ArrayIn,
 };
-use crate::bandit::{BanditConfig, Bounds, Phase, Returns, SequentialBandit, Settings, METHODS};
+use crate::bandit::{BanditConfig, Bounds, Phase, SequentialBandit, Settings, METHODS};
 use crate::limits;
 
 /// The sequential waypoint bandit of the paper (Algorithm 1): plan a trajectory of
@@ -198,11 +198,7 @@ impl PyBandit {
         )?;
         let inner = &mut self.inner;
         interruptible(py, move |it| {
-            let ret = match &ret {
-                Ok(segments) => Returns::Segments(segments),
-                Err(total) => Returns::Total(*total),
-            };
-            inner.observe_returns(&cv, &tv, ret, it)
+            inner.observe_returns(&cv, &tv, ret.as_returns(), it)
         })
     }
 

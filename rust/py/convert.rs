@@ -20,6 +20,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use serde_path_to_error::{Path, Segment};
 
+use crate::bandit::Returns;
 use crate::error::Error;
 use crate::interrupt::Interrupt;
 
@@ -248,13 +249,31 @@ pub fn flat_rows(name: &str, a: &ArrayIn<'_>) -> PyResult<(Vec<f64>, usize, Opti
     }
 }
 
-/// A return argument: a number (`Ok(Err(total))`, its finiteness left to the engine) or a
-/// 1-D sequence of segment returns (`Ok(Ok(values))`).
-pub fn total_or_segments(name: &str, a: &ArrayIn<'_>) -> PyResult<Result<Vec<f64>, f64>> {
+/// A return argument as passed: the episode's total or its segment returns (owned; the
+/// engine borrows it as [`Returns`]).
+pub enum ReturnArg {
+    Total(f64),
+    Segments(Vec<f64>),
+}
+
+impl ReturnArg {
+    pub fn as_returns(&self) -> Returns<'_> {
+        match self {
+            ReturnArg::Total(t) => Returns::Total(*t),
+            ReturnArg::Segments(s) => Returns::Segments(s),
+        }
+    }
+}
+
+/// A return argument: a number (its finiteness left to the engine) or a 1-D sequence of
+/// segment returns.
+pub fn total_or_segments(name: &str, a: &ArrayIn<'_>) -> PyResult<ReturnArg> {
     let view = a.real(name)?.as_array();
     match view.ndim() {
-        0 => Ok(Err(view.iter().copied().next().unwrap_or(f64::NAN))),
-        1 => Ok(Ok(flat(name, a, &[None])?.0)),
+        0 => Ok(ReturnArg::Total(
+            view.iter().copied().next().unwrap_or(f64::NAN),
+        )),
+        1 => Ok(ReturnArg::Segments(flat(name, a, &[None])?.0)),
         _ => Err(PyValueError::new_err(format!(
             "{name}: expected a number (the episode's return) or shape (s,) (the return of \
              each executed segment), got {}",
