@@ -478,7 +478,6 @@ class ThompsonEnsemble:
             yield_info, timesteps = [], 0
             for j in range(len(trajectory)):
                 _, r, term, trunc, info = env.step(trajectory[j].astype(np.float32))
-                ret += r
                 segments.append(float(r))
                 executed += 1
                 timesteps += 1
@@ -486,6 +485,7 @@ class ThompsonEnsemble:
                 yield_info.append((r, done, info))
                 if term or trunc:
                     break
+            ret = sum(segments)
             steps, success = info["total_low_level_steps"], bool(info["success"])
         row = _episode_row(
             episode,
@@ -567,7 +567,6 @@ class ThompsonEnsemble:
             _, r, _, _, vinfo = env.step(full)
             infos = _split_vector_info(vinfo, big_k)[:n]
             ret[:] = np.asarray(r, dtype=np.float64)[:n]
-            segments = np.zeros((n, rows_n))
             for e, i in enumerate(infos):
                 seg = i.get("segment_returns", [ret[e]])[:rows_n]
                 segments[e, : len(seg)] = seg
