@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from diagnose import _box, _env, oracle_actions, versions
+from diagnose import _env, oracle_actions, versions
 
 from waypoint_rl.bench.runner import git_commit
 
@@ -41,12 +41,11 @@ TASKS = ("button-press-topdown-v3", "push-v3", "drawer-open-v3", "pick-place-v3"
 
 def probe(task: str, grid: int, seeds: list[int], near: float) -> dict[str, Any]:
     env = _env(task)
-    box = _box(env)
     axis = np.linspace(-1.0, 1.0, grid)
     rows = []
     for seed in seeds:
         _, info = env.reset(seed=seed)
-        scripted = oracle_actions(task, info["context"], box)
+        scripted = oracle_actions(task, info["context"], env)
         grip = scripted[0, 3]
         for x, y, z in itertools.product(axis, axis, axis):
             first = np.array([x, y, z, grip], dtype=np.float32)

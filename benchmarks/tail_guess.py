@@ -41,12 +41,13 @@ FIRST = ("scripted", "8 cm behind", "uniform")
 SECOND = ("scripted", "tail")
 
 
-def _first(rule: str, context: np.ndarray, box: np.ndarray, rng: np.random.Generator) -> Any:
-    from diagnose import oracle_actions
+def _first(rule: str, context: np.ndarray, env: Any, rng: np.random.Generator) -> Any:
+    from diagnose import _box, oracle_actions
 
     if rule == "uniform":
         return rng.uniform(-1.0, 1.0, 4)  # the gripper command too, as the random phase
-    scripted = oracle_actions(TASK, context, box)[0]
+    scripted = oracle_actions(TASK, context, env)[0]
+    box = _box(env)
     if rule == "scripted":
         return scripted
     puck, goal = context[0:3], context[6:9]
@@ -56,10 +57,9 @@ def _first(rule: str, context: np.ndarray, box: np.ndarray, rng: np.random.Gener
 
 
 def measure(reward: str, episodes: int) -> list[dict[str, Any]]:
-    from diagnose import PROBE_SEED, _box, _env, oracle_actions
+    from diagnose import PROBE_SEED, _env, oracle_actions
 
     env = _env(TASK, reward)
-    box = _box(env)
     rows = []
     for first in FIRST:
         for second in SECOND:
@@ -68,8 +68,8 @@ def measure(reward: str, episodes: int) -> list[dict[str, Any]]:
             for i in range(episodes):
                 _, info = env.reset(seed=PROBE_SEED + 10_000 + i)
                 context = np.asarray(info["context"], float)
-                plan = oracle_actions(TASK, context, box)
-                plan[0] = _first(first, context, box, rng)
+                plan = oracle_actions(TASK, context, env)
+                plan[0] = _first(first, context, env, rng)
                 if second == "tail":  # the box's centre (the goal), the gripper held
                     plan[1] = np.r_[0.0, 0.0, 0.0, plan[0][3]]
                 total = 0.0
