@@ -199,12 +199,17 @@ def choice_spread(run: dict[str, Any], waypoint: int, half: int) -> float:
     return float(np.mean(o.std(axis=0) / (np.asarray(run["box"]) / np.sqrt(3.0))))
 
 
+def _workspace(env: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The position part (metres) of the waypoint box: its low and high corners."""
+    robot = env.get_wrapper_attr("robot")
+    return np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+
+
 def _box(env: Any) -> np.ndarray:
     """The half-width (metres) of the box a waypoint's position is drawn from: the anchor
     box, or half the workspace box where the waypoints are in the workspace frame."""
     if env.get_wrapper_attr("config").anchors is None:
-        robot = env.get_wrapper_attr("robot")
-        lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+        lo, hi = _workspace(env)
         return (hi - lo) / 2.0
     return np.asarray(env.get_wrapper_attr("anchor_box"), dtype=np.float64)
 
@@ -213,9 +218,8 @@ def positions(env: Any, context: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """Where the hand is sent: the workspace positions of normalised waypoints for
     ``context`` (the anchor at reset plus the offset, clipped to the waypoint box, as the
     wrapper executes them). Offsets alone would mislead where the box clips them."""
-    robot = env.get_wrapper_attr("robot")
     box = _box(env)
-    lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+    lo, hi = _workspace(env)
     out = []
     for a, anchor in zip(actions, anchor_positions(env, context, len(actions)), strict=True):
         a = np.clip(a[:3], -1.0, 1.0)
@@ -229,8 +233,7 @@ def positions(env: Any, context: np.ndarray, actions: np.ndarray) -> np.ndarray:
 def oracle_actions(task: str, context: np.ndarray, env: Any) -> np.ndarray:
     """The scripted waypoints as the agent's normalised actions: an offset over the anchor
     box where the waypoint has an anchor, a position over the workspace box where not."""
-    robot = env.get_wrapper_attr("robot")
-    lo, hi = np.asarray(robot.waypoint_low[:3]), np.asarray(robot.waypoint_high[:3])
+    lo, hi = _workspace(env)
     box = _box(env)
     script = ORACLES[task](context)
     out = []
@@ -284,7 +287,7 @@ def run_one(
         total = None
     else:
         # The bench's agent, as `waypoint-rl bench` makes it (its settings resolved from the
-        # suite's budget and the overrides), rebuilt on a recording copy of its env.
+        # suite's budget and the overrides), rebuilt on its env wrapped to record episodes.
         from waypoint_rl.baselines.ours import _VECTOR
         from waypoint_rl.baselines.registry import make_agent
         from waypoint_rl.bench.suites import budget_of, task_spec
@@ -297,8 +300,7 @@ def run_one(
         bench = make_agent(name, task_spec(st["fields"]), seed, settings, budget=total)
         used = {k: v for k, v in bench.config.items() if k not in ("budget", "method", *_VECTOR)}
         episodes = int(used["episodes_per_waypoint"])
-        bench.env.close()
-        env = _Record(_env(task, suite=suite, seed=seed))
+        env = _Record(bench.env)
         agent = ThompsonEnsemble(env, seed=seed, method=method, **used)
         bench.env, bench.agent = env, agent
     box = _box(env)
@@ -456,11 +458,10 @@ def _records(path: str, runs: list[dict[str, Any]]) -> dict[tuple[str, int], dic
         (r["suite"], r["agent"], r["task"], r["seed"], r["train_episodes"], r["eval_episodes"])
         for r in runs
     }
+    from waypoint_rl.bench.results import read_records
+
     out = {}
-    for line in Path(path).read_text().splitlines():
-        if not line.strip():
-            continue
-        r = json.loads(line)
+    for r in read_records(path):
         key = (r.get("suite"), r.get("agent"), r.get("task"), r.get("seed"))
         if r.get("status") == "ok" and (*key, r.get("episodes"), r.get("eval_episodes")) in want:
             out[(r["task"], int(r["seed"]))] = r["eval"]
