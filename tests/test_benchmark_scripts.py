@@ -142,6 +142,29 @@ def test_diagnose_a_suite_run_is_the_benchmarks_run(tmp_path):
     assert "| — | " in (other / "diagnosis.md").read_text()
 
 
+def test_train_phases_prints_each_runs_blocks_from_its_record(tmp_path):
+    """Blocks of a run's own training episodes: a record written here with known successes
+    and returns, split by --block and by its episodes per waypoint (the default)."""
+    record = {
+        "status": "ok",
+        "suite": "s",
+        "task": "t",
+        "agent": "ours",
+        "seed": 3,
+        "config": {"agent": {"episodes_per_waypoint": 4}},
+        "train": {"successes": [0, 0, 1, 1, 1, 1, 1, 0], "returns": [0, 2, 4, 6, 8, 8, 8, 0]},
+    }
+    other = {**record, "agent": "sac", "seed": 4}
+    path = tmp_path / "r.jsonl"
+    path.write_text(json.dumps(record) + "\n" + json.dumps(other) + "\n")
+    text = run("train_phases.py", str(path), "--agents", "ours")
+    assert f"| {path} | t | ours | 3 | 0-3 | 50.0 % | 3.0 |" in text
+    assert f"| {path} | t | ours | 3 | 4-7 | 75.0 % | 6.0 |" in text
+    assert "| sac |" not in text
+    text = run("train_phases.py", str(path), "--seeds", "4", "--block", "8")
+    assert f"| {path} | t | sac | 4 | 0-7 | 62.5 % | 4.5 |" in text and "| ours |" not in text
+
+
 def test_myopia_probe_writes_its_table(tmp_path):
     out = tmp_path / "myopia"
     run("myopia.py", "--tasks", "drawer-open-v3", "--grid", "2", "--seeds", "0", "--out", str(out))
