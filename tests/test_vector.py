@@ -246,6 +246,40 @@ def test_the_cli_trains_and_resumes_on_k_envs(tmp_path):
     assert big.returncode != 0 and "--num-envs 10:" in big.stderr and "num_envs <= 9" in big.stderr
 
 
+class _CtrlCInStep(gym.Wrapper):
+    """Sends its parent process a Ctrl-C from inside its ``at``-th step, then takes a while
+    to reply: the SIGINT lands while the parent waits on the async vector env's step."""
+
+    def __init__(self, env, at):
+        super().__init__(env)
+        self.calls, self.at = 0, at
+
+    def step(self, action):
+        self.calls += 1
+        if self.calls == self.at:
+            os.kill(os.getppid(), signal.SIGINT)
+            time.sleep(0.3)
+        return self.env.step(action)
+
+
+def test_a_ctrl_c_inside_an_async_step_stops_between_calls_and_learning_goes_on(capfd):
+    """A Ctrl-C in a notebook reaches the learner's process only, often while it waits on its
+    sub-envs. It is raised once that vector call is done, so the env is left with no reply
+    unread: the same agent and env learn on, to exactly the uninterrupted result."""
+    straight = trained(vec(2, "async"))
+    fns = [lambda: _CtrlCInStep(gym.make(REACH, **ENV_KW), at=3), lambda: gym.make(REACH, **ENV_KW)]
+    env = gym.vector.AsyncVectorEnv(fns)
+    agent = ThompsonEnsemble(env, seed=3, **small())
+    with pytest.raises(KeyboardInterrupt):
+        agent.learn()
+    assert agent.num_episodes == 2  # the round it stopped in was not observed
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    agent.learn(reset_num_timesteps=False)
+    assert agent.bandit.to_bytes() == straight.bandit.to_bytes()
+    env.close()
+    assert "Traceback" not in capfd.readouterr().err
+
+
 def test_ctrl_c_on_async_sub_envs_checkpoints_and_resumes_to_the_same_run(tmp_path):
     """Ctrl-C in a terminal reaches the whole process group, so the async sub-envs' processes
     end too: the run still checkpoints at the interrupt, exits 130 without a traceback, and

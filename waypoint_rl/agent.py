@@ -39,8 +39,10 @@ import contextlib
 import io
 import json
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 import zipfile
 import zlib
@@ -201,6 +203,36 @@ def _episode_row(
         "waypoints_executed": int(executed),
         "seed": int(seed),
     }
+
+
+@contextlib.contextmanager
+def _ctrl_c_after_the_call() -> Any:
+    """Hold a Ctrl-C (SIGINT) that lands inside the block until the block is done, then raise
+    it. Around one call of an async vector env: interrupted between sending its command and
+    reading the sub-envs' replies, the env would be left with replies it never reads, and
+    closing it would then race its sub-envs' last replies (a broken pipe in their processes).
+    A second Ctrl-C inside the block raises at once. Only in the main thread, and only where
+    SIGINT still has Python's default handler (a user's own handler is left alone)."""
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        if held:
+            raise KeyboardInterrupt
+        held.append(signum)
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held:
+        raise KeyboardInterrupt
 
 
 def _split_vector_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
@@ -547,10 +579,12 @@ class ThompsonEnsemble:
         seeds = [self._episode_seed(first + j) for j in range(big_k)]
         horizon, d = self.spec["num_waypoints"], self.spec["waypoint_dim"]
         bandit_mode = self.spec["mode"] == "bandit"
-        if bandit_mode:
-            _, info = env.reset(seed=seeds, options={"num_waypoints": self._executed_waypoints()})
-        else:
-            _, info = env.reset(seed=seeds)
+        with _ctrl_c_after_the_call():
+            if bandit_mode:
+                options = {"num_waypoints": self._executed_waypoints()}
+                _, info = env.reset(seed=seeds, options=options)
+            else:
+                _, info = env.reset(seed=seeds)
         contexts = np.asarray(info["context"], dtype=np.float64).reshape(big_k, -1)[:n]
         phase_index = self.bandit.current_waypoint
         plans = self.bandit.plan_batch(contexts, explore=True)
@@ -564,7 +598,8 @@ class ThompsonEnsemble:
         if bandit_mode:
             full = np.zeros((big_k, horizon, d), np.float32)
             full[:n, :rows_n] = trajs
-            _, r, _, _, vinfo = env.step(full)
+            with _ctrl_c_after_the_call():
+                _, r, _, _, vinfo = env.step(full)
             infos = _split_vector_info(vinfo, big_k)[:n]
             ret[:] = np.asarray(r, dtype=np.float64)[:n]
             for e, i in enumerate(infos):
@@ -581,7 +616,8 @@ class ThompsonEnsemble:
             for j in range(rows_n):
                 actions = np.zeros((big_k, d), np.float32)
                 actions[:n] = trajs[:, j]
-                _, r, term, trunc, vinfo = env.step(actions)
+                with _ctrl_c_after_the_call():
+                    _, r, term, trunc, vinfo = env.step(actions)
                 infos = _split_vector_info(vinfo, big_k)[:n]
                 r = np.where(live, np.asarray(r, dtype=np.float64)[:n], 0.0)
                 ended = live & (np.asarray(term)[:n] | np.asarray(trunc)[:n] | (j == rows_n - 1))
