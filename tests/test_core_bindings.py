@@ -292,6 +292,10 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"execute_tail": "yes"}, TypeError, "execute_tail: "),
         ({"carry_tail_episodes": 0}, TypeError, "carry_tail_episodes: "),
         ({"learn_on_prefix": None}, TypeError, "learn_on_prefix: "),
+        ({"whole_return_after": 1.5}, ValueError, "whole_return_after: expected a fraction"),
+        ({"whole_return_after": -0.5}, ValueError, "whole_return_after: expected a fraction"),
+        ({"whole_return_after": float("nan")}, ValueError, "whole_return_after: "),
+        ({"whole_return_after": "half"}, TypeError, "whole_return_after: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -341,6 +345,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "execute_tail": False,
         "carry_tail_episodes": False,
         "learn_on_prefix": False,
+        "whole_return_after": 1.0,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

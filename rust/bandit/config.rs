@@ -217,6 +217,16 @@ pub struct Settings {
     /// waypoint is then learned on its prefix anyway.
     #[serde(deserialize_with = "strict_bool")]
     pub learn_on_prefix: bool,
+    /// With `learn_on_prefix` and `carry_tail_episodes`: once a waypoint other than the last
+    /// has observed this fraction of its episodes, its reward models are trained on the
+    /// return of the whole trajectory instead of its prefix's for the rest of its phase
+    /// (every row already keeps that return as its last later return). The prefix return
+    /// finds the waypoint where it scores the waypoint's own progress; the whole return then
+    /// moves it to where the later waypoints can earn the most (look-ahead), and scores it
+    /// where the prefix earns the same everywhere (a reward for the object's distance to its
+    /// goal only). In [0, 1]: 1 keeps the prefix return to the end of the phase, 0 learns on
+    /// the whole return from the start.
+    pub whole_return_after: f64,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -315,6 +325,7 @@ impl Settings {
             execute_tail: false,
             carry_tail_episodes: false,
             learn_on_prefix: false,
+            whole_return_after: 1.0,
             seed: 0,
         }
     }
@@ -379,7 +390,7 @@ pub struct BanditConfig<E = EnsembleConfig, P = PlanConfig> {
 
 /// How plans use the frozen waypoints' ensembles and what they execute (see the namesakes
 /// in [`Settings`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlanConfig {
     pub joint_plan: bool,
     /// Added in state format 4, as is the next.
@@ -387,6 +398,43 @@ pub struct PlanConfig {
     pub carry_tail_episodes: bool,
     /// Added in state format 5.
     pub learn_on_prefix: bool,
+    /// Added in state format 6.
+    pub whole_return_after: f64,
+}
+
+impl Default for PlanConfig {
+    /// The paper's planner: one waypoint at a time, each learned on its prefix.
+    fn default() -> Self {
+        Self {
+            joint_plan: false,
+            execute_tail: false,
+            carry_tail_episodes: false,
+            learn_on_prefix: false,
+            whole_return_after: 1.0,
+        }
+    }
+}
+
+/// [`PlanConfig`] as state format 5 stored it (read as a learner that keeps the prefix
+/// return to the end of each phase: `whole_return_after` 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanConfigV5 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+}
+
+impl From<PlanConfigV5> for PlanConfig {
+    fn from(v: PlanConfigV5) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: 1.0,
+        }
+    }
 }
 
 /// [`PlanConfig`] as state format 4 stored it (read as a learner without
@@ -404,7 +452,7 @@ impl From<PlanConfigV4> for PlanConfig {
             joint_plan: v.joint_plan,
             execute_tail: v.execute_tail,
             carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: false,
+            ..PlanConfig::default()
         }
     }
 }
@@ -550,6 +598,7 @@ impl BanditConfig {
             execute_tail,
             carry_tail_episodes,
             learn_on_prefix,
+            whole_return_after,
             seed,
         } = settings;
         Self {
@@ -598,6 +647,7 @@ impl BanditConfig {
                 execute_tail,
                 carry_tail_episodes,
                 learn_on_prefix,
+                whole_return_after,
             },
         }
     }
@@ -645,6 +695,7 @@ impl BanditConfig {
             execute_tail: self.plan.execute_tail,
             carry_tail_episodes: self.plan.carry_tail_episodes,
             learn_on_prefix: self.plan.learn_on_prefix,
+            whole_return_after: self.plan.whole_return_after,
             seed: self.seed,
         }
     }
@@ -837,6 +888,13 @@ impl BanditConfig {
         prob("noise_prob", self.noise_prob)?;
         prob("gripper_flip_prob", self.gripper_flip_prob)?;
         prob("reset_prob", self.reset_prob)?;
+        let f = self.plan.whole_return_after;
+        if !(0.0..=1.0).contains(&f) {
+            return Err(invalid(
+                "whole_return_after",
+                format!("expected a fraction of the waypoint's episodes in [0, 1], got {f}"),
+            ));
+        }
         for (name, v) in [
             ("start_sigma", self.start_sigma),
             ("noise_sigma", self.noise_sigma),
@@ -888,6 +946,11 @@ mod tests {
         let mut c = base.clone();
         c.noise_prob = 1.5;
         assert!(name(c).starts_with("noise_prob:"));
+        for f in [-0.1, 1.5, f64::NAN] {
+            let mut c = base.clone();
+            c.plan.whole_return_after = f;
+            assert!(name(c).starts_with("whole_return_after: expected a fraction"));
+        }
         let mut c = base.clone();
         c.gripper_index = Some(3);
         assert!(name(c).starts_with("gripper_index:"));
@@ -975,6 +1038,7 @@ mod tests {
             execute_tail: true,
             carry_tail_episodes: true,
             learn_on_prefix: true,
+            whole_return_after: 0.25,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

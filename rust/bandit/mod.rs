@@ -167,10 +167,27 @@ impl Dataset {
         self.norm = norm;
     }
 
-    /// The last `n` inputs of the best row: its last waypoint (`n` = the waypoint's
-    /// dimension: "the best waypoint seen so far") or its whole trajectory.
-    fn best_tail(&self, n: usize) -> Option<Vec<f64>> {
-        self.best.map(|b| {
+    /// The row of the highest target: the one kept as rows are pushed, or with `whole`
+    /// (and later returns kept) the row of the highest whole return, its last later return
+    /// (the first of equals, as `push` keeps it).
+    fn best_row(&self, whole: bool) -> Option<usize> {
+        let ld = self.later_dim;
+        if !whole || ld == 0 {
+            return self.best;
+        }
+        let mut best: Option<(usize, f32)> = None;
+        for (r, l) in self.later.chunks_exact(ld).enumerate() {
+            if best.is_none_or(|(_, b)| l[ld - 1] > b) {
+                best = Some((r, l[ld - 1]));
+            }
+        }
+        best.map(|(r, _)| r)
+    }
+
+    /// The last `n` inputs of the best row ([`Dataset::best_row`]): its last waypoint (`n`
+    /// = the waypoint's dimension: "the best waypoint seen so far") or its whole trajectory.
+    fn best_tail(&self, n: usize, whole: bool) -> Option<Vec<f64>> {
+        self.best_row(whole).map(|b| {
             let row = &self.x[b * self.input_dim..(b + 1) * self.input_dim];
             row[self.input_dim - n..]
                 .iter()
@@ -420,7 +437,7 @@ impl SequentialBandit {
         let c = &self.config;
         let d = c.waypoint_dim();
         let mut starts = Vec::with_capacity(c.n_starts + c.random_starts);
-        match self.datasets[j].best_tail(d) {
+        match self.datasets[j].best_tail(d, self.trained_on_whole_return(j)) {
             Some(best) => {
                 let best: Vec<f64> = best.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
                 starts.push(best.clone());
@@ -501,7 +518,8 @@ impl SequentialBandit {
     fn joint_starts(&self, j: usize, seq: &[f64], rng: &mut Pcg64) -> Vec<Vec<f64>> {
         let c = &self.config;
         let mut starts = vec![seq.to_vec()];
-        if let Some(best) = self.datasets[j].best_tail(seq.len()) {
+        let whole = self.trained_on_whole_return(j);
+        if let Some(best) = self.datasets[j].best_tail(seq.len(), whole) {
             starts.push(best.iter().map(|v| v.clamp(-1.0, 1.0)).collect());
         }
         for _ in 1..c.n_starts {
@@ -744,7 +762,7 @@ impl SequentialBandit {
                 // Greedy plan before any training: the best waypoint seen so far, else the
                 // centre of the box.
                 _ => self.datasets[i]
-                    .best_tail(d)
+                    .best_tail(d, self.trained_on_whole_return(i))
                     .unwrap_or_else(|| vec![0.0; d]),
             };
             traj_n.extend(w);
@@ -1160,14 +1178,55 @@ impl SequentialBandit {
         if self.datasets[i].len() <= self.config.min_samples || steps == 0 {
             return Ok(());
         }
-        let y = if self.config.normalize_returns {
-            self.datasets[i].standardized()
+        let whole = self.learns_on_whole_return(i);
+        let normalize = self.config.normalize_returns;
+        let ds = &mut self.datasets[i];
+        let prefix = if whole {
+            // For the rest of the phase: every row's whole return, its last later return.
+            let ld = ds.later_dim;
+            let y = ds.later.chunks_exact(ld).map(|l| l[ld - 1]).collect();
+            Some(std::mem::replace(&mut ds.y, y))
         } else {
-            self.datasets[i].y.clone()
+            None
         };
+        let y = if normalize {
+            ds.standardized()
+        } else {
+            ds.y.clone()
+        };
+        if let Some(prefix) = prefix {
+            ds.y = prefix;
+        }
         let ds = &self.datasets[i];
         self.ensembles[i].train_interruptible(&ds.x, &y, steps, &mut self.rng, it)?;
         Ok(())
+    }
+
+    /// Whether waypoint `i`'s models now learn the whole trajectory's return
+    /// (`whole_return_after`): a waypoint before the last, whose rows keep their later
+    /// returns, once that fraction of its episodes is observed.
+    fn learns_on_whole_return(&self, i: usize) -> bool {
+        self.whole_return_at(i, self.episode)
+    }
+
+    /// Whether waypoint `j`'s models learn the whole return when its episode `e` is
+    /// observed.
+    fn whole_return_at(&self, j: usize, e: usize) -> bool {
+        let c = &self.config;
+        self.datasets[j].later_dim > 0
+            && e as f64 >= c.plan.whole_return_after * c.episodes_per_waypoint[j] as f64
+    }
+
+    /// Whether waypoint `j`'s models were last trained on the whole return: at the episode
+    /// observed last (a frozen waypoint: its last), so that a plan's "best seen so far" is
+    /// the row of the highest target the models learned.
+    fn trained_on_whole_return(&self, j: usize) -> bool {
+        let last = if j == self.waypoint {
+            self.episode.checked_sub(1)
+        } else {
+            self.config.episodes_per_waypoint[j].checked_sub(1)
+        };
+        last.is_some_and(|e| self.whole_return_at(j, e))
     }
 
     /// Line 13 of Algorithm 1, then line 2 for the next waypoint: keep the current ensemble
@@ -1706,7 +1765,7 @@ pub(super) mod tests {
                 joint_plan: false,
                 execute_tail: true,
                 carry_tail_episodes: false,
-                learn_on_prefix: false,
+                ..PlanConfig::default()
             };
             let mut b = SequentialBandit::new(c).unwrap();
             let mut ctx_rng = Pcg64::seed_from_u64(7);
@@ -1722,6 +1781,60 @@ pub(super) mod tests {
                 assert!(w < -0.4, "seed {seed}: first waypoint {w:.3}");
             }
         }
+    }
+
+    #[test]
+    fn whole_return_after_learns_a_flat_prefix_on_the_whole_return_from_that_point() {
+        // The first segment pays nothing anywhere (a flat prefix); the second pays twice as
+        // much after a first waypoint below -0.4 (`flat_prefix_return`, the tail at 0).
+        let mut misses = 0;
+        for seed in 0..3 {
+            let mut c = config(1, 1, 2, vec![60, 150], seed);
+            c.plan = PlanConfig {
+                execute_tail: true,
+                carry_tail_episodes: true,
+                learn_on_prefix: true,
+                whole_return_after: 0.5,
+                ..PlanConfig::default()
+            };
+            let mut prefix_only = c.clone();
+            prefix_only.plan.whole_return_after = 1.0;
+            let (mut b, mut p) = (
+                SequentialBandit::new(c).unwrap(),
+                SequentialBandit::new(prefix_only).unwrap(),
+            );
+            let mut ctx_rng = Pcg64::seed_from_u64(7);
+            while b.current_waypoint() == 0 {
+                let ctx = [ctx_rng.random_range(-1.0..1.0)];
+                for l in [&mut b, &mut p] {
+                    let plan = l.plan(&ctx, true).unwrap();
+                    let r = flat_prefix_return(ctx[0], &plan.trajectory);
+                    let (e, ds) = (l.episode, &l.datasets[0]);
+                    // The targets last trained on: the prefix's (all 0) before episode 30 of
+                    // 60, the whole return's (1 to 2) once episode 30 is observed; with 1,
+                    // never.
+                    let whole = e > 30 && l.config.plan.whole_return_after < 1.0;
+                    assert_eq!(ds.norm.0 > 0.5, whole, "seed {seed}, episode {e}");
+                    l.observe_returns(
+                        &ctx,
+                        &plan.trajectory,
+                        Returns::Segments(&[0.0, r]),
+                        Interrupt::NEVER,
+                    )
+                    .unwrap();
+                }
+            }
+            // Frozen, the first waypoint is the one that pays.
+            for k in 0..5 {
+                let w = b.plan(&[-0.8 + 0.4 * k as f64], false).unwrap().trajectory[0];
+                assert!(w < -0.4, "seed {seed}: first waypoint {w:.3}");
+            }
+            let w = p.plan(&[0.0], false).unwrap().trajectory[0];
+            misses += usize::from(w >= -0.4);
+        }
+        // On its prefix alone, the flat first segment leaves the waypoint wherever the
+        // search happens to stop.
+        assert!(misses > 0, "the prefix-only learner found it on every seed");
     }
 
     pub(super) fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {

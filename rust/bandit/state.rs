@@ -10,18 +10,20 @@
 //! Versions: 1 (the first), 2 (randomised prior functions: `EnsembleConfig::prior_scale` and
 //! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
 //! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
-//! (`PlanConfig::learn_on_prefix` and each dataset's later returns). Older data still loads, as a learner
-//! without the later features that continues exactly as it would have
-//! (`rust/testdata/bandit-v{1,2,3,4}.bin`, the golden learner as each of those engines
+//! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
+//! (`PlanConfig::whole_return_after`). Older data still loads, as a learner without the
+//! later features that continues exactly as it would have
+//! (`rust/testdata/bandit-v{1,2,3,4,5}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
-//! and 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
-//! later returns, read as none).
+//! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
+//! later returns, read as none, and 5 from 6 by the missing `whole_return_after`, read as
+//! 1: the prefix return to the end of each phase, as version 5 learned).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::config::{PlanConfigV3, PlanConfigV4};
+use super::config::{PlanConfigV3, PlanConfigV4, PlanConfigV5};
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -29,17 +31,18 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 5;
+pub const STATE_FORMAT_VERSION: u32 = 6;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
 /// A learner as an older version wrote it: the fields of [`SequentialBandit`], in order,
-/// with the reward models `E`, `M` and the planner configuration `P` of that version.
+/// with the reward models `E`, `M`, the planner configuration `P` and the datasets `D` of
+/// that version.
 #[derive(Deserialize)]
-struct SequentialBanditOld<E, M, P = ()> {
+struct SequentialBanditOld<E, M, P = (), D = DatasetV4> {
     config: BanditConfig<E, P>,
     ensembles: Vec<M>,
-    datasets: Vec<DatasetV4>,
+    datasets: Vec<D>,
     waypoint: usize,
     episode: usize,
     total_episodes: u64,
@@ -54,6 +57,8 @@ type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
 type SequentialBanditV3 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV3>;
 /// Version 4: a `PlanConfig` without `learn_on_prefix`.
 type SequentialBanditV4 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV4>;
+/// Version 5: a `PlanConfig` without `whole_return_after`, today's datasets.
+type SequentialBanditV5 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV5, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -110,10 +115,16 @@ impl OldPlan for PlanConfigV4 {
     }
 }
 
-impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy>
-    From<SequentialBanditOld<E, M, P>> for SequentialBandit
+impl OldPlan for PlanConfigV5 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy, D: Into<Dataset>>
+    From<SequentialBanditOld<E, M, P, D>> for SequentialBandit
 {
-    fn from(v: SequentialBanditOld<E, M, P>) -> Self {
+    fn from(v: SequentialBanditOld<E, M, P, D>) -> Self {
         let plan = v.config.plan.upgrade();
         Self {
             config: v.config.upgrade(Into::into, plan),
@@ -184,6 +195,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             4 => bincode::deserialize::<SequentialBanditV4>(payload)
+                .map_err(malformed)?
+                .into(),
+            5 => bincode::deserialize::<SequentialBanditV5>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -379,6 +393,7 @@ mod tests {
             execute_tail: plan.execute_tail,
             carry_tail_episodes: plan.carry_tail_episodes,
             learn_on_prefix: plan.learn_on_prefix,
+            whole_return_after: plan.whole_return_after,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -444,6 +459,7 @@ mod tests {
             execute_tail: true,
             carry_tail_episodes: true,
             learn_on_prefix: false,
+            whole_return_after: 0.5,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -454,11 +470,11 @@ mod tests {
         assert_eq!(loaded.to_bytes().unwrap(), bytes);
     }
 
-    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan and execute_tail on)
-    /// .to_bytes()` in format version 5 (the same learner as version 4 wrote in 8743
-    /// bytes: `rust/testdata/bandit-v4.bin`; 33 more for `learn_on_prefix` and each
-    /// dataset's empty later returns).
-    const GOLDEN: (usize, u32, u64) = (8776, 0xdaae_edcc, 0xd861_ff7e_62cb_4de8);
+    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
+    /// carry_tail_episodes on, whole_return_after 0.5).to_bytes()` in format version 6 (the
+    /// same learner as version 5 wrote in 8776 bytes: `rust/testdata/bandit-v5.bin`; 8 more
+    /// for `whole_return_after`).
+    const GOLDEN: (usize, u32, u64) = (8784, 0x0739_3c89, 0xc21e_5ff0_0cb9_89e9);
 
     /// `rust/testdata/bandit-v4.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on as the version-4 engine wrote it (commit
@@ -473,9 +489,41 @@ mod tests {
             joint_plan: true,
             execute_tail: true,
             carry_tail_episodes: true,
-            learn_on_prefix: false,
+            ..PlanConfig::default()
         };
         let mut loaded = SequentialBandit::from_bytes(v4).unwrap();
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+    }
+
+    /// `rust/testdata/bandit-v5.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on as the version-5 engine wrote it (commit
+    /// 4dd31d3; its golden test pinned the same length, CRC-32 and FNV-1a): it loads with
+    /// `whole_return_after` 1 (the prefix return to the end of each phase) and plans and
+    /// learns as it did.
+    #[test]
+    fn version_5_learners_load_and_continue_as_they_would_have() {
+        let v5: &[u8] = include_bytes!("../testdata/bandit-v5.bin");
+        assert_eq!(
+            (v5.len(), crc32fast::hash(v5), fnv1a64(v5)),
+            (8776, 0xdaae_edcc, 0xd861_ff7e_62cb_4de8)
+        );
+        assert_eq!(u32::from_le_bytes([v5[8], v5[9], v5[10], v5[11]]), 5);
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            ..PlanConfig::default()
+        };
+        let mut loaded = SequentialBandit::from_bytes(v5).unwrap();
+        assert_eq!(loaded.config().plan.whole_return_after, 1.0);
         let mut fresh = golden_learner(plan);
         assert_eq!(loaded, fresh);
         let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
@@ -497,6 +545,7 @@ mod tests {
             execute_tail: true,
             carry_tail_episodes: true,
             learn_on_prefix: true,
+            whole_return_after: 1.0,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
