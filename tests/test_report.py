@@ -305,6 +305,13 @@ def test_report_puts_runs_beside_a_suites_published_numbers(results_file, tmp_pa
     ours = rows["reach-v3/ours"]
     assert ours[2] == "3 (0-2)" and ours[3] == str(3 * EVAL_EPISODES)
     assert ours[4] == f"{pooled.mean():.2f} ± {se:.2f}"
+    # each seed: its mean ± s.e. over its own episodes, and its success rate
+    each = []
+    for r in results.of("ours", "reach-v3"):
+        x = np.asarray(r["eval"]["returns"])
+        rate = 100 * np.mean(r["eval"]["successes"])
+        each.append(f"{x.mean():.2f} ± {x.std(ddof=1) / np.sqrt(x.size):.2f} ({rate:.0f} %)")
+    assert ours[5] == ", ".join(each)
     assert ours[6] == "9.50 ± 0.10" and ours[7] == f"{pooled.mean() - 9.5:.2f}"
     assert ours[-3:] == ["50", f"{pooled.mean() / 50:.3f}", "0.095"]  # per step: 50 vs 100
     assert rows["reach-v3/ppo"][6] == "—"  # ran, nothing published

@@ -693,7 +693,9 @@ class ReferenceRow:
 
     ``mean``/``se`` are the metric's mean and standard error over all ``n_episodes``
     evaluation episodes pooled (the published numbers are one run's 100 episodes);
-    ``seed_means`` the per-seed means; ``steps`` the mean evaluation episode length.
+    ``seed_means``, ``seed_ses`` and ``seed_successes`` each seed's mean, standard error
+    (NaN for one episode) and evaluation success rate; ``steps`` the mean evaluation
+    episode length.
     An agent without runs has ``label`` None and NaN statistics; one without a published
     number has ``published`` None."""
 
@@ -705,6 +707,8 @@ class ReferenceRow:
     mean: float
     se: float
     seed_means: list[float]
+    seed_ses: list[float]
+    seed_successes: list[float]
     success: float
     steps: float
     published: tuple[float, float] | None
@@ -745,7 +749,19 @@ def reference_table(
             if not labels:
                 rows.append(
                     ReferenceRow(
-                        task, agent, None, [], 0, math.nan, math.nan, [], math.nan, math.nan, pub
+                        task,
+                        agent,
+                        None,
+                        [],
+                        0,
+                        math.nan,
+                        math.nan,
+                        [],
+                        [],
+                        [],
+                        math.nan,
+                        math.nan,
+                        pub,
                     )
                 )
                 continue
@@ -764,6 +780,10 @@ def reference_table(
                         mean=float(pooled.mean()),
                         se=se,
                         seed_means=[float(x.mean()) for x in per_seed],
+                        seed_ses=[
+                            float(standard_error(x)) if x.size > 1 else math.nan for x in per_seed
+                        ],
+                        seed_successes=[_eval_success(r) for r in runs],
                         success=float(np.mean([_eval_success(r) for r in runs])),
                         steps=float(np.mean([r["eval"]["low_level_steps"] for r in runs])),
                         published=pub,

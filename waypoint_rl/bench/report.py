@@ -1219,8 +1219,9 @@ def _reference_blocks(
         f"Evaluation {what} of {suite_name} beside {ref.source}. Here (the runs of this "
         "report): mean ± standard "
         "error over every evaluation episode of every seed pooled (episodes = seeds x "
-        "evaluation episodes), and each seed's mean. Every agent the source lists has a row, "
-        "run here or not; a difference is here minus the published mean."
+        "evaluation episodes), and each seed's mean ± standard error over its own "
+        "evaluation episodes, with its evaluation success rate. Every agent the source "
+        "lists has a row, run here or not; a difference is here minus the published mean."
     )
     if per_step:
         text += (
@@ -1250,7 +1251,10 @@ def _reference_blocks(
                 f"{len(r.seeds)} ({_seed_list(r.seeds)})",
                 str(r.n_episodes),
                 f"{_f(r.mean, digits)} ± {_f(r.se, digits)}",
-                ", ".join(_f(m, digits) for m in r.seed_means),
+                ", ".join(
+                    f"{_f(m, digits)} ± {_f(e, digits)} ({_f(100 * w, 0)} %)"
+                    for m, e, w in zip(r.seed_means, r.seed_ses, r.seed_successes, strict=True)
+                ),
             ]
             here_after = [_f(r.difference, digits), _f(r.success)]
             here_step = [_f(r.steps, 0), _f(r.mean / r.steps, 3) if r.steps else DASH]
