@@ -432,7 +432,7 @@ impl From<PlanConfigV5> for PlanConfig {
             execute_tail: v.execute_tail,
             carry_tail_episodes: v.carry_tail_episodes,
             learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: 1.0,
+            ..PlanConfig::default()
         }
     }
 }

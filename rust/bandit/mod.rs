@@ -38,6 +38,8 @@ pub mod config;
 mod fuzz;
 pub mod state;
 
+use std::borrow::Cow;
+
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64;
@@ -111,27 +113,15 @@ impl Dataset {
         }
     }
 
-    /// The targets standardised by this dataset's mean and standard deviation (recorded).
-    fn standardized(&mut self) -> Vec<f32> {
-        let n = self.y.len().max(1) as f64;
-        let mean = self.y.iter().map(|&v| v as f64).sum::<f64>() / n;
-        let var = self
-            .y
-            .iter()
-            .map(|&v| (v as f64 - mean).powi(2))
-            .sum::<f64>()
-            / n;
-        let std = var.sqrt();
-        let std = if std > 1e-12 * mean.abs().max(1.0) {
-            std
+    /// The values the models learn, one per row: its target, or with `whole` (and later
+    /// returns kept) its whole return, the last of its later returns.
+    fn learned(&self, whole: bool) -> Cow<'_, [f32]> {
+        let ld = self.later_dim;
+        if whole && ld > 0 {
+            Cow::Owned(self.later.chunks_exact(ld).map(|l| l[ld - 1]).collect())
         } else {
-            1.0
-        };
-        self.norm = (mean as f32, std as f32);
-        self.y
-            .iter()
-            .map(|&v| ((v as f64 - mean) / std) as f32)
-            .collect()
+            Cow::Borrowed(&self.y)
+        }
     }
 
     fn len(&self) -> usize {
@@ -171,14 +161,13 @@ impl Dataset {
     /// (and later returns kept) the row of the highest whole return, its last later return
     /// (the first of equals, as `push` keeps it).
     fn best_row(&self, whole: bool) -> Option<usize> {
-        let ld = self.later_dim;
-        if !whole || ld == 0 {
+        if !whole || self.later_dim == 0 {
             return self.best;
         }
         let mut best: Option<(usize, f32)> = None;
-        for (r, l) in self.later.chunks_exact(ld).enumerate() {
-            if best.is_none_or(|(_, b)| l[ld - 1] > b) {
-                best = Some((r, l[ld - 1]));
+        for (r, &v) in self.learned(true).iter().enumerate() {
+            if best.is_none_or(|(_, b)| v > b) {
+                best = Some((r, v));
             }
         }
         best.map(|(r, _)| r)
@@ -215,6 +204,25 @@ impl<'a> Returns<'a> {
             None => Returns::Total(row[0]),
         }
     }
+}
+
+/// `y` standardised by its mean and standard deviation, with that (mean, std): the
+/// dataset records it to map predictions back. A constant `y` keeps std 1.
+fn standardize(y: &[f32]) -> ((f32, f32), Vec<f32>) {
+    let n = y.len().max(1) as f64;
+    let mean = y.iter().map(|&v| v as f64).sum::<f64>() / n;
+    let var = y.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+    let std = var.sqrt();
+    let std = if std > 1e-12 * mean.abs().max(1.0) {
+        std
+    } else {
+        1.0
+    };
+    let out = y
+        .iter()
+        .map(|&v| ((v as f64 - mean) / std) as f32)
+        .collect();
+    ((mean as f32, std as f32), out)
 }
 
 /// Later returns a row of waypoint `j`'s dataset keeps: the waypoints after `j`, when
@@ -1178,39 +1186,23 @@ impl SequentialBandit {
         if self.datasets[i].len() <= self.config.min_samples || steps == 0 {
             return Ok(());
         }
-        let whole = self.learns_on_whole_return(i);
-        let normalize = self.config.normalize_returns;
-        let ds = &mut self.datasets[i];
-        let prefix = if whole {
-            // For the rest of the phase: every row's whole return, its last later return.
-            let ld = ds.later_dim;
-            let y = ds.later.chunks_exact(ld).map(|l| l[ld - 1]).collect();
-            Some(std::mem::replace(&mut ds.y, y))
+        // `whole_return_after`: from that episode on, every row's whole return.
+        let learned = self.datasets[i].learned(self.whole_return_at(i, self.episode));
+        let y = if self.config.normalize_returns {
+            let (norm, y) = standardize(&learned);
+            self.datasets[i].norm = norm;
+            y
         } else {
-            None
+            learned.into_owned()
         };
-        let y = if normalize {
-            ds.standardized()
-        } else {
-            ds.y.clone()
-        };
-        if let Some(prefix) = prefix {
-            ds.y = prefix;
-        }
         let ds = &self.datasets[i];
         self.ensembles[i].train_interruptible(&ds.x, &y, steps, &mut self.rng, it)?;
         Ok(())
     }
 
-    /// Whether waypoint `i`'s models now learn the whole trajectory's return
-    /// (`whole_return_after`): a waypoint before the last, whose rows keep their later
-    /// returns, once that fraction of its episodes is observed.
-    fn learns_on_whole_return(&self, i: usize) -> bool {
-        self.whole_return_at(i, self.episode)
-    }
-
-    /// Whether waypoint `j`'s models learn the whole return when its episode `e` is
-    /// observed.
+    /// Whether waypoint `j`'s models learn the whole trajectory's return when its episode
+    /// `e` is observed (`whole_return_after`): a waypoint before the last, whose rows keep
+    /// their later returns, once that fraction of its episodes is observed.
     fn whole_return_at(&self, j: usize, e: usize) -> bool {
         let c = &self.config;
         self.datasets[j].later_dim > 0
