@@ -296,6 +296,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_after": -0.5}, ValueError, "whole_return_after: expected a fraction"),
         ({"whole_return_after": float("nan")}, ValueError, "whole_return_after: "),
         ({"whole_return_after": "half"}, TypeError, "whole_return_after: "),
+        ({"carried_skips_random": 1}, TypeError, "carried_skips_random: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -346,6 +347,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "carry_tail_episodes": False,
         "learn_on_prefix": False,
         "whole_return_after": 1.0,
+        "carried_skips_random": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

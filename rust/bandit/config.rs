@@ -227,6 +227,15 @@ pub struct Settings {
     /// goal only). In [0, 1]: 1 keeps the prefix return to the end of the phase, 0 learns on
     /// the whole return from the start.
     pub whole_return_after: f64,
+    /// With `learn_on_prefix` and `carry_tail_episodes`: a waypoint after the first trains
+    /// on its carried rows when its phase starts and samples its posterior from its first
+    /// interaction, skipping `random_episodes`, as it does without `learn_on_prefix`. Every
+    /// carried row ran this waypoint at its anchor (the centre of its box), where the tail
+    /// already earned what the earlier phase found; uniform waypoints would spend
+    /// `random_episodes` interactions away from it, and Thompson sampling starts its
+    /// maximisations from the best row seen instead.
+    #[serde(deserialize_with = "strict_bool")]
+    pub carried_skips_random: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -326,6 +335,7 @@ impl Settings {
             carry_tail_episodes: false,
             learn_on_prefix: false,
             whole_return_after: 1.0,
+            carried_skips_random: false,
             seed: 0,
         }
     }
@@ -400,6 +410,8 @@ pub struct PlanConfig {
     pub learn_on_prefix: bool,
     /// Added in state format 6.
     pub whole_return_after: f64,
+    /// Added in state format 7.
+    pub carried_skips_random: bool,
 }
 
 impl Default for PlanConfig {
@@ -411,6 +423,42 @@ impl Default for PlanConfig {
             carry_tail_episodes: false,
             learn_on_prefix: false,
             whole_return_after: 1.0,
+            carried_skips_random: false,
+        }
+    }
+}
+
+impl PlanConfig {
+    /// Whether a waypoint after the first starts its phase trained on its carried rows and
+    /// samples its posterior at once (no random episodes): with the carried tail, always
+    /// without `learn_on_prefix`, and with it where `carried_skips_random` says so.
+    pub fn carried_starts_trained(&self) -> bool {
+        self.execute_tail
+            && self.carry_tail_episodes
+            && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 6 stored it (read as a learner whose carried phase keeps
+/// its random episodes: `carried_skips_random` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV6 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+}
+
+impl From<PlanConfigV6> for PlanConfig {
+    fn from(v: PlanConfigV6) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            ..PlanConfig::default()
         }
     }
 }
@@ -599,6 +647,7 @@ impl BanditConfig {
             carry_tail_episodes,
             learn_on_prefix,
             whole_return_after,
+            carried_skips_random,
             seed,
         } = settings;
         Self {
@@ -648,6 +697,7 @@ impl BanditConfig {
                 carry_tail_episodes,
                 learn_on_prefix,
                 whole_return_after,
+                carried_skips_random,
             },
         }
     }
@@ -696,6 +746,7 @@ impl BanditConfig {
             carry_tail_episodes: self.plan.carry_tail_episodes,
             learn_on_prefix: self.plan.learn_on_prefix,
             whole_return_after: self.plan.whole_return_after,
+            carried_skips_random: self.plan.carried_skips_random,
             seed: self.seed,
         }
     }
@@ -1039,6 +1090,7 @@ mod tests {
             carry_tail_episodes: true,
             learn_on_prefix: true,
             whole_return_after: 0.25,
+            carried_skips_random: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

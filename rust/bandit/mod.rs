@@ -410,11 +410,9 @@ impl SequentialBandit {
         // A waypoint whose dataset starts with the last one's episodes (`carry_tail_episodes`)
         // is sampled from its posterior as soon as its ensemble is trained: those episodes
         // already cover the box the random phase would have explored blindly.
-        // (Not with `learn_on_prefix`: its carried rows never varied the new waypoint.)
-        let carried = c.plan.execute_tail
-            && c.plan.carry_tail_episodes
-            && !c.plan.learn_on_prefix
-            && self.waypoint > 0;
+        // (With `learn_on_prefix` only if `carried_skips_random`: its carried rows never
+        // varied the new waypoint.)
+        let carried = c.plan.carried_starts_trained() && self.waypoint > 0;
         if (e < c.random_episodes && !carried) || !trained {
             Phase::Random
         } else if e < c.thompson_episodes {
@@ -1257,7 +1255,7 @@ impl SequentialBandit {
                 }
             }
             self.datasets.push(data);
-            if plan.execute_tail && plan.carry_tail_episodes && !plan.learn_on_prefix {
+            if plan.carried_starts_trained() {
                 // Trained on them now, so the waypoint's first plan samples its posterior.
                 self.train_current(Interrupt::NEVER)?;
             }
@@ -1773,6 +1771,55 @@ pub(super) mod tests {
                 assert!(w < -0.4, "seed {seed}: first waypoint {w:.3}");
             }
         }
+    }
+
+    #[test]
+    fn carried_skips_random_starts_the_carried_phase_trained_and_sampling() {
+        // Two waypoints of (x); the first segment's return is the waypoint's nearness to
+        // 0.5, the second's 1.
+        let mut c = config(1, 1, 2, vec![20, 20], 3);
+        c.random_episodes = 6;
+        c.plan.execute_tail = true;
+        c.plan.carry_tail_episodes = true;
+        c.plan.learn_on_prefix = true;
+        c.min_samples = 5;
+        let mut skip = c.clone();
+        skip.plan.carried_skips_random = true;
+        let (mut keep, mut skip) = (
+            SequentialBandit::new(c).unwrap(),
+            SequentialBandit::new(skip).unwrap(),
+        );
+        for e in 0..20 {
+            let ctx = [0.1 * (e % 7) as f64 - 0.3];
+            for l in [&mut keep, &mut skip] {
+                // The first phase is the same: its random episodes are not skipped.
+                assert_eq!(l.next_phase() == Phase::Random, e < 6, "episode {e}");
+                let plan = l.plan(&ctx, true).unwrap();
+                let r = -(plan.trajectory[0] - 0.5).abs();
+                l.observe_returns(
+                    &ctx,
+                    &plan.trajectory,
+                    Returns::Segments(&[r, 1.0]),
+                    Interrupt::NEVER,
+                )
+                .unwrap();
+            }
+        }
+        assert_eq!((keep.current_waypoint(), skip.current_waypoint()), (1, 1));
+        // The same carried rows and targets in both …
+        let (k, s) = (&keep.datasets[1], &skip.datasets[1]);
+        assert_eq!((&k.x, &k.y, &k.later), (&s.x, &s.y, &s.later));
+        assert_eq!(skip.datasets[1].len(), 20);
+        // … but only with the setting is the new ensemble trained on them at the freeze
+        // and the posterior sampled from the first interaction.
+        assert_eq!(keep.ensembles[1].train_steps(), 0);
+        assert_eq!(keep.next_phase(), Phase::Random);
+        assert!(skip.ensembles[1].train_steps() > 0);
+        assert!(matches!(skip.next_phase(), Phase::Thompson(_)));
+        let ctx = [0.0];
+        let plan = skip.plan(&ctx, true).unwrap();
+        assert!(matches!(skip.last_phase(), Phase::Thompson(_)));
+        assert_eq!(plan.num_waypoints, 2);
     }
 
     #[test]
