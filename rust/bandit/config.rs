@@ -201,9 +201,9 @@ pub struct Settings {
     /// the gripper held) — they are samples of the new waypoint's reward model too, so its
     /// phase starts from what the last one found instead of from nothing. Its ensemble is
     /// trained on them when the phase starts, and the phase skips `random_episodes`: it
-    /// samples the posterior from its first interaction (not with `learn_on_prefix`, which
-    /// carries each episode with its return up to the new waypoint and keeps the random
-    /// episodes).
+    /// samples the posterior from its first interaction (with `learn_on_prefix`, which
+    /// carries each episode with its return up to the new waypoint, only if
+    /// `carried_skips_random`: it keeps the random episodes otherwise).
     #[serde(deserialize_with = "strict_bool")]
     pub carry_tail_episodes: bool,
     /// With `execute_tail`: a waypoint other than the last is still learned on the return
@@ -212,7 +212,7 @@ pub struct Settings {
     /// waypoints. With `carry_tail_episodes`, every episode of an earlier waypoint then
     /// joins waypoint j's dataset with its return up to waypoint j (the whole return at the
     /// last), and the carried phase keeps its random episodes (the carried rows never
-    /// varied its own waypoint). Its observations need the return of each executed segment
+    /// varied its own waypoint) unless `carried_skips_random`. Its observations need the return of each executed segment
     /// (`observe` with a sequence of returns). No effect without `execute_tail`: every
     /// waypoint is then learned on its prefix anyway.
     #[serde(deserialize_with = "strict_bool")]

@@ -407,11 +407,8 @@ impl SequentialBandit {
         let e = self.episode + ahead;
         let trained = self.ensembles[self.waypoint].train_steps() > 0;
         let c = &self.config;
-        // A waypoint whose dataset starts with the last one's episodes (`carry_tail_episodes`)
-        // is sampled from its posterior as soon as its ensemble is trained: those episodes
-        // already cover the box the random phase would have explored blindly.
-        // (With `learn_on_prefix` only if `carried_skips_random`: its carried rows never
-        // varied the new waypoint.)
+        // A waypoint whose dataset starts with the last one's episodes is sampled from its
+        // posterior as soon as its ensemble is trained (`PlanConfig::carried_starts_trained`).
         let carried = c.plan.carried_starts_trained() && self.waypoint > 0;
         if (e < c.random_episodes && !carried) || !trained {
             Phase::Random

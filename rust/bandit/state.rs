@@ -11,8 +11,9 @@
 //! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
 //! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
 //! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
-//! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`). Older data still loads, as a learner without the
-//! later features that continues exactly as it would have
+//! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`). Older data
+//! still loads, as a learner without the later features that continues exactly as it would
+//! have
 //! (`rust/testdata/bandit-v{1,2,3,4,5,6}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
