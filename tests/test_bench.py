@@ -353,8 +353,6 @@ def test_a_sweep_killed_mid_way_loses_nothing_and_resumes_each_run_once(
 ):
     out = tmp_path / "results.jsonl"
     code = (
-        # A shell's background job inherits SIGINT ignored; a terminal's Ctrl-C is not.
-        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
         f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_bench as t; "
         f"t.sweep(t.get_suite('fake-suite', {str(suite_path)!r}), {str(out)!r}, seeds=2, "
         "workers=2)"
