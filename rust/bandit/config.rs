@@ -110,11 +110,11 @@ fn strict_bool<'de, D: Deserializer<'de>>(deserializer: D) -> std::result::Resul
 }
 
 /// Every setting of the learner other than its bounds, flat, under the names the Python
-/// constructor takes. [`Settings::default`] is the authors' set-up (their code, Lift):
+/// constructor takes. [`Settings::paper`] is the authors' set-up (their code, Lift):
 /// N = 10 members of 2×128, 200 interactions per waypoint — 75 random, Thompson sampling
 /// until 100, the mean with noise until 175, the mean afterwards — 100 Adam steps on
-/// minibatches of 30 after each, 5 maximiser starts. Missing fields take their default;
-/// unknown ones are an error.
+/// minibatches of 30 after each, 5 maximiser starts. [`Settings::default`] is this
+/// package's method, whose values fill in missing fields; unknown ones are an error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {
