@@ -230,9 +230,15 @@ impl Layout {
 /// same numbers, bit for bit (see [`crate::kernel`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum TrainKernel {
-    /// One function per member step compiled for the CPU's vector unit, products through
-    /// [`crate::kernel`]'s micro-kernel (the default).
+    /// [`TrainKernel::Fused`] unless a weight matrix holds more than
+    /// [`FUSED_MAX_WEIGHTS`] entries, then [`TrainKernel::Reference`] (the default). The
+    /// micro-kernel reads the weights in place, unpacked: fastest while a layer's weights
+    /// stay in the core's nearest caches, slower than `matrixmultiply`'s packed products
+    /// once they do not (`benchmarks/kernel_widths.py`). Both give the same numbers.
     #[default]
+    Auto,
+    /// One function per member step compiled for the CPU's vector unit, products through
+    /// [`crate::kernel`]'s micro-kernel, at any width.
     Fused,
     /// The products through `matrixmultiply`'s SGEMM, the rest in portable code: the
     /// implementation before the fused kernel, kept to compare against.
@@ -243,6 +249,13 @@ pub enum TrainKernel {
     /// not as `matrixmultiply`'s is on this CPU.
     FusedOn(kernel::Isa),
 }
+
+/// The most entries a weight matrix may hold for [`TrainKernel::Auto`] to train through the
+/// fused kernel: 512 × 512 (1 MiB of float32, about what the nearest private cache holds).
+/// Measured by `benchmarks/kernel_widths.py` (README, "Speed"): at hidden
+/// widths up to 512 the fused kernel is as fast as `matrixmultiply` or faster, at 1024 it
+/// is slower.
+pub const FUSED_MAX_WEIGHTS: usize = 512 * 512;
 
 /// N reward models trained together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -1030,6 +1043,28 @@ impl Ensemble {
         })
     }
 
+    /// The vector unit `kernel` trains this ensemble on: `None` for the reference path.
+    fn vector_unit_for(&self, kernel: TrainKernel) -> Result<Option<kernel::Isa>> {
+        Ok(match kernel {
+            TrainKernel::Auto if self.widest_weights() > FUSED_MAX_WEIGHTS => None,
+            TrainKernel::Auto | TrainKernel::Fused => Some(kernel::Isa::detect()),
+            TrainKernel::Reference => None,
+            TrainKernel::FusedOn(isa) if isa.available() => Some(isa),
+            TrainKernel::FusedOn(isa) => {
+                return Err(invalid(
+                    "kernel",
+                    format!("this CPU lacks the features of {}", isa.name()),
+                ))
+            }
+        })
+    }
+
+    /// Entries of the largest weight matrix.
+    fn widest_weights(&self) -> usize {
+        let l = self.layout();
+        l.dims.windows(2).map(|w| w[0] * w[1]).max().unwrap_or(0)
+    }
+
     fn layout(&self) -> Layout {
         Layout::new(self.input_dim, &self.config.hidden)
     }
@@ -1157,17 +1192,7 @@ impl Ensemble {
         kernel: TrainKernel,
     ) -> Result<f32> {
         at_most("steps", steps, limits::MAX_TRAIN_STEPS)?;
-        let isa = match kernel {
-            TrainKernel::Fused => Some(kernel::Isa::detect()),
-            TrainKernel::Reference => None,
-            TrainKernel::FusedOn(isa) if isa.available() => Some(isa),
-            TrainKernel::FusedOn(isa) => {
-                return Err(invalid(
-                    "kernel",
-                    format!("this CPU lacks the features of {}", isa.name()),
-                ))
-            }
-        };
+        let isa = self.vector_unit_for(kernel)?;
         let n = y.len();
         if n == 0 {
             return Err(invalid("y", "expected at least one training sample"));
@@ -1826,6 +1851,25 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn auto_trains_through_the_fused_kernel_until_a_weight_matrix_outgrows_the_cache() {
+        let unit = |d: usize, hidden: &[usize]| {
+            let cfg = EnsembleConfig {
+                n_members: 1,
+                hidden: hidden.to_vec(),
+                ..EnsembleConfig::default()
+            };
+            let mut rng = Pcg64::seed_from_u64(0);
+            let e = Ensemble::new(cfg, d, &mut rng).unwrap();
+            e.vector_unit_for(TrainKernel::Auto).unwrap()
+        };
+        let fused = Some(kernel::Isa::detect());
+        assert_eq!(unit(11, &[128, 128]), fused);
+        assert_eq!(unit(11, &[512, 512]), fused);
+        assert_eq!(unit(11, &[513, 512]), None);
+        assert_eq!(unit(1024, &[300]), None); // the first layer counts too
     }
 
     #[test]

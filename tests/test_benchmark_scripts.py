@@ -222,6 +222,18 @@ def test_agent_speed_quick_records_what_ran(tmp_path):
     assert v["torch_device"] == "cpu" and v["torch_threads"] == 1 and "cpu_model" in v
 
 
+def test_kernel_widths_times_every_kernel_and_says_which_one_auto_takes(tmp_path):
+    out = tmp_path / "widths.json"
+    text = run("kernel_widths.py", "--widths", "16,600", "--reps", "1", "--json", str(out))
+    data = json.loads(out.read_text())
+    rows = {r["width"]: r for r in data["rows"]}
+    assert rows[16]["auto_path"] == "fused" and rows[600]["auto_path"] == "reference"
+    for r in rows.values():
+        assert r["identical"] is True and min(r["seconds"].values()) > 0
+    assert data["config"]["threads"] == 1 and data["git"]["commit"]
+    assert "| 600 |" in text and text.startswith("Command: .venv/bin/python benchmarks/")
+
+
 def test_agent_speed_runs_each_thread_count_and_reports_the_kernel_and_memory(tmp_path):
     out = tmp_path / "speed.json"
     text = run("agent_speed.py", "--quick", "--threads", "1,2", "--skip-torch", "--json", str(out))

@@ -534,11 +534,29 @@ class TestEnsemble:
             (lambda e: e.predict(np.zeros((2, 2)), member=9), "member"),
             (lambda e: e.value_and_gradient(np.zeros(3)), "x"),
             (lambda e: e.reset_member(3), "member"),
+            (lambda e: e.train(np.zeros((4, 2)), np.zeros(4), kernel="gpu"), "kernel"),
         ],
     )
     def test_bad_inputs_name_the_argument(self, call, name):
         with pytest.raises(ValueError, match=name):
             call(Ensemble(2, n_members=3, hidden=[8]))
+
+    def test_every_kernel_trains_the_same_ensemble_at_either_side_of_auto_s_width_rule(self):
+        """ "auto" (the default) takes the fused kernel up to 512 x 512 weights and the
+        reference above: either way the three kernels train bit-for-bit the same members."""
+        rng = np.random.default_rng(0)
+        for hidden in ([16, 16], [520]):
+            x, y = rng.normal(size=(40, 3)), rng.normal(size=40)
+            x[:, 0] *= 0.1
+            ens = {
+                k: Ensemble(3, n_members=2, hidden=hidden, seed=1)
+                for k in ("default", "auto", "fused", "reference")
+            }
+            for k, e in ens.items():
+                e.train(x, y, 3) if k == "default" else e.train(x, y, 3, kernel=k)
+            preds = [e.predict_members(x) for e in ens.values()]
+            for p in preds[1:]:
+                np.testing.assert_array_equal(p, preds[0])
 
     def test_bad_settings_name_the_setting(self):
         with pytest.raises(ValueError, match="input_dim"):

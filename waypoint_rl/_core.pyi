@@ -21,7 +21,7 @@ def read_obs_part(
 
 def sgemm_gflops(n: int = 1024, seconds: float = 1.0, kernel: str = "fused") -> float:
     """GFLOP/s of an n x n float32 matrix product on one core, the best repetition over at
-    least `seconds`: through the fused kernel `Ensemble.train` uses, or "reference"
+    least `seconds`: through the fused kernel (`kernel="fused"`) or "reference"
     (matrixmultiply)."""
 
 def kernel_variant() -> str:
@@ -43,10 +43,12 @@ class Ensemble:
     @property
     def train_steps(self) -> int: ...
     def train(
-        self, x: ArrayLike, y: ArrayLike, steps: int = 100, *, kernel: str = "fused"
+        self, x: ArrayLike, y: ArrayLike, steps: int = 100, *, kernel: str = "auto"
     ) -> float:
         """Train every member `steps` Adam steps on its own minibatches; returns the loss.
-        `kernel`: "fused" (default) or "reference" (matrixmultiply); the same numbers."""
+        `kernel`: "fused" (the engine's micro-kernel), "reference" (matrixmultiply) or
+        "auto" (default: "fused" unless a weight matrix holds more than 512 x 512
+        entries, then "reference"); the same numbers, only the speed differs."""
     def predict(self, x: ArrayLike, member: int | None = None) -> FloatArray:
         """(n,) predictions of one member, or of the mean when `member` is None."""
     def predict_members(self, x: ArrayLike) -> FloatArray:

@@ -14,27 +14,33 @@ use super::convert::{
 use crate::ensemble::{Ensemble, EnsembleConfig, Head, TrainKernel};
 use crate::kernel::{square_gflops, Isa, Product};
 
-/// The `kernel` argument: "fused" or "reference".
+/// The `kernel` argument of `Ensemble.train`: "auto", "fused" or "reference".
 fn train_kernel(name: &str) -> PyResult<TrainKernel> {
     match name {
+        "auto" => Ok(TrainKernel::Auto),
         "fused" => Ok(TrainKernel::Fused),
         "reference" => Ok(TrainKernel::Reference),
         _ => Err(PyValueError::new_err(format!(
-            "kernel: expected \"fused\" or \"reference\", got {name:?}"
+            "kernel: expected \"auto\", \"fused\" or \"reference\", got {name:?}"
         ))),
     }
 }
 
 /// GFLOP/s of an `n` × `n` single-precision matrix product on the calling thread (one
 /// core), the best of repetitions for at least `seconds`: through the engine's fused
-/// micro-kernel (`kernel="fused"`, what `Ensemble.train` uses) or `matrixmultiply`
+/// micro-kernel (`kernel="fused"`, what `Ensemble.train` uses at its default widths) or `matrixmultiply`
 /// (`kernel="reference"`). The GIL is released meanwhile.
 #[pyfunction]
 #[pyo3(signature = (n=1024, seconds=1.0, kernel="fused"))]
 pub fn sgemm_gflops(py: Python<'_>, n: i64, seconds: f64, kernel: &str) -> PyResult<f64> {
-    let product = match train_kernel(kernel)? {
-        TrainKernel::Reference => Product::Matrixmultiply,
-        _ => Product::Fused,
+    let product = match kernel {
+        "fused" => Product::Fused,
+        "reference" => Product::Matrixmultiply,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "kernel: expected \"fused\" or \"reference\", got {kernel:?}"
+            )))
+        }
     };
     let n = count("n", n, 1)?;
     if n > 8192 {
@@ -111,11 +117,13 @@ impl PyEnsemble {
 
     /// Trains every member `steps` Adam steps on its own minibatches of `x` (n, d) and
     /// `y` (n,); returns the mean last-step minibatch loss. Interruptible (Ctrl-C): an
-    /// interrupted or failed call leaves the ensemble as it was. `kernel`: "fused" (the
-    /// default: one function per member step compiled for the CPU's vector unit) or
-    /// "reference" (products through the `matrixmultiply` crate, the engine's earlier
-    /// path); both train bit-for-bit the same ensemble, the choice only changes the speed.
-    #[pyo3(signature = (x, y, steps=100, *, kernel="fused"))]
+    /// interrupted or failed call leaves the ensemble as it was. `kernel`: "fused" (one
+    /// function per member step compiled for the CPU's vector unit), "reference" (products
+    /// through the `matrixmultiply` crate, the engine's earlier path) or "auto" (the
+    /// default: "fused" unless a weight matrix holds more than 512 × 512 entries, where
+    /// "reference" is faster); all train bit-for-bit the same ensemble, the choice only
+    /// changes the speed.
+    #[pyo3(signature = (x, y, steps=100, *, kernel="auto"))]
     fn train(
         &mut self,
         py: Python<'_>,
