@@ -42,9 +42,7 @@ class Ensemble:
     def n_members(self) -> int: ...
     @property
     def train_steps(self) -> int: ...
-    def train(
-        self, x: ArrayLike, y: ArrayLike, steps: int = 100, *, kernel: str = "auto"
-    ) -> float:
+    def train(self, x: ArrayLike, y: ArrayLike, steps: int = 100, *, kernel: str = "auto") -> float:
         """Train every member `steps` Adam steps on its own minibatches; returns the loss.
         `kernel`: "fused" (the engine's micro-kernel), "reference" (matrixmultiply) or
         "auto" (default: "fused" unless a weight matrix holds more than 512 x 512
