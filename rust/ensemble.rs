@@ -232,9 +232,9 @@ impl Layout {
 pub enum TrainKernel {
     /// [`TrainKernel::Fused`] unless a weight matrix holds more than
     /// [`FUSED_MAX_WEIGHTS`] entries, then [`TrainKernel::Reference`] (the default). The
-    /// micro-kernel reads the weights in place, unpacked: fastest while a layer's weights
-    /// stay in the core's nearest caches, slower than `matrixmultiply`'s packed products
-    /// once they do not (`benchmarks/kernel_widths.py`). Both give the same numbers.
+    /// micro-kernel reads the weights in place, unpacked: it pays while a layer's weights
+    /// stay in the core's nearest caches, and `matrixmultiply`'s packed products are
+    /// faster once they do not (`benchmarks/kernel_widths.py`). Both give the same numbers.
     #[default]
     Auto,
     /// One function per member step compiled for the CPU's vector unit, products through
@@ -252,9 +252,9 @@ pub enum TrainKernel {
 
 /// The most entries a weight matrix may hold for [`TrainKernel::Auto`] to train through the
 /// fused kernel: 512 × 512 (1 MiB of float32, about what the nearest private cache holds).
-/// Measured by `benchmarks/kernel_widths.py` (README, "Speed"): at hidden
-/// widths up to 512 the fused kernel is as fast as `matrixmultiply` or faster, at 1024 it
-/// is slower.
+/// Measured by `benchmarks/kernel_widths.py` (README, "Speed"): at hidden widths of 64 and
+/// 128 the fused kernel is the faster, at 256 and 512 the two are within about 10 % of each
+/// other (either way from run to run), at 768 and 1024 `matrixmultiply` is clearly faster.
 pub const FUSED_MAX_WEIGHTS: usize = 512 * 512;
 
 /// N reward models trained together.

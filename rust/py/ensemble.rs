@@ -28,8 +28,8 @@ fn train_kernel(name: &str) -> PyResult<TrainKernel> {
 
 /// GFLOP/s of an `n` × `n` single-precision matrix product on the calling thread (one
 /// core), the best of repetitions for at least `seconds`: through the engine's fused
-/// micro-kernel (`kernel="fused"`, what `Ensemble.train` uses at its default widths) or `matrixmultiply`
-/// (`kernel="reference"`). The GIL is released meanwhile.
+/// micro-kernel (`kernel="fused"`, what `Ensemble.train` uses up to 512 × 512 weights) or
+/// `matrixmultiply` (`kernel="reference"`). The GIL is released meanwhile.
 #[pyfunction]
 #[pyo3(signature = (n=1024, seconds=1.0, kernel="fused"))]
 pub fn sgemm_gflops(py: Python<'_>, n: i64, seconds: f64, kernel: &str) -> PyResult<f64> {
