@@ -35,7 +35,6 @@ from typing import Any
 
 KERNELS = ("fused", "reference", "auto")
 N_MEMBERS, INPUT_DIM, BATCH, DATASET, STEPS_AT_128 = 10, 11, 30, 300, 100
-FUSED_MAX_WEIGHTS = 512 * 512  # the engine's rule (rust/ensemble.rs), restated to report it
 
 
 def steps_for(width: int) -> int:
@@ -44,8 +43,16 @@ def steps_for(width: int) -> int:
 
 
 def auto_path(width: int) -> str:
+    """The path ``kernel="auto"`` takes at ``width``, by the engine's own threshold."""
     widest = max(INPUT_DIM * width, width * width)
-    return "reference" if widest > FUSED_MAX_WEIGHTS else "fused"
+    return "reference" if widest > fused_max_weights() else "fused"
+
+
+def fused_max_weights() -> int:
+    """The engine's threshold (``rust/ensemble.rs``), read from the engine itself."""
+    from waypoint_rl._core import FUSED_MAX_WEIGHTS
+
+    return int(FUSED_MAX_WEIGHTS)
 
 
 def measure(width: int, reps: int, seed: int) -> dict[str, Any]:
@@ -130,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         "batch_size": BATCH,
         "dataset": DATASET,
         "steps": {str(w): steps_for(w) for w in widths},
-        "fused_max_weights": FUSED_MAX_WEIGHTS,
+        "fused_max_weights": fused_max_weights(),
     }
     command = " ".join([".venv/bin/python", "benchmarks/kernel_widths.py", *sys.argv[1:]])
     print(f"Command: {command}")

@@ -254,7 +254,7 @@ pub enum TrainKernel {
 /// fused kernel: 512 × 512 (1 MiB of float32, about what the nearest private cache holds).
 /// Measured by `benchmarks/kernel_widths.py` (README, "Speed"): at hidden widths of 64 and
 /// 128 the fused kernel is the faster, at 256 and 512 the two are within about 10 % of each
-/// other (either way from run to run), at 768 and 1024 `matrixmultiply` is clearly faster.
+/// other, at 768 and 1024 `matrixmultiply` is clearly faster.
 pub const FUSED_MAX_WEIGHTS: usize = 512 * 512;
 
 /// N reward models trained together.

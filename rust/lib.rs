@@ -28,6 +28,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(py::ensemble::kernel_variant, m)?)?;
     // The version of the byte format `SequentialBandit.to_bytes` writes.
     m.add("STATE_FORMAT_VERSION", bandit::STATE_FORMAT_VERSION)?;
+    m.add("FUSED_MAX_WEIGHTS", ensemble::FUSED_MAX_WEIGHTS)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -10,6 +10,8 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Version of the byte format `SequentialBandit.to_bytes` writes.
 STATE_FORMAT_VERSION: int
+#: Ensemble.train(kernel="auto") uses the fused kernel up to this many entries per weight matrix.
+FUSED_MAX_WEIGHTS: int
 __version__: str
 
 def read_obs_part(
