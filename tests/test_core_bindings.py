@@ -297,6 +297,10 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_after": float("nan")}, ValueError, "whole_return_after: "),
         ({"whole_return_after": "half"}, TypeError, "whole_return_after: "),
         ({"carried_skips_random": 1}, TypeError, "carried_skips_random: "),
+        ({"whole_return_weight": 1.5}, ValueError, "whole_return_weight: expected a weight in [0, 1]"),
+        ({"whole_return_weight": -0.1}, ValueError, "whole_return_weight: expected a weight"),
+        ({"whole_return_weight": float("inf")}, ValueError, "whole_return_weight: "),
+        ({"whole_return_weight": [0.5]}, TypeError, "whole_return_weight: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -348,6 +352,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "learn_on_prefix": False,
         "whole_return_after": 1.0,
         "carried_skips_random": False,
+        "whole_return_weight": 0.0,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

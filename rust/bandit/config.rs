@@ -236,6 +236,15 @@ pub struct Settings {
     /// maximisations from the best row seen instead.
     #[serde(deserialize_with = "strict_bool")]
     pub carried_skips_random: bool,
+    /// With `learn_on_prefix` and `carry_tail_episodes`: a waypoint other than the last
+    /// learns `(1 - w) · prefix return + w · whole return` (until `whole_return_after`,
+    /// from which it learns the whole return). The targets are standardised, so where the
+    /// prefix earns the same everywhere (a reward for the object's distance to its goal
+    /// only) any `w > 0` ranks the waypoints by the whole return from the first episode on,
+    /// while where the prefix return varies, the tail's return (what the later waypoints,
+    /// still at their anchors, earned after it) counts with weight `w`. In [0, 1]: 0 is the
+    /// prefix return alone, 1 the whole return.
+    pub whole_return_weight: f64,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -336,6 +345,7 @@ impl Settings {
             learn_on_prefix: false,
             whole_return_after: 1.0,
             carried_skips_random: false,
+            whole_return_weight: 0.0,
             seed: 0,
         }
     }
@@ -412,6 +422,8 @@ pub struct PlanConfig {
     pub whole_return_after: f64,
     /// Added in state format 7.
     pub carried_skips_random: bool,
+    /// Added in state format 8.
+    pub whole_return_weight: f64,
 }
 
 impl Default for PlanConfig {
@@ -424,6 +436,7 @@ impl Default for PlanConfig {
             learn_on_prefix: false,
             whole_return_after: 1.0,
             carried_skips_random: false,
+            whole_return_weight: 0.0,
         }
     }
 }
@@ -436,6 +449,32 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 7 stored it (read as a learner whose targets before
+/// `whole_return_after` are the prefix return alone: `whole_return_weight` 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV7 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+}
+
+impl From<PlanConfigV7> for PlanConfig {
+    fn from(v: PlanConfigV7) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -648,6 +687,7 @@ impl BanditConfig {
             learn_on_prefix,
             whole_return_after,
             carried_skips_random,
+            whole_return_weight,
             seed,
         } = settings;
         Self {
@@ -698,6 +738,7 @@ impl BanditConfig {
                 learn_on_prefix,
                 whole_return_after,
                 carried_skips_random,
+                whole_return_weight,
             },
         }
     }
@@ -747,6 +788,7 @@ impl BanditConfig {
             learn_on_prefix: self.plan.learn_on_prefix,
             whole_return_after: self.plan.whole_return_after,
             carried_skips_random: self.plan.carried_skips_random,
+            whole_return_weight: self.plan.whole_return_weight,
             seed: self.seed,
         }
     }
@@ -946,6 +988,13 @@ impl BanditConfig {
                 format!("expected a fraction of the waypoint's episodes in [0, 1], got {f}"),
             ));
         }
+        let w = self.plan.whole_return_weight;
+        if !(0.0..=1.0).contains(&w) {
+            return Err(invalid(
+                "whole_return_weight",
+                format!("expected a weight in [0, 1], got {w}"),
+            ));
+        }
         for (name, v) in [
             ("start_sigma", self.start_sigma),
             ("noise_sigma", self.noise_sigma),
@@ -1001,6 +1050,11 @@ mod tests {
             let mut c = base.clone();
             c.plan.whole_return_after = f;
             assert!(name(c).starts_with("whole_return_after: expected a fraction"));
+        }
+        for w in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+            let mut c = base.clone();
+            c.plan.whole_return_weight = w;
+            assert!(name(c).starts_with("whole_return_weight: expected a weight in [0, 1]"));
         }
         let mut c = base.clone();
         c.gripper_index = Some(3);
@@ -1091,6 +1145,7 @@ mod tests {
             learn_on_prefix: true,
             whole_return_after: 0.25,
             carried_skips_random: true,
+            whole_return_weight: 0.375,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

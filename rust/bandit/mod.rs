@@ -113,14 +113,23 @@ impl Dataset {
         }
     }
 
-    /// The values the models learn, one per row: its target, or with `whole` (and later
-    /// returns kept) its whole return, the last of its later returns.
-    fn learned(&self, whole: bool) -> Cow<'_, [f32]> {
+    /// The values the models learn, one per row: its target, or with a weight `w` of the
+    /// whole return above 0 (and later returns kept) `(1 - w) · target + w · whole`, the
+    /// whole return being the last of its later returns (at `w` 1 exactly that return).
+    fn learned(&self, w: f32) -> Cow<'_, [f32]> {
         let ld = self.later_dim;
-        if whole && ld > 0 {
+        if w <= 0.0 || ld == 0 {
+            Cow::Borrowed(&self.y)
+        } else if w >= 1.0 {
             Cow::Owned(self.later.chunks_exact(ld).map(|l| l[ld - 1]).collect())
         } else {
-            Cow::Borrowed(&self.y)
+            Cow::Owned(
+                self.later
+                    .chunks_exact(ld)
+                    .zip(&self.y)
+                    .map(|(l, &y)| y + w * (l[ld - 1] - y))
+                    .collect(),
+            )
         }
     }
 
@@ -157,15 +166,15 @@ impl Dataset {
         self.norm = norm;
     }
 
-    /// The row of the highest target: the one kept as rows are pushed, or with `whole`
-    /// (and later returns kept) the row of the highest whole return, its last later return
-    /// (the first of equals, as `push` keeps it).
-    fn best_row(&self, whole: bool) -> Option<usize> {
-        if !whole || self.later_dim == 0 {
+    /// The row of the highest target: the one kept as rows are pushed, or with a weight
+    /// `w` of the whole return above 0 (and later returns kept) the row of the highest
+    /// value learned ([`Dataset::learned`]; the first of equals, as `push` keeps it).
+    fn best_row(&self, w: f32) -> Option<usize> {
+        if w <= 0.0 || self.later_dim == 0 {
             return self.best;
         }
         let mut best: Option<(usize, f32)> = None;
-        for (r, &v) in self.learned(true).iter().enumerate() {
+        for (r, &v) in self.learned(w).iter().enumerate() {
             if best.is_none_or(|(_, b)| v > b) {
                 best = Some((r, v));
             }
@@ -175,8 +184,8 @@ impl Dataset {
 
     /// The last `n` inputs of the best row ([`Dataset::best_row`]): its last waypoint (`n`
     /// = the waypoint's dimension: "the best waypoint seen so far") or its whole trajectory.
-    fn best_tail(&self, n: usize, whole: bool) -> Option<Vec<f64>> {
-        self.best_row(whole).map(|b| {
+    fn best_tail(&self, n: usize, w: f32) -> Option<Vec<f64>> {
+        self.best_row(w).map(|b| {
             let row = &self.x[b * self.input_dim..(b + 1) * self.input_dim];
             row[self.input_dim - n..]
                 .iter()
@@ -440,7 +449,7 @@ impl SequentialBandit {
         let c = &self.config;
         let d = c.waypoint_dim();
         let mut starts = Vec::with_capacity(c.n_starts + c.random_starts);
-        match self.datasets[j].best_tail(d, self.trained_on_whole_return(j)) {
+        match self.datasets[j].best_tail(d, self.trained_whole_weight(j)) {
             Some(best) => {
                 let best: Vec<f64> = best.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
                 starts.push(best.clone());
@@ -521,8 +530,8 @@ impl SequentialBandit {
     fn joint_starts(&self, j: usize, seq: &[f64], rng: &mut Pcg64) -> Vec<Vec<f64>> {
         let c = &self.config;
         let mut starts = vec![seq.to_vec()];
-        let whole = self.trained_on_whole_return(j);
-        if let Some(best) = self.datasets[j].best_tail(seq.len(), whole) {
+        let w = self.trained_whole_weight(j);
+        if let Some(best) = self.datasets[j].best_tail(seq.len(), w) {
             starts.push(best.iter().map(|v| v.clamp(-1.0, 1.0)).collect());
         }
         for _ in 1..c.n_starts {
@@ -765,7 +774,7 @@ impl SequentialBandit {
                 // Greedy plan before any training: the best waypoint seen so far, else the
                 // centre of the box.
                 _ => self.datasets[i]
-                    .best_tail(d, self.trained_on_whole_return(i))
+                    .best_tail(d, self.trained_whole_weight(i))
                     .unwrap_or_else(|| vec![0.0; d]),
             };
             traj_n.extend(w);
@@ -1181,8 +1190,8 @@ impl SequentialBandit {
         if self.datasets[i].len() <= self.config.min_samples || steps == 0 {
             return Ok(());
         }
-        // `whole_return_after`: from that episode on, every row's whole return.
-        let learned = self.datasets[i].learned(self.whole_return_at(i, self.episode));
+        // `whole_return_weight`, then from `whole_return_after` on every row's whole return.
+        let learned = self.datasets[i].learned(self.whole_weight_at(i, self.episode));
         let y = if self.config.normalize_returns {
             let (norm, y) = standardize(&learned);
             self.datasets[i].norm = norm;
@@ -1195,25 +1204,31 @@ impl SequentialBandit {
         Ok(())
     }
 
-    /// Whether waypoint `j`'s models learn the whole trajectory's return when its episode
-    /// `e` is observed (`whole_return_after`): a waypoint before the last, whose rows keep
-    /// their later returns, once that fraction of its episodes is observed.
-    fn whole_return_at(&self, j: usize, e: usize) -> bool {
+    /// The weight of the whole trajectory's return in what waypoint `j`'s models learn
+    /// when its episode `e` is observed: 0 for the last waypoint (or rows without later
+    /// returns), 1 once `whole_return_after` of its episodes are observed, else
+    /// `whole_return_weight`.
+    fn whole_weight_at(&self, j: usize, e: usize) -> f32 {
         let c = &self.config;
-        self.datasets[j].later_dim > 0
-            && e as f64 >= c.plan.whole_return_after * c.episodes_per_waypoint[j] as f64
+        if self.datasets[j].later_dim == 0 {
+            0.0
+        } else if e as f64 >= c.plan.whole_return_after * c.episodes_per_waypoint[j] as f64 {
+            1.0
+        } else {
+            c.plan.whole_return_weight as f32
+        }
     }
 
-    /// Whether waypoint `j`'s models were last trained on the whole return: at the episode
-    /// observed last (a frozen waypoint: its last), so that a plan's "best seen so far" is
-    /// the row of the highest target the models learned.
-    fn trained_on_whole_return(&self, j: usize) -> bool {
+    /// The weight of the whole return in what waypoint `j`'s models were last trained on:
+    /// at the episode observed last (a frozen waypoint: its last), so that a plan's "best
+    /// seen so far" is the row of the highest target the models learned.
+    fn trained_whole_weight(&self, j: usize) -> f32 {
         let last = if j == self.waypoint {
             self.episode.checked_sub(1)
         } else {
             self.config.episodes_per_waypoint[j].checked_sub(1)
         };
-        last.is_some_and(|e| self.whole_return_at(j, e))
+        last.map_or(0.0, |e| self.whole_weight_at(j, e))
     }
 
     /// Line 13 of Algorithm 1, then line 2 for the next waypoint: keep the current ensemble
@@ -1871,6 +1886,67 @@ pub(super) mod tests {
         // On its prefix alone, the flat first segment leaves the waypoint wherever the
         // search happens to stop.
         assert!(misses > 0, "the prefix-only learner found it on every seed");
+    }
+
+    #[test]
+    fn whole_return_weight_blends_the_prefix_and_the_whole_return() {
+        // Rows: (target, whole return) = (1, 3), (2, 0), (0.5, 2.5).
+        let mut ds = Dataset::with_later(1, 1);
+        for (y, whole) in [(1.0, 3.0), (2.0, 0.0), (0.5, 2.5)] {
+            ds.push(&[0.0], y, &[whole]);
+        }
+        assert_eq!(&*ds.learned(0.0), &[1.0, 2.0, 0.5]);
+        assert_eq!(&*ds.learned(1.0), &[3.0, 0.0, 2.5]);
+        assert_eq!(&*ds.learned(0.5), &[2.0, 1.0, 1.5]);
+        assert_eq!(&*ds.learned(0.25), &[1.5, 1.5, 1.0]);
+        // The best row follows what is learned (the first of equals at 0.25).
+        assert_eq!(
+            [0.0, 0.25, 0.5, 1.0].map(|w| ds.best_row(w)),
+            [Some(1), Some(0), Some(0), Some(0)]
+        );
+        // Without later returns (the last waypoint) there is nothing to blend.
+        let mut last = Dataset::with_later(1, 0);
+        last.push(&[0.0], 1.0, &[]);
+        assert_eq!(&*last.learned(0.5), &[1.0]);
+
+        // On a flat prefix (`flat_prefix_return`: the first segment pays 0 everywhere), a
+        // weight of 0.5 from the first episode on, no switch: the targets are half the whole
+        // return from the first training on, and the frozen first waypoint is the one that
+        // pays on every seed.
+        for seed in 0..3 {
+            let mut c = config(1, 1, 2, vec![60, 150], seed);
+            c.plan = PlanConfig {
+                execute_tail: true,
+                carry_tail_episodes: true,
+                learn_on_prefix: true,
+                whole_return_weight: 0.5,
+                ..PlanConfig::default()
+            };
+            let mut b = SequentialBandit::new(c).unwrap();
+            let mut ctx_rng = Pcg64::seed_from_u64(7);
+            while b.current_waypoint() == 0 {
+                let ctx = [ctx_rng.random_range(-1.0..1.0)];
+                let plan = b.plan(&ctx, true).unwrap();
+                let r = flat_prefix_return(ctx[0], &plan.trajectory);
+                b.observe_returns(
+                    &ctx,
+                    &plan.trajectory,
+                    Returns::Segments(&[0.0, r]),
+                    Interrupt::NEVER,
+                )
+                .unwrap();
+                let ds = &b.datasets[0];
+                if b.current_waypoint() == 0 && ds.len() > b.config.min_samples {
+                    let half: Vec<f32> = ds.later.iter().map(|w| 0.5 * w).collect();
+                    assert_eq!(ds.norm.0, standardize(&half).0 .0, "seed {seed}");
+                    assert!(ds.norm.0 > 0.25, "seed {seed}: mean target {}", ds.norm.0);
+                }
+            }
+            for k in 0..5 {
+                let w = b.plan(&[-0.8 + 0.4 * k as f64], false).unwrap().trajectory[0];
+                assert!(w < -0.4, "seed {seed}: first waypoint {w:.3}");
+            }
+        }
     }
 
     pub(super) fn run(b: &mut SequentialBandit, episodes: usize, ctx_seed: u64) -> Vec<Vec<f64>> {

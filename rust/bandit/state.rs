@@ -11,21 +11,23 @@
 //! each member's prior network), 3 (the planner's `PlanConfig`, last field of the
 //! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
 //! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
-//! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`). Older data
+//! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`), 8
+//! (`PlanConfig::whole_return_weight`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
 //! later returns, read as none, and 5 from 6 by the missing `whole_return_after`, read as
 //! 1: the prefix return to the end of each phase, as version 5 learned, and 6 from 7 by the
-//! missing `carried_skips_random`, read as off).
+//! missing `carried_skips_random`, read as off, and 7 from 8 by the missing
+//! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::config::{PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6};
+use super::config::{PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7};
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -33,7 +35,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 7;
+pub const STATE_FORMAT_VERSION: u32 = 8;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -63,6 +65,8 @@ type SequentialBanditV4 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConf
 type SequentialBanditV5 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV5, Dataset>;
 /// Version 6: a `PlanConfig` without `carried_skips_random`.
 type SequentialBanditV6 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV6, Dataset>;
+/// Version 7: a `PlanConfig` without `whole_return_weight`.
+type SequentialBanditV7 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV7, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -126,6 +130,12 @@ impl OldPlan for PlanConfigV5 {
 }
 
 impl OldPlan for PlanConfigV6 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl OldPlan for PlanConfigV7 {
     fn upgrade(self) -> PlanConfig {
         self.into()
     }
@@ -211,6 +221,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             6 => bincode::deserialize::<SequentialBanditV6>(payload)
+                .map_err(malformed)?
+                .into(),
+            7 => bincode::deserialize::<SequentialBanditV7>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -408,6 +421,7 @@ mod tests {
             learn_on_prefix: plan.learn_on_prefix,
             whole_return_after: plan.whole_return_after,
             carried_skips_random: plan.carried_skips_random,
+            whole_return_weight: plan.whole_return_weight,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -475,6 +489,7 @@ mod tests {
             learn_on_prefix: false,
             whole_return_after: 0.5,
             carried_skips_random: false,
+            whole_return_weight: 0.25,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -486,10 +501,43 @@ mod tests {
     }
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
-    /// carry_tail_episodes on, whole_return_after 0.5).to_bytes()` in format version 7 (the
-    /// same learner as version 6 wrote in 8784 bytes: `rust/testdata/bandit-v6.bin`; 1 more
-    /// for `carried_skips_random`).
-    const GOLDEN: (usize, u32, u64) = (8785, 0xd45d_8795, 0xafac_5da6_9f17_58c8);
+    /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
+    /// in format version 8 (the same learner as version 7 wrote in 8785 bytes:
+    /// `rust/testdata/bandit-v7.bin`; 8 more for `whole_return_weight`).
+    const GOLDEN: (usize, u32, u64) = (8793, 0xc753_97e8, 0xb684_bb60_a6d2_308c);
+
+    /// `rust/testdata/bandit-v7.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on and `whole_return_after` 0.5 as the
+    /// version-7 engine wrote it (commit e338b8f; its golden test pinned the same length,
+    /// CRC-32 and FNV-1a): it loads with `whole_return_weight` 0 and plans and learns as it
+    /// did.
+    #[test]
+    fn version_7_learners_load_and_continue_as_they_would_have() {
+        let v7: &[u8] = include_bytes!("../testdata/bandit-v7.bin");
+        assert_eq!(
+            (v7.len(), crc32fast::hash(v7), fnv1a64(v7)),
+            (8785, 0xd45d_8795, 0xafac_5da6_9f17_58c8)
+        );
+        assert_eq!(u32::from_le_bytes([v7[8], v7[9], v7[10], v7[11]]), 7);
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            ..PlanConfig::default()
+        };
+        let mut loaded = SequentialBandit::from_bytes(v7).unwrap();
+        assert_eq!(loaded.config().plan.whole_return_weight, 0.0);
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+    }
 
     /// `rust/testdata/bandit-v4.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on as the version-4 engine wrote it (commit
@@ -595,6 +643,7 @@ mod tests {
             learn_on_prefix: true,
             whole_return_after: 1.0,
             carried_skips_random: false,
+            whole_return_weight: 0.0,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
