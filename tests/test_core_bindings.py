@@ -301,6 +301,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_weight": -0.1}, ValueError, "whole_return_weight: expected a weight"),
         ({"whole_return_weight": float("inf")}, ValueError, "whole_return_weight: "),
         ({"whole_return_weight": [0.5]}, TypeError, "whole_return_weight: "),
+        ({"gripper_flip_starts": "yes"}, TypeError, "gripper_flip_starts: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -353,6 +354,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "whole_return_after": 1.0,
         "carried_skips_random": False,
         "whole_return_weight": 0.0,
+        "gripper_flip_starts": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

@@ -245,6 +245,14 @@ pub struct Settings {
     /// still at their anchors, earned after it) counts with weight `w`. In [0, 1]: 0 is the
     /// prefix return alone, 1 the whole return.
     pub whole_return_weight: f64,
+    /// Every maximisation also starts from its first start (the best waypoint seen; a joint
+    /// plan: the one-at-a-time plan, once per waypoint) with the gripper command flipped
+    /// (needs `gripper_index`). The gripper's sign is a discrete choice that a local
+    /// maximiser started on one side of it does not cross: a waypoint whose best sample so
+    /// far leaves the gripper open is otherwise never maximised closed, however well the
+    /// model would score it.
+    #[serde(deserialize_with = "strict_bool")]
+    pub gripper_flip_starts: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -346,6 +354,7 @@ impl Settings {
             whole_return_after: 1.0,
             carried_skips_random: false,
             whole_return_weight: 0.0,
+            gripper_flip_starts: false,
             seed: 0,
         }
     }
@@ -424,6 +433,8 @@ pub struct PlanConfig {
     pub carried_skips_random: bool,
     /// Added in state format 8.
     pub whole_return_weight: f64,
+    /// Added in state format 9.
+    pub gripper_flip_starts: bool,
 }
 
 impl Default for PlanConfig {
@@ -437,6 +448,7 @@ impl Default for PlanConfig {
             whole_return_after: 1.0,
             carried_skips_random: false,
             whole_return_weight: 0.0,
+            gripper_flip_starts: false,
         }
     }
 }
@@ -449,6 +461,34 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 8 stored it (read as a learner whose maximisations start
+/// on one side of the gripper only: `gripper_flip_starts` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV8 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+}
+
+impl From<PlanConfigV8> for PlanConfig {
+    fn from(v: PlanConfigV8) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -688,6 +728,7 @@ impl BanditConfig {
             whole_return_after,
             carried_skips_random,
             whole_return_weight,
+            gripper_flip_starts,
             seed,
         } = settings;
         Self {
@@ -739,6 +780,7 @@ impl BanditConfig {
                 whole_return_after,
                 carried_skips_random,
                 whole_return_weight,
+                gripper_flip_starts,
             },
         }
     }
@@ -789,6 +831,7 @@ impl BanditConfig {
             whole_return_after: self.plan.whole_return_after,
             carried_skips_random: self.plan.carried_skips_random,
             whole_return_weight: self.plan.whole_return_weight,
+            gripper_flip_starts: self.plan.gripper_flip_starts,
             seed: self.seed,
         }
     }
@@ -1146,6 +1189,7 @@ mod tests {
             whole_return_after: 0.25,
             carried_skips_random: true,
             whole_return_weight: 0.375,
+            gripper_flip_starts: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -466,7 +466,24 @@ impl SequentialBandit {
         for _ in 0..c.random_starts {
             starts.push(uniform(d, rng));
         }
+        if let Some(flipped) = starts.first().and_then(|s| self.gripper_flipped(s, 0)) {
+            starts.push(flipped);
+        }
         starts
+    }
+
+    /// `gripper_flip_starts`: the normalised waypoints `w` with the gripper command of
+    /// waypoint `k` flipped (its sign in workspace units, as exploration flips it, clipped
+    /// to the box); None without the setting or a gripper coordinate. No random draw, so the
+    /// other starts are the ones drawn without it.
+    fn gripper_flipped(&self, w: &[f64], k: usize) -> Option<Vec<f64>> {
+        let c = &self.config;
+        let g = c.gripper_index.filter(|_| c.plan.gripper_flip_starts)?;
+        let at = k * c.waypoint_dim() + g;
+        let (lo, hi) = (c.waypoint_low[g], c.waypoint_high[g]);
+        let mut out = w.to_vec();
+        out[at] = normalize(-denormalize(w[at], lo, hi), lo, hi).clamp(-1.0, 1.0);
+        Some(out)
     }
 
     /// argmax over the normalised box of `head` of ensemble `j`, given the normalised
@@ -526,7 +543,9 @@ impl SequentialBandit {
 
     /// The starts of a whole-trajectory maximisation of ensemble `j` (`joint_plan`): the
     /// sequential plan `seq`, the best trajectory of `j`'s dataset, `n_starts - 1`
-    /// perturbations of `seq` and `random_starts` uniform ones (normalised units).
+    /// perturbations of `seq` and `random_starts` uniform ones (normalised units), and with
+    /// `gripper_flip_starts` one copy of `seq` per waypoint with that waypoint's gripper
+    /// command flipped.
     fn joint_starts(&self, j: usize, seq: &[f64], rng: &mut Pcg64) -> Vec<Vec<f64>> {
         let c = &self.config;
         let mut starts = vec![seq.to_vec()];
@@ -539,6 +558,9 @@ impl SequentialBandit {
         }
         for _ in 0..c.random_starts {
             starts.push(uniform(seq.len(), rng));
+        }
+        for k in 0..seq.len() / c.waypoint_dim() {
+            starts.extend(self.gripper_flipped(seq, k));
         }
         starts
     }
@@ -1886,6 +1908,62 @@ pub(super) mod tests {
         // On its prefix alone, the flat first segment leaves the waypoint wherever the
         // search happens to stop.
         assert!(misses > 0, "the prefix-only learner found it on every seed");
+    }
+
+    #[test]
+    fn gripper_flip_starts_add_the_first_start_with_its_gripper_flipped() {
+        let mk = |flip: bool, gripper: Option<usize>| {
+            let mut c = config(1, 2, 2, vec![20, 20], 4);
+            c.gripper_index = gripper;
+            c.plan.gripper_flip_starts = flip;
+            let mut b = SequentialBandit::new(c).unwrap();
+            for e in 0..6 {
+                let ctx = [0.1 * e as f64];
+                let p = b.plan(&ctx, true).unwrap();
+                b.observe(&ctx, &p.trajectory, p.trajectory[0]).unwrap();
+            }
+            b
+        };
+        let (off, on) = (mk(false, Some(1)), mk(true, Some(1)));
+        assert_eq!(off.datasets, on.datasets);
+        let rng = || Pcg64::seed_from_u64(9);
+        let (a, b) = (off.starts(0, &mut rng()), on.starts(0, &mut rng()));
+        // The same draws, then the first (the best waypoint seen) with its gripper flipped.
+        assert_eq!(b.len(), a.len() + 1);
+        assert_eq!(b[..a.len()], a[..]);
+        assert_eq!(b[a.len()][0], a[0][0]);
+        assert!(
+            (b[a.len()][1] + a[0][1]).abs() < 1e-12,
+            "{:?} {:?}",
+            b[a.len()],
+            a[0]
+        );
+        // A joint plan: one flip per waypoint of the one-at-a-time plan.
+        let (a, b) = (
+            off.joint_starts(0, &[0.25, 0.5], &mut rng()),
+            on.joint_starts(0, &[0.25, 0.5], &mut rng()),
+        );
+        assert_eq!(b.len(), a.len() + 1);
+        assert_eq!(b[..a.len()], a[..]);
+        assert_eq!(b[a.len()], vec![0.25, -0.5]);
+        let seq = [0.25, 0.5, -0.25, -0.75];
+        assert_eq!(
+            on.gripper_flipped(&seq, 1),
+            Some(vec![0.25, 0.5, -0.25, 0.75])
+        );
+        // A flip in workspace units, clipped to the box: a gripper box of [0, 2] (centre 1)
+        // sends a command of 0.5 (normalised -0.5) to -0.5, below the box: normalised -1.
+        let mut wide = on.clone();
+        wide.config.waypoint_low[1] = 0.0;
+        wide.config.waypoint_high[1] = 2.0;
+        assert_eq!(
+            wide.gripper_flipped(&[0.25, -0.5], 0),
+            Some(vec![0.25, -1.0])
+        );
+        // Without a gripper coordinate there is nothing to flip.
+        let none = mk(true, None);
+        assert_eq!(none.starts(0, &mut rng()), off.starts(0, &mut rng()));
+        assert_eq!(none.gripper_flipped(&seq, 1), None);
     }
 
     #[test]

@@ -12,22 +12,25 @@
 //! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
 //! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
 //! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`), 8
-//! (`PlanConfig::whole_return_weight`). Older data
+//! (`PlanConfig::whole_return_weight`), 9 (`PlanConfig::gripper_flip_starts`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
 //! later returns, read as none, and 5 from 6 by the missing `whole_return_after`, read as
 //! 1: the prefix return to the end of each phase, as version 5 learned, and 6 from 7 by the
 //! missing `carried_skips_random`, read as off, and 7 from 8 by the missing
-//! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`).
+//! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`,
+//! and 8 from 9 by the missing `gripper_flip_starts`, read as off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::config::{PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7};
+use super::config::{
+    PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8,
+};
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -35,7 +38,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 8;
+pub const STATE_FORMAT_VERSION: u32 = 9;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -67,6 +70,8 @@ type SequentialBanditV5 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConf
 type SequentialBanditV6 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV6, Dataset>;
 /// Version 7: a `PlanConfig` without `whole_return_weight`.
 type SequentialBanditV7 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV7, Dataset>;
+/// Version 8: a `PlanConfig` without `gripper_flip_starts`.
+type SequentialBanditV8 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV8, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -136,6 +141,12 @@ impl OldPlan for PlanConfigV6 {
 }
 
 impl OldPlan for PlanConfigV7 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl OldPlan for PlanConfigV8 {
     fn upgrade(self) -> PlanConfig {
         self.into()
     }
@@ -224,6 +235,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             7 => bincode::deserialize::<SequentialBanditV7>(payload)
+                .map_err(malformed)?
+                .into(),
+            8 => bincode::deserialize::<SequentialBanditV8>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -422,6 +436,7 @@ mod tests {
             whole_return_after: plan.whole_return_after,
             carried_skips_random: plan.carried_skips_random,
             whole_return_weight: plan.whole_return_weight,
+            gripper_flip_starts: plan.gripper_flip_starts,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -490,6 +505,7 @@ mod tests {
             whole_return_after: 0.5,
             carried_skips_random: false,
             whole_return_weight: 0.25,
+            gripper_flip_starts: false,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -502,9 +518,43 @@ mod tests {
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
     /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
-    /// in format version 8 (the same learner as version 7 wrote in 8785 bytes:
-    /// `rust/testdata/bandit-v7.bin`; 8 more for `whole_return_weight`).
-    const GOLDEN: (usize, u32, u64) = (8793, 0xc753_97e8, 0xb684_bb60_a6d2_308c);
+    /// in format version 9 (the same learner as version 8 wrote in 8793 bytes:
+    /// `rust/testdata/bandit-v8.bin`; 1 more for `gripper_flip_starts`).
+    const GOLDEN: (usize, u32, u64) = (8794, 0xebf6_7b8d, 0xceff_a4b8_085e_d6a3);
+
+    /// `rust/testdata/bandit-v8.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
+    /// `whole_return_weight` 0.25 as the version-8 engine wrote it (commit 26e5f1f; its
+    /// golden test pinned the same length, CRC-32 and FNV-1a): it loads with
+    /// `gripper_flip_starts` off and plans and learns as it did.
+    #[test]
+    fn version_8_learners_load_and_continue_as_they_would_have() {
+        let v8: &[u8] = include_bytes!("../testdata/bandit-v8.bin");
+        assert_eq!(
+            (v8.len(), crc32fast::hash(v8), fnv1a64(v8)),
+            (8793, 0xc753_97e8, 0xb684_bb60_a6d2_308c)
+        );
+        assert_eq!(u32::from_le_bytes([v8[8], v8[9], v8[10], v8[11]]), 8);
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        };
+        let mut loaded = SequentialBandit::from_bytes(v8).unwrap();
+        assert!(!loaded.config().plan.gripper_flip_starts);
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+    }
 
     /// `rust/testdata/bandit-v7.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on and `whole_return_after` 0.5 as the
@@ -644,6 +694,7 @@ mod tests {
             whole_return_after: 1.0,
             carried_skips_random: false,
             whole_return_weight: 0.0,
+            gripper_flip_starts: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
