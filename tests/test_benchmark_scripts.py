@@ -175,6 +175,28 @@ def test_myopia_probe_writes_its_table(tmp_path):
     assert "| drawer-open-v3 | 0 |" in out.with_suffix(".md").read_text()
 
 
+def test_gripper_myopia_probe_tells_the_gripper_apart_only_in_the_whole_return(tmp_path):
+    """pick-place-v3, one reset: the scripted grasp closed and flipped open earn the same in
+    their own segment, and only the closed one picks the puck up and places it."""
+    out = tmp_path / "gm"
+    run("gripper_myopia.py", "--tasks", "pick-place-v3", "--seeds", "0", "--out", str(out))
+    rows = json.loads((out / "gripper_myopia.json").read_text())["rows"]
+    assert [(r["tail"], r["first_gripper"]) for r in rows] == [
+        ("centre", "scripted"),
+        ("centre", "flipped"),
+        ("scripted", "scripted"),
+        ("scripted", "flipped"),
+    ]
+    for closed, opened in (rows[0:2], rows[2:4]):
+        assert closed["first_gripper_command"] == 1.0 and opened["first_gripper_command"] == -1.0
+        assert abs(closed["own_return"] - opened["own_return"]) < 1.0
+        assert closed["whole_return"] > 10 * opened["whole_return"]
+        assert (closed["success"], opened["success"]) == (1.0, 0.0)
+    assert "| pick-place-v3 | centre | flipped (open) |" in (out / "gripper_myopia.md").read_text()
+    with pytest.raises(AssertionError, match="--tasks"):
+        run("gripper_myopia.py", "--tasks", "nope", "--out", str(out))
+
+
 def test_wrapper_overhead_keeps_every_episode(tmp_path):
     out = tmp_path / "wo.json"
     text = run(

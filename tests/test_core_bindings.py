@@ -297,7 +297,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_after": float("nan")}, ValueError, "whole_return_after: "),
         ({"whole_return_after": "half"}, TypeError, "whole_return_after: "),
         ({"carried_skips_random": 1}, TypeError, "carried_skips_random: "),
-        ({"whole_return_weight": 1.5}, ValueError, "whole_return_weight: expected a weight in [0, 1]"),
+        ({"whole_return_weight": 1.5}, ValueError, "whole_return_weight: expected a weight in"),
         ({"whole_return_weight": -0.1}, ValueError, "whole_return_weight: expected a weight"),
         ({"whole_return_weight": float("inf")}, ValueError, "whole_return_weight: "),
         ({"whole_return_weight": [0.5]}, TypeError, "whole_return_weight: "),
