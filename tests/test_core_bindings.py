@@ -302,6 +302,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_weight": float("inf")}, ValueError, "whole_return_weight: "),
         ({"whole_return_weight": [0.5]}, TypeError, "whole_return_weight: "),
         ({"gripper_flip_starts": "yes"}, TypeError, "gripper_flip_starts: "),
+        ({"thompson_gripper_flip_prob": 1.5}, ValueError, "thompson_gripper_flip_prob: expected"),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -355,6 +356,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "carried_skips_random": False,
         "whole_return_weight": 0.0,
         "gripper_flip_starts": False,
+        "thompson_gripper_flip_prob": 0.0,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

@@ -253,6 +253,14 @@ pub struct Settings {
     /// model would score it.
     #[serde(deserialize_with = "strict_bool")]
     pub gripper_flip_starts: bool,
+    /// Probability that a Thompson-sampling interaction flips the gripper command of the
+    /// waypoint it learns (its sign in workspace units; the tail holds the flipped
+    /// command; needs `gripper_index`). The authors flip it in their mean-plus-noise phase
+    /// only (`gripper_flip_prob`), which the default has none of. Where a grasp earns
+    /// within its own segment what an open hand earns (`benchmarks/gripper_myopia.py`),
+    /// the sampled member has no reason to try the other sign, and the episodes a later
+    /// waypoint's model starts from never held the object.
+    pub thompson_gripper_flip_prob: f64,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -355,6 +363,7 @@ impl Settings {
             carried_skips_random: false,
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
+            thompson_gripper_flip_prob: 0.0,
             seed: 0,
         }
     }
@@ -435,6 +444,8 @@ pub struct PlanConfig {
     pub whole_return_weight: f64,
     /// Added in state format 9.
     pub gripper_flip_starts: bool,
+    /// Added in state format 10.
+    pub thompson_gripper_flip_prob: f64,
 }
 
 impl Default for PlanConfig {
@@ -449,6 +460,7 @@ impl Default for PlanConfig {
             carried_skips_random: false,
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
+            thompson_gripper_flip_prob: 0.0,
         }
     }
 }
@@ -461,6 +473,36 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 9 stored it (read as a learner whose Thompson sampling
+/// never flips the gripper: `thompson_gripper_flip_prob` 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV9 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+}
+
+impl From<PlanConfigV9> for PlanConfig {
+    fn from(v: PlanConfigV9) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -729,6 +771,7 @@ impl BanditConfig {
             carried_skips_random,
             whole_return_weight,
             gripper_flip_starts,
+            thompson_gripper_flip_prob,
             seed,
         } = settings;
         Self {
@@ -781,6 +824,7 @@ impl BanditConfig {
                 carried_skips_random,
                 whole_return_weight,
                 gripper_flip_starts,
+                thompson_gripper_flip_prob,
             },
         }
     }
@@ -832,6 +876,7 @@ impl BanditConfig {
             carried_skips_random: self.plan.carried_skips_random,
             whole_return_weight: self.plan.whole_return_weight,
             gripper_flip_starts: self.plan.gripper_flip_starts,
+            thompson_gripper_flip_prob: self.plan.thompson_gripper_flip_prob,
             seed: self.seed,
         }
     }
@@ -1024,6 +1069,10 @@ impl BanditConfig {
         prob("noise_prob", self.noise_prob)?;
         prob("gripper_flip_prob", self.gripper_flip_prob)?;
         prob("reset_prob", self.reset_prob)?;
+        prob(
+            "thompson_gripper_flip_prob",
+            self.plan.thompson_gripper_flip_prob,
+        )?;
         let f = self.plan.whole_return_after;
         if !(0.0..=1.0).contains(&f) {
             return Err(invalid(
@@ -1190,6 +1239,7 @@ mod tests {
             carried_skips_random: true,
             whole_return_weight: 0.375,
             gripper_flip_starts: true,
+            thompson_gripper_flip_prob: 0.125,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

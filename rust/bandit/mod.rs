@@ -478,7 +478,15 @@ impl SequentialBandit {
     /// other starts are the ones drawn without it.
     fn gripper_flipped(&self, w: &[f64], k: usize) -> Option<Vec<f64>> {
         let c = &self.config;
-        let g = c.gripper_index.filter(|_| c.plan.gripper_flip_starts)?;
+        c.plan.gripper_flip_starts.then_some(())?;
+        self.gripper_command_flipped(w, k)
+    }
+
+    /// The normalised waypoints `w` with the gripper command of waypoint `k` flipped in
+    /// workspace units and clipped to the box; None without a gripper coordinate.
+    fn gripper_command_flipped(&self, w: &[f64], k: usize) -> Option<Vec<f64>> {
+        let c = &self.config;
+        let g = c.gripper_index?;
         let at = k * c.waypoint_dim() + g;
         let (lo, hi) = (c.waypoint_low[g], c.waypoint_high[g]);
         let mut out = w.to_vec();
@@ -772,7 +780,7 @@ impl SequentialBandit {
                     let k = rng.random_range(0..self.ensembles[i].n_members());
                     phase = Phase::Thompson(k);
                     let w = self.maximize_waypoint(i, Head::Member(k), &prefix, rng, it)?;
-                    if c.plan.joint_plan && i >= 1 {
+                    let mut w = if c.plan.joint_plan && i >= 1 {
                         // The sampled member chooses the whole trajectory so far: the
                         // posterior sample covers how the earlier waypoints are chosen.
                         let mut seq = traj_n.clone();
@@ -783,7 +791,16 @@ impl SequentialBandit {
                         joint
                     } else {
                         w
+                    };
+                    // `thompson_gripper_flip_prob` (no draw at 0): the waypoint learned
+                    // with its gripper command flipped, the last in `w`.
+                    let p = c.plan.thompson_gripper_flip_prob;
+                    if p > 0.0 && rng.random_bool(p) {
+                        if let Some(flipped) = self.gripper_command_flipped(&w, w.len() / d - 1) {
+                            w = flipped;
+                        }
                     }
+                    w
                 }
                 Phase::MeanNoise => {
                     let mut w = self.maximize_waypoint(i, Head::Mean, &prefix, rng, it)?;
@@ -1908,6 +1925,45 @@ pub(super) mod tests {
         // On its prefix alone, the flat first segment leaves the waypoint wherever the
         // search happens to stop.
         assert!(misses > 0, "the prefix-only learner found it on every seed");
+    }
+
+    #[test]
+    fn thompson_gripper_flip_prob_flips_the_learned_waypoints_gripper() {
+        let mk = |p: f64| {
+            let mut c = config(1, 2, 1, vec![60], 5);
+            c.gripper_index = Some(1);
+            c.plan.thompson_gripper_flip_prob = p;
+            let mut b = SequentialBandit::new(c).unwrap();
+            let mut plans = Vec::new();
+            for e in 0..40 {
+                let ctx = [0.04 * e as f64 - 0.8];
+                let plan = b.plan(&ctx, true).unwrap();
+                let phase = b.last_phase();
+                b.observe(&ctx, &plan.trajectory, -plan.trajectory[0].powi(2))
+                    .unwrap();
+                plans.push((phase, plan.trajectory));
+            }
+            plans
+        };
+        let (never, always) = (mk(0.0), mk(1.0));
+        // The random episodes are the same; the first Thompson plan is the same waypoint
+        // with its gripper command flipped (the draw comes after the maximisation).
+        let t = never
+            .iter()
+            .position(|(phase, _)| matches!(phase, Phase::Thompson(_)))
+            .expect("a Thompson-sampling episode");
+        assert_eq!(never[..t], always[..t]);
+        let (first, flipped) = (&never[t], &always[t]);
+        assert!(
+            matches!(first.0, Phase::Thompson(_)) && first.0 == flipped.0,
+            "{first:?} {flipped:?}"
+        );
+        assert_eq!(flipped.1[0], first.1[0]);
+        assert!(
+            (flipped.1[1] + first.1[1]).abs() < 1e-12,
+            "{first:?} {flipped:?}"
+        );
+        assert!(first.1[1].abs() > 1e-6);
     }
 
     #[test]

@@ -12,10 +12,11 @@
 //! configuration), 4 (`PlanConfig::execute_tail` and `carry_tail_episodes`), 5
 //! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
 //! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`), 8
-//! (`PlanConfig::whole_return_weight`), 9 (`PlanConfig::gripper_flip_starts`). Older data
+//! (`PlanConfig::whole_return_weight`), 9 (`PlanConfig::gripper_flip_starts`), 10
+//! (`PlanConfig::thompson_gripper_flip_prob`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -23,13 +24,15 @@
 //! 1: the prefix return to the end of each phase, as version 5 learned, and 6 from 7 by the
 //! missing `carried_skips_random`, read as off, and 7 from 8 by the missing
 //! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`,
-//! and 8 from 9 by the missing `gripper_flip_starts`, read as off).
+//! 8 from 9 by the missing `gripper_flip_starts`, read as off, and 9 from 10 by the
+//! missing `thompson_gripper_flip_prob`, read as 0).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
 use super::config::{
     PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8,
+    PlanConfigV9,
 };
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
@@ -38,7 +41,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 9;
+pub const STATE_FORMAT_VERSION: u32 = 10;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -72,6 +75,8 @@ type SequentialBanditV6 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConf
 type SequentialBanditV7 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV7, Dataset>;
 /// Version 8: a `PlanConfig` without `gripper_flip_starts`.
 type SequentialBanditV8 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV8, Dataset>;
+/// Version 9: a `PlanConfig` without `thompson_gripper_flip_prob`.
+type SequentialBanditV9 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV9, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -147,6 +152,12 @@ impl OldPlan for PlanConfigV7 {
 }
 
 impl OldPlan for PlanConfigV8 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl OldPlan for PlanConfigV9 {
     fn upgrade(self) -> PlanConfig {
         self.into()
     }
@@ -238,6 +249,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             8 => bincode::deserialize::<SequentialBanditV8>(payload)
+                .map_err(malformed)?
+                .into(),
+            9 => bincode::deserialize::<SequentialBanditV9>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -437,6 +451,7 @@ mod tests {
             carried_skips_random: plan.carried_skips_random,
             whole_return_weight: plan.whole_return_weight,
             gripper_flip_starts: plan.gripper_flip_starts,
+            thompson_gripper_flip_prob: plan.thompson_gripper_flip_prob,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -506,6 +521,7 @@ mod tests {
             carried_skips_random: false,
             whole_return_weight: 0.25,
             gripper_flip_starts: false,
+            thompson_gripper_flip_prob: 0.0,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -518,9 +534,43 @@ mod tests {
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
     /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
-    /// in format version 9 (the same learner as version 8 wrote in 8793 bytes:
-    /// `rust/testdata/bandit-v8.bin`; 1 more for `gripper_flip_starts`).
-    const GOLDEN: (usize, u32, u64) = (8794, 0xebf6_7b8d, 0xceff_a4b8_085e_d6a3);
+    /// in format version 10 (the same learner as version 9 wrote in 8794 bytes:
+    /// `rust/testdata/bandit-v9.bin`; 8 more for `thompson_gripper_flip_prob`).
+    const GOLDEN: (usize, u32, u64) = (8802, 0xe660_2340, 0x6425_cd6b_284d_e730);
+
+    /// `rust/testdata/bandit-v9.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
+    /// `whole_return_weight` 0.25 as the version-9 engine wrote it (commit 05b8f38; its
+    /// golden test pinned the same length, CRC-32 and FNV-1a): it loads with
+    /// `thompson_gripper_flip_prob` 0 and plans and learns as it did.
+    #[test]
+    fn version_9_learners_load_and_continue_as_they_would_have() {
+        let v9: &[u8] = include_bytes!("../testdata/bandit-v9.bin");
+        assert_eq!(
+            (v9.len(), crc32fast::hash(v9), fnv1a64(v9)),
+            (8794, 0xebf6_7b8d, 0xceff_a4b8_085e_d6a3)
+        );
+        assert_eq!(u32::from_le_bytes([v9[8], v9[9], v9[10], v9[11]]), 9);
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        };
+        let mut loaded = SequentialBandit::from_bytes(v9).unwrap();
+        assert_eq!(loaded.config().plan.thompson_gripper_flip_prob, 0.0);
+        let mut fresh = golden_learner(plan);
+        assert_eq!(loaded, fresh);
+        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
+        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
+        assert_eq!(
+            drive(&mut loaded, 0..6, ctx, ret),
+            drive(&mut fresh, 0..6, ctx, ret)
+        );
+        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+    }
 
     /// `rust/testdata/bandit-v8.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
@@ -695,6 +745,7 @@ mod tests {
             carried_skips_random: false,
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
+            thompson_gripper_flip_prob: 0.0,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
