@@ -482,16 +482,20 @@ impl SequentialBandit {
         self.gripper_command_flipped(w, k)
     }
 
-    /// The normalised waypoints `w` with the gripper command of waypoint `k` flipped in
-    /// workspace units and clipped to the box; None without a gripper coordinate.
+    /// The normalised waypoints `w` with the gripper command of waypoint `k` flipped
+    /// ([`SequentialBandit::flip_gripper`]); None without a gripper coordinate.
     fn gripper_command_flipped(&self, w: &[f64], k: usize) -> Option<Vec<f64>> {
-        let c = &self.config;
-        let g = c.gripper_index?;
-        let at = k * c.waypoint_dim() + g;
-        let (lo, hi) = (c.waypoint_low[g], c.waypoint_high[g]);
+        let g = self.config.gripper_index?;
         let mut out = w.to_vec();
-        out[at] = normalize(-denormalize(w[at], lo, hi), lo, hi).clamp(-1.0, 1.0);
+        self.flip_gripper(&mut out[k * self.config.waypoint_dim()..], g);
         Some(out)
+    }
+
+    /// Flips the sign of the gripper command `w[g]` (normalised) in workspace units,
+    /// clipped to the box.
+    fn flip_gripper(&self, w: &mut [f64], g: usize) {
+        let (lo, hi) = (self.config.waypoint_low[g], self.config.waypoint_high[g]);
+        w[g] = normalize(-denormalize(w[g], lo, hi), lo, hi).clamp(-1.0, 1.0);
     }
 
     /// argmax over the normalised box of `head` of ensemble `j`, given the normalised
@@ -873,10 +877,7 @@ impl SequentialBandit {
         }
         if let Some(g) = c.gripper_index {
             if rng.random_bool(c.gripper_flip_prob) {
-                // Flip the command's sign in workspace units, expressed in the normalised box.
-                let (lo, hi) = (c.waypoint_low[g], c.waypoint_high[g]);
-                let real = denormalize(w[g], lo, hi);
-                w[g] = normalize(-real, lo, hi);
+                self.flip_gripper(w, g);
             }
         }
         for v in w.iter_mut() {

@@ -488,24 +488,29 @@ mod tests {
         b
     }
 
-    /// An older learner (`bytes`, format `version`, the golden learner as that engine wrote
-    /// it) loads as the learner this engine builds from the same settings, and both go on to
-    /// plan and learn identically.
-    fn loads_and_continues_as_it_would_have(bytes: &[u8], version: u32) {
+    /// An older learner (`bytes`, format `version`, the golden learner with `plan` as that
+    /// engine wrote it) loads as the learner this engine builds from the same settings, and
+    /// both go on to plan and learn identically. Returns the loaded learner as it was read.
+    fn loads_and_continues_as_it_would_have(
+        bytes: &[u8],
+        version: u32,
+        plan: PlanConfig,
+    ) -> SequentialBandit {
         assert_eq!(
             u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]),
             version
         );
-        let mut loaded = SequentialBandit::from_bytes(bytes).unwrap();
-        let mut fresh = golden_learner(PlanConfig::default());
+        let read = SequentialBandit::from_bytes(bytes).unwrap();
+        let (mut loaded, mut fresh) = (read.clone(), golden_learner(plan));
         assert_eq!(loaded, fresh);
-        assert_eq!(loaded.config().plan, PlanConfig::default());
+        assert_eq!(loaded.config().plan, plan);
         let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
         let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
         let a = drive(&mut loaded, 0..6, ctx, ret);
         let b = drive(&mut fresh, 0..6, ctx, ret);
         assert_eq!(a, b);
         assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+        read
     }
 
     /// The byte format and the learning it records, pinned. A change here means saved
@@ -550,7 +555,6 @@ mod tests {
             (v9.len(), crc32fast::hash(v9), fnv1a64(v9)),
             (8794, 0xebf6_7b8d, 0xceff_a4b8_085e_d6a3)
         );
-        assert_eq!(u32::from_le_bytes([v9[8], v9[9], v9[10], v9[11]]), 9);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
@@ -559,17 +563,8 @@ mod tests {
             whole_return_weight: 0.25,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v9).unwrap();
+        let loaded = loads_and_continues_as_it_would_have(v9, 9, plan);
         assert_eq!(loaded.config().plan.thompson_gripper_flip_prob, 0.0);
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// `rust/testdata/bandit-v8.bin` is the golden learner with `joint_plan`,
@@ -584,7 +579,6 @@ mod tests {
             (v8.len(), crc32fast::hash(v8), fnv1a64(v8)),
             (8793, 0xc753_97e8, 0xb684_bb60_a6d2_308c)
         );
-        assert_eq!(u32::from_le_bytes([v8[8], v8[9], v8[10], v8[11]]), 8);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
@@ -593,17 +587,8 @@ mod tests {
             whole_return_weight: 0.25,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v8).unwrap();
+        let loaded = loads_and_continues_as_it_would_have(v8, 8, plan);
         assert!(!loaded.config().plan.gripper_flip_starts);
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// `rust/testdata/bandit-v7.bin` is the golden learner with `joint_plan`,
@@ -618,7 +603,6 @@ mod tests {
             (v7.len(), crc32fast::hash(v7), fnv1a64(v7)),
             (8785, 0xd45d_8795, 0xafac_5da6_9f17_58c8)
         );
-        assert_eq!(u32::from_le_bytes([v7[8], v7[9], v7[10], v7[11]]), 7);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
@@ -626,17 +610,8 @@ mod tests {
             whole_return_after: 0.5,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v7).unwrap();
+        let loaded = loads_and_continues_as_it_would_have(v7, 7, plan);
         assert_eq!(loaded.config().plan.whole_return_weight, 0.0);
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// `rust/testdata/bandit-v4.bin` is the golden learner with `joint_plan`,
@@ -647,23 +622,13 @@ mod tests {
     fn version_4_learners_load_and_continue_as_they_would_have() {
         let v4: &[u8] = include_bytes!("../testdata/bandit-v4.bin");
         assert_eq!((v4.len(), crc32fast::hash(v4)), (8743, 0x44d2_c65b));
-        assert_eq!(u32::from_le_bytes([v4[8], v4[9], v4[10], v4[11]]), 4);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
             carry_tail_episodes: true,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v4).unwrap();
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+        loads_and_continues_as_it_would_have(v4, 4, plan);
     }
 
     /// `rust/testdata/bandit-v5.bin` is the golden learner with `joint_plan`,
@@ -678,24 +643,14 @@ mod tests {
             (v5.len(), crc32fast::hash(v5), fnv1a64(v5)),
             (8776, 0xdaae_edcc, 0xd861_ff7e_62cb_4de8)
         );
-        assert_eq!(u32::from_le_bytes([v5[8], v5[9], v5[10], v5[11]]), 5);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
             carry_tail_episodes: true,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v5).unwrap();
+        let loaded = loads_and_continues_as_it_would_have(v5, 5, plan);
         assert_eq!(loaded.config().plan.whole_return_after, 1.0);
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// `rust/testdata/bandit-v6.bin` is the golden learner with `joint_plan`,
@@ -710,7 +665,6 @@ mod tests {
             (v6.len(), crc32fast::hash(v6), fnv1a64(v6)),
             (8784, 0x0739_3c89, 0xc21e_5ff0_0cb9_89e9)
         );
-        assert_eq!(u32::from_le_bytes([v6[8], v6[9], v6[10], v6[11]]), 6);
         let plan = PlanConfig {
             joint_plan: true,
             execute_tail: true,
@@ -718,17 +672,8 @@ mod tests {
             whole_return_after: 0.5,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v6).unwrap();
+        let loaded = loads_and_continues_as_it_would_have(v6, 6, plan);
         assert!(!loaded.config().plan.carried_skips_random);
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
     }
 
     /// A learner with `learn_on_prefix` saves its datasets' later returns: it loads as it
@@ -777,7 +722,7 @@ mod tests {
     fn version_1_learners_load_and_continue_as_they_would_have() {
         let v1: &[u8] = include_bytes!("../testdata/bandit-v1.bin");
         assert_eq!((v1.len(), crc32fast::hash(v1)), (8464, 0x19f6_463e));
-        loads_and_continues_as_it_would_have(v1, 1);
+        loads_and_continues_as_it_would_have(v1, 1, PlanConfig::default());
         assert_eq!(
             SequentialBandit::from_bytes(v1)
                 .unwrap()
@@ -795,21 +740,11 @@ mod tests {
     fn version_3_learners_load_and_continue_as_they_would_have() {
         let v3: &[u8] = include_bytes!("../testdata/bandit-v3.bin");
         assert_eq!((v3.len(), crc32fast::hash(v3)), (8525, 0x6d6f_2cde));
-        assert_eq!(u32::from_le_bytes([v3[8], v3[9], v3[10], v3[11]]), 3);
         let plan = PlanConfig {
             joint_plan: true,
             ..PlanConfig::default()
         };
-        let mut loaded = SequentialBandit::from_bytes(v3).unwrap();
-        let mut fresh = golden_learner(plan);
-        assert_eq!(loaded, fresh);
-        let ctx = |e: usize| [0.3 - 0.1 * e as f64, 0.02 * e as f64];
-        let ret = |c: &[f64; 2], t: &[f64]| c[0] - t.iter().map(|v| v.abs()).sum::<f64>();
-        assert_eq!(
-            drive(&mut loaded, 0..6, ctx, ret),
-            drive(&mut fresh, 0..6, ctx, ret)
-        );
-        assert_eq!(loaded.to_bytes().unwrap(), fresh.to_bytes().unwrap());
+        loads_and_continues_as_it_would_have(v3, 3, plan);
     }
 
     /// `rust/testdata/bandit-v2.bin` is the golden learner as the version-2 engine wrote it
@@ -818,6 +753,6 @@ mod tests {
     fn version_2_learners_load_and_continue_as_they_would_have() {
         let v2: &[u8] = include_bytes!("../testdata/bandit-v2.bin");
         assert_eq!((v2.len(), crc32fast::hash(v2)), (8524, 0xa57b_9a31));
-        loads_and_continues_as_it_would_have(v2, 2);
+        loads_and_continues_as_it_would_have(v2, 2, PlanConfig::default());
     }
 }
