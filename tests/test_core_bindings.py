@@ -303,6 +303,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"whole_return_weight": [0.5]}, TypeError, "whole_return_weight: "),
         ({"gripper_flip_starts": "yes"}, TypeError, "gripper_flip_starts: "),
         ({"thompson_gripper_flip_prob": 1.5}, ValueError, "thompson_gripper_flip_prob: expected"),
+        ({"thompson_gripper_flip_myopic": 1}, TypeError, "thompson_gripper_flip_myopic: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -357,6 +358,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "whole_return_weight": 0.0,
         "gripper_flip_starts": False,
         "thompson_gripper_flip_prob": 0.0,
+        "thompson_gripper_flip_myopic": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

@@ -261,6 +261,16 @@ pub struct Settings {
     /// the sampled member has no reason to try the other sign, and the episodes a later
     /// waypoint's model starts from never held the object.
     pub thompson_gripper_flip_prob: f64,
+    /// Draws `thompson_gripper_flip_prob`'s flip only where the waypoint's target is
+    /// myopic: with that probability times the share of the prefix return in what the
+    /// waypoint learns (`1 - w` under `whole_return_weight` w; none once
+    /// `whole_return_after` switches it to the whole return, none for the last waypoint,
+    /// whose target is the whole return already). A grasp that pays only after the
+    /// waypoint's own segment is invisible only to a prefix target; where the target sees
+    /// the whole trajectory, the sampled member weighs the gripper itself, and a flip only
+    /// spends an episode.
+    #[serde(deserialize_with = "strict_bool")]
+    pub thompson_gripper_flip_myopic: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -364,6 +374,7 @@ impl Settings {
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
+            thompson_gripper_flip_myopic: false,
             seed: 0,
         }
     }
@@ -446,6 +457,8 @@ pub struct PlanConfig {
     pub gripper_flip_starts: bool,
     /// Added in state format 10.
     pub thompson_gripper_flip_prob: f64,
+    /// Added in state format 11.
+    pub thompson_gripper_flip_myopic: bool,
 }
 
 impl Default for PlanConfig {
@@ -461,6 +474,7 @@ impl Default for PlanConfig {
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
+            thompson_gripper_flip_myopic: false,
         }
     }
 }
@@ -473,6 +487,38 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 10 stored it (read as a learner whose Thompson flips, if
+/// any, are drawn in every phase: `thompson_gripper_flip_myopic` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV10 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+    pub thompson_gripper_flip_prob: f64,
+}
+
+impl From<PlanConfigV10> for PlanConfig {
+    fn from(v: PlanConfigV10) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -772,6 +818,7 @@ impl BanditConfig {
             whole_return_weight,
             gripper_flip_starts,
             thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic,
             seed,
         } = settings;
         Self {
@@ -825,6 +872,7 @@ impl BanditConfig {
                 whole_return_weight,
                 gripper_flip_starts,
                 thompson_gripper_flip_prob,
+                thompson_gripper_flip_myopic,
             },
         }
     }
@@ -877,6 +925,7 @@ impl BanditConfig {
             whole_return_weight: self.plan.whole_return_weight,
             gripper_flip_starts: self.plan.gripper_flip_starts,
             thompson_gripper_flip_prob: self.plan.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: self.plan.thompson_gripper_flip_myopic,
             seed: self.seed,
         }
     }
@@ -1240,6 +1289,7 @@ mod tests {
             whole_return_weight: 0.375,
             gripper_flip_starts: true,
             thompson_gripper_flip_prob: 0.125,
+            thompson_gripper_flip_myopic: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -798,7 +798,7 @@ impl SequentialBandit {
                     };
                     // `thompson_gripper_flip_prob` (no draw at 0): the waypoint learned
                     // with its gripper command flipped, the last in `w`.
-                    let p = c.plan.thompson_gripper_flip_prob;
+                    let p = self.thompson_flip_prob(i);
                     if p > 0.0 && rng.random_bool(p) {
                         if let Some(flipped) = self.gripper_command_flipped(&w, w.len() / d - 1) {
                             w = flipped;
@@ -1257,6 +1257,25 @@ impl SequentialBandit {
         } else {
             c.plan.whole_return_weight as f32
         }
+    }
+
+    /// The probability that the Thompson plan of waypoint `i`'s next episode flips its
+    /// gripper: `thompson_gripper_flip_prob`, with `thompson_gripper_flip_myopic` times the
+    /// prefix return's share of the target that episode joins (0 for the last waypoint and
+    /// for a waypoint learned on the whole return).
+    fn thompson_flip_prob(&self, i: usize) -> f64 {
+        let c = &self.config;
+        let p = c.plan.thompson_gripper_flip_prob;
+        if !c.plan.thompson_gripper_flip_myopic || p == 0.0 {
+            return p;
+        }
+        // Without the tail a waypoint's return is its prefix's; with it, `learn_on_prefix`
+        // says so.
+        let on_prefix = i + 1 < c.num_waypoints && (c.plan.learn_on_prefix || !c.plan.execute_tail);
+        if !on_prefix {
+            return 0.0;
+        }
+        p * (1.0 - f64::from(self.whole_weight_at(i, self.episode)))
     }
 
     /// The weight of the whole return in what waypoint `j`'s models were last trained on:
@@ -1965,6 +1984,89 @@ pub(super) mod tests {
             "{first:?} {flipped:?}"
         );
         assert!(first.1[1].abs() > 1e-6);
+    }
+
+    #[test]
+    fn thompson_gripper_flip_myopic_flips_only_where_the_target_is_a_prefix_return() {
+        let mk = |plan: PlanConfig, t: usize| {
+            let mut c = config(1, 2, t, vec![20; t], 3);
+            c.gripper_index = Some(1);
+            c.plan = PlanConfig {
+                thompson_gripper_flip_prob: 0.5,
+                thompson_gripper_flip_myopic: true,
+                ..plan
+            };
+            SequentialBandit::new(c).unwrap()
+        };
+        let tail = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            learn_on_prefix: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        };
+        // Waypoint 1 of 2 on its prefix: the prefix's share of the target, 0.75, until
+        // `whole_return_after` (10 of 20 episodes) switches it to the whole return.
+        let mut b = mk(tail, 2);
+        let mut seen = Vec::new();
+        for e in 0..20 {
+            seen.push(b.thompson_flip_prob(0));
+            let ctx = [0.05 * e as f64];
+            let plan = b.plan(&ctx, true).unwrap();
+            let r = -plan.trajectory[0].powi(2);
+            b.observe_returns(
+                &ctx,
+                &plan.trajectory,
+                Returns::Segments(&[r, 1.0]),
+                Interrupt::NEVER,
+            )
+            .unwrap();
+        }
+        assert_eq!(seen[..10], [0.375; 10]);
+        assert_eq!(seen[10..], [0.0; 10]);
+        // The last waypoint learns the whole return: no flip.
+        assert_eq!(b.current_waypoint(), 1);
+        assert_eq!(b.thompson_flip_prob(1), 0.0);
+        // The paper's planner learns waypoint 1 of 2 on its prefix alone; a learner that
+        // runs the tail without `learn_on_prefix` learns the whole return.
+        assert_eq!(mk(PlanConfig::default(), 2).thompson_flip_prob(0), 0.5);
+        let whole = PlanConfig {
+            learn_on_prefix: false,
+            ..tail
+        };
+        assert_eq!(mk(whole, 2).thompson_flip_prob(0), 0.0);
+        // Off, every Thompson plan draws at the full probability.
+        let mut every = mk(tail, 2);
+        every.config.plan.thompson_gripper_flip_myopic = false;
+        assert_eq!(every.thompson_flip_prob(0), 0.5);
+        assert_eq!(mk(tail, 1).thompson_flip_prob(0), 0.0);
+    }
+
+    #[test]
+    fn thompson_gripper_flip_myopic_leaves_a_last_waypoint_as_without_flips() {
+        let run = |p: f64, myopic: bool| {
+            let mut c = config(1, 2, 1, vec![60], 5);
+            c.gripper_index = Some(1);
+            c.plan.thompson_gripper_flip_prob = p;
+            c.plan.thompson_gripper_flip_myopic = myopic;
+            let mut b = SequentialBandit::new(c).unwrap();
+            for e in 0..40 {
+                let ctx = [0.04 * e as f64 - 0.8];
+                let plan = b.plan(&ctx, true).unwrap();
+                b.observe(&ctx, &plan.trajectory, -plan.trajectory[0].powi(2))
+                    .unwrap();
+            }
+            b.to_bytes().unwrap()
+        };
+        // No draw at all: the same learner, bit for bit, as one that never flips (its
+        // stored setting aside).
+        let mut never = SequentialBandit::from_bytes(&run(0.0, false)).unwrap();
+        let myopic = SequentialBandit::from_bytes(&run(1.0, true)).unwrap();
+        never.config.plan = myopic.config.plan;
+        assert_eq!(never, myopic);
+        assert_ne!(run(1.0, false), run(0.0, false));
     }
 
     #[test]

@@ -13,10 +13,11 @@
 //! (`PlanConfig::learn_on_prefix` and each dataset's later returns), 6
 //! (`PlanConfig::whole_return_after`), 7 (`PlanConfig::carried_skips_random`), 8
 //! (`PlanConfig::whole_return_weight`), 9 (`PlanConfig::gripper_flip_starts`), 10
-//! (`PlanConfig::thompson_gripper_flip_prob`). Older data
+//! (`PlanConfig::thompson_gripper_flip_prob`), 11
+//! (`PlanConfig::thompson_gripper_flip_myopic`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -24,15 +25,16 @@
 //! 1: the prefix return to the end of each phase, as version 5 learned, and 6 from 7 by the
 //! missing `carried_skips_random`, read as off, and 7 from 8 by the missing
 //! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`,
-//! 8 from 9 by the missing `gripper_flip_starts`, read as off, and 9 from 10 by the
-//! missing `thompson_gripper_flip_prob`, read as 0).
+//! 8 from 9 by the missing `gripper_flip_starts`, read as off, 9 from 10 by the
+//! missing `thompson_gripper_flip_prob`, read as 0, and 10 from 11 by the missing
+//! `thompson_gripper_flip_myopic`, read as off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
 use super::config::{
-    PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8,
-    PlanConfigV9,
+    PlanConfigV10, PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7,
+    PlanConfigV8, PlanConfigV9,
 };
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
@@ -41,7 +43,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 10;
+pub const STATE_FORMAT_VERSION: u32 = 11;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -77,6 +79,8 @@ type SequentialBanditV7 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConf
 type SequentialBanditV8 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV8, Dataset>;
 /// Version 9: a `PlanConfig` without `thompson_gripper_flip_prob`.
 type SequentialBanditV9 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV9, Dataset>;
+/// Version 10: a `PlanConfig` without `thompson_gripper_flip_myopic`.
+type SequentialBanditV10 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV10, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -158,6 +162,12 @@ impl OldPlan for PlanConfigV8 {
 }
 
 impl OldPlan for PlanConfigV9 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl OldPlan for PlanConfigV10 {
     fn upgrade(self) -> PlanConfig {
         self.into()
     }
@@ -252,6 +262,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             9 => bincode::deserialize::<SequentialBanditV9>(payload)
+                .map_err(malformed)?
+                .into(),
+            10 => bincode::deserialize::<SequentialBanditV10>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -452,6 +465,7 @@ mod tests {
             whole_return_weight: plan.whole_return_weight,
             gripper_flip_starts: plan.gripper_flip_starts,
             thompson_gripper_flip_prob: plan.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: plan.thompson_gripper_flip_myopic,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -527,6 +541,7 @@ mod tests {
             whole_return_weight: 0.25,
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
+            thompson_gripper_flip_myopic: false,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -539,9 +554,33 @@ mod tests {
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
     /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
-    /// in format version 10 (the same learner as version 9 wrote in 8794 bytes:
-    /// `rust/testdata/bandit-v9.bin`; 8 more for `thompson_gripper_flip_prob`).
-    const GOLDEN: (usize, u32, u64) = (8802, 0xe660_2340, 0x6425_cd6b_284d_e730);
+    /// in format version 11 (the same learner as version 10 wrote in 8802 bytes:
+    /// `rust/testdata/bandit-v10.bin`; 1 more for `thompson_gripper_flip_myopic`).
+    const GOLDEN: (usize, u32, u64) = (8803, 0x564b_aef7, 0x576e_7585_0f76_5c6c);
+
+    /// `rust/testdata/bandit-v10.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
+    /// `whole_return_weight` 0.25 as the version-10 engine wrote it (commit c60999c; its
+    /// golden test pinned the same length, CRC-32 and FNV-1a): it loads with
+    /// `thompson_gripper_flip_myopic` off and plans and learns as it did.
+    #[test]
+    fn version_10_learners_load_and_continue_as_they_would_have() {
+        let v10: &[u8] = include_bytes!("../testdata/bandit-v10.bin");
+        assert_eq!(
+            (v10.len(), crc32fast::hash(v10), fnv1a64(v10)),
+            (8802, 0xe660_2340, 0x6425_cd6b_284d_e730)
+        );
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        };
+        let loaded = loads_and_continues_as_it_would_have(v10, 10, plan);
+        assert!(!loaded.config().plan.thompson_gripper_flip_myopic);
+    }
 
     /// `rust/testdata/bandit-v9.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
@@ -691,6 +730,7 @@ mod tests {
             whole_return_weight: 0.0,
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
+            thompson_gripper_flip_myopic: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
