@@ -271,6 +271,16 @@ pub struct Settings {
     /// spends an episode.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_flip_myopic: bool,
+    /// Counts the gripper's sign as a discrete arm of the Thompson plan (needs
+    /// `gripper_index` and a gripper box on both sides of 0): the sampled member's waypoint
+    /// is maximised twice, once with the gripper command held on each side of 0 (the same
+    /// starts, each mirrored onto its side), and the plan takes the side the member scores
+    /// higher. A local maximiser does not cross the sign, so without it the member is
+    /// asked only about the side its starts lie on; with it the posterior itself chooses
+    /// the gripper, and where its members disagree about a sign no data has scored, some
+    /// of them try it. No random draw is added.
+    #[serde(deserialize_with = "strict_bool")]
+    pub thompson_gripper_sides: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -375,6 +385,7 @@ impl Settings {
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
+            thompson_gripper_sides: false,
             seed: 0,
         }
     }
@@ -459,6 +470,8 @@ pub struct PlanConfig {
     pub thompson_gripper_flip_prob: f64,
     /// Added in state format 11.
     pub thompson_gripper_flip_myopic: bool,
+    /// Added in state format 12.
+    pub thompson_gripper_sides: bool,
 }
 
 impl Default for PlanConfig {
@@ -475,6 +488,7 @@ impl Default for PlanConfig {
             gripper_flip_starts: false,
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
+            thompson_gripper_sides: false,
         }
     }
 }
@@ -487,6 +501,40 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 11 stored it (read as a learner whose Thompson plans
+/// keep the gripper on their starts' side: `thompson_gripper_sides` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV11 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+    pub thompson_gripper_flip_prob: f64,
+    pub thompson_gripper_flip_myopic: bool,
+}
+
+impl From<PlanConfigV11> for PlanConfig {
+    fn from(v: PlanConfigV11) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -819,6 +867,7 @@ impl BanditConfig {
             gripper_flip_starts,
             thompson_gripper_flip_prob,
             thompson_gripper_flip_myopic,
+            thompson_gripper_sides,
             seed,
         } = settings;
         Self {
@@ -873,6 +922,7 @@ impl BanditConfig {
                 gripper_flip_starts,
                 thompson_gripper_flip_prob,
                 thompson_gripper_flip_myopic,
+                thompson_gripper_sides,
             },
         }
     }
@@ -926,6 +976,7 @@ impl BanditConfig {
             gripper_flip_starts: self.plan.gripper_flip_starts,
             thompson_gripper_flip_prob: self.plan.thompson_gripper_flip_prob,
             thompson_gripper_flip_myopic: self.plan.thompson_gripper_flip_myopic,
+            thompson_gripper_sides: self.plan.thompson_gripper_sides,
             seed: self.seed,
         }
     }
@@ -1290,6 +1341,7 @@ mod tests {
             gripper_flip_starts: true,
             thompson_gripper_flip_prob: 0.125,
             thompson_gripper_flip_myopic: true,
+            thompson_gripper_sides: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -50,7 +50,7 @@ use crate::ensemble::{Ensemble, Head, Scratch};
 use crate::error::{check_finite, check_vector, invalid, Result};
 use crate::interrupt::Interrupt;
 use crate::limits;
-use crate::maximize::maximize_interruptible;
+use crate::maximize::{maximize_interruptible, Maximum};
 
 pub use config::{BanditConfig, Bounds, Episodes, PlanConfig, Settings, METHODS};
 pub use state::STATE_FORMAT_VERSION;
@@ -524,6 +524,23 @@ impl SequentialBandit {
         it: Interrupt<'_>,
     ) -> Result<Vec<f64>> {
         let n = starts.first().map_or(0, Vec::len);
+        let (lo, hi) = (vec![-1.0; n], vec![1.0; n]);
+        Ok(self
+            .maximize_tail_in(j, head, fixed, starts, (&lo, &hi), it)?
+            .x)
+    }
+
+    /// [`SequentialBandit::maximize_tail`] inside the normalised box `lo..hi` (within
+    /// `-1..1`), with the objective's value at the maximum.
+    fn maximize_tail_in(
+        &self,
+        j: usize,
+        head: Head,
+        fixed: &[f32],
+        starts: &[Vec<f64>],
+        (lo, hi): (&[f64], &[f64]),
+        it: Interrupt<'_>,
+    ) -> Result<Maximum> {
         let ens = &self.ensembles[j];
         let p = fixed.len();
         let objective = |w: &[f64], g: &mut [f64]| -> f64 {
@@ -548,9 +565,57 @@ impl SequentialBandit {
                 v as f64
             })
         };
-        let lo = vec![-1.0; n];
-        let hi = vec![1.0; n];
-        Ok(maximize_interruptible(&objective, starts, &lo, &hi, &self.config.maximize, it)?.x)
+        maximize_interruptible(&objective, starts, lo, hi, &self.config.maximize, it)
+    }
+
+    /// `thompson_gripper_sides`: [`SequentialBandit::maximize_waypoint`] once with the
+    /// gripper command of the waypoint held below 0 (workspace units) and once above, from
+    /// the same starts (each mirrored onto the side, as [`SequentialBandit::flip_gripper`]
+    /// mirrors it), and the waypoint of the higher value; ties keep the side below. One
+    /// maximisation as without it where there is no gripper coordinate or its box does
+    /// not hold 0 inside.
+    fn maximize_waypoint_both_sides(
+        &self,
+        j: usize,
+        head: Head,
+        prefix: &[f32],
+        rng: &mut Pcg64,
+        it: Interrupt<'_>,
+    ) -> Result<Vec<f64>> {
+        let starts = self.starts(j, rng);
+        let Some((g, zero)) = self.gripper_zero() else {
+            return self.maximize_tail(j, head, prefix, &starts, it);
+        };
+        let d = self.config.waypoint_dim();
+        let mut best: Option<Maximum> = None;
+        for (side_lo, side_hi) in [(-1.0, zero), (zero, 1.0)] {
+            let (mut lo, mut hi) = (vec![-1.0; d], vec![1.0; d]);
+            (lo[g], hi[g]) = (side_lo, side_hi);
+            let on_side: Vec<Vec<f64>> = starts
+                .iter()
+                .map(|s| {
+                    let mut s = s.clone();
+                    if s[g] < side_lo || s[g] > side_hi {
+                        self.flip_gripper(&mut s, g);
+                    }
+                    s[g] = s[g].clamp(side_lo, side_hi);
+                    s
+                })
+                .collect();
+            let m = self.maximize_tail_in(j, head, prefix, &on_side, (&lo, &hi), it)?;
+            if best.as_ref().is_none_or(|b| m.value > b.value) {
+                best = Some(m);
+            }
+        }
+        Ok(best.map(|m| m.x).unwrap_or_default())
+    }
+
+    /// The gripper coordinate and where 0 (workspace units) lies in its normalised range,
+    /// where the box holds 0 strictly inside; None otherwise.
+    fn gripper_zero(&self) -> Option<(usize, f64)> {
+        let g = self.config.gripper_index?;
+        let (lo, hi) = (self.config.waypoint_low[g], self.config.waypoint_high[g]);
+        (lo < 0.0 && hi > 0.0).then(|| (g, normalize(0.0, lo, hi)))
     }
 
     /// The starts of a whole-trajectory maximisation of ensemble `j` (`joint_plan`): the
@@ -783,7 +848,11 @@ impl SequentialBandit {
                 Phase::Thompson(_) => {
                     let k = rng.random_range(0..self.ensembles[i].n_members());
                     phase = Phase::Thompson(k);
-                    let w = self.maximize_waypoint(i, Head::Member(k), &prefix, rng, it)?;
+                    let w = if c.plan.thompson_gripper_sides {
+                        self.maximize_waypoint_both_sides(i, Head::Member(k), &prefix, rng, it)?
+                    } else {
+                        self.maximize_waypoint(i, Head::Member(k), &prefix, rng, it)?
+                    };
                     let mut w = if c.plan.joint_plan && i >= 1 {
                         // The sampled member chooses the whole trajectory so far: the
                         // posterior sample covers how the earlier waypoints are chosen.
@@ -1143,7 +1212,8 @@ impl SequentialBandit {
         let c = &self.config;
         let t = c.num_waypoints;
         let i = self.waypoint.min(t - 1);
-        let prefix = !self.done() && c.plan.execute_tail && c.plan.learn_on_prefix && i + 1 < t;
+        // With the tail executed, the prefix return is cut out of the segments.
+        let prefix = !self.done() && c.plan.execute_tail && self.learns_on_prefix(i);
         let scaled = |v: f64| -> Result<f32> {
             let y = (v * c.return_scale) as f32;
             if y.is_finite() {
@@ -1269,13 +1339,18 @@ impl SequentialBandit {
         if !c.plan.thompson_gripper_flip_myopic || p == 0.0 {
             return p;
         }
-        // Without the tail a waypoint's return is its prefix's; with it, `learn_on_prefix`
-        // says so.
-        let on_prefix = i + 1 < c.num_waypoints && (c.plan.learn_on_prefix || !c.plan.execute_tail);
-        if !on_prefix {
+        if !self.learns_on_prefix(i) {
             return 0.0;
         }
         p * (1.0 - f64::from(self.whole_weight_at(i, self.episode)))
+    }
+
+    /// Whether waypoint `i` is learned on the return of its own prefix: every waypoint but
+    /// the last, where only the prefix runs (no `execute_tail`) or `learn_on_prefix` cuts
+    /// it out of the whole trajectory's segments.
+    fn learns_on_prefix(&self, i: usize) -> bool {
+        let p = self.config.plan;
+        i + 1 < self.config.num_waypoints && (p.learn_on_prefix || !p.execute_tail)
     }
 
     /// The weight of the whole return in what waypoint `j`'s models were last trained on:
@@ -2067,6 +2142,83 @@ pub(super) mod tests {
         never.config.plan = myopic.config.plan;
         assert_eq!(never, myopic);
         assert_ne!(run(1.0, false), run(0.0, false));
+    }
+
+    /// A one-waypoint learner with `thompson_gripper_sides` as given, after 60 observed
+    /// episodes in two contexts: at +0.5 a gripper below 0 earns 3 (the best rows) and one
+    /// above 0 earns 0; at -0.5 below 0 earns 0 and above 0 earns 2; a valley of -2 at 0
+    /// between in both. One maximiser start: the best row, below 0.
+    fn two_sided_learner(sides: bool) -> SequentialBandit {
+        let mut c = config(1, 2, 1, vec![100], 3);
+        c.gripper_index = Some(1);
+        c.plan.thompson_gripper_sides = sides;
+        c.n_starts = 1;
+        c.random_starts = 0;
+        c.random_episodes = 60;
+        let mut b = SequentialBandit::new(c).unwrap();
+        for e in 0..60 {
+            let ctx = [if e % 2 == 0 { 0.5 } else { -0.5 }];
+            let (x, f) = (0.1 * (e % 21) as f64 - 1.0, (e % 7) as f64 / 6.0);
+            let (g, r) = match (e / 2) % 3 {
+                0 => (-1.0 + 0.7 * f, if ctx[0] > 0.0 { 3.0 } else { 0.0 }),
+                1 => (0.2 * f - 0.1, -2.0),
+                _ => (0.3 + 0.7 * f, if ctx[0] > 0.0 { 0.0 } else { 2.0 }),
+            };
+            b.plan(&ctx, true).unwrap();
+            b.observe(&ctx, &[x, g], r).unwrap();
+        }
+        b
+    }
+
+    #[test]
+    fn thompson_gripper_sides_takes_the_side_the_sampled_member_scores_higher() {
+        let (mut one, mut both) = (two_sided_learner(false), two_sided_learner(true));
+        assert!(matches!(one.next_phase(), Phase::Thompson(_)));
+        for _ in 0..3 {
+            let ctx = [-0.5];
+            let (a, b) = (
+                one.plan(&ctx, true).unwrap(),
+                both.plan(&ctx, true).unwrap(),
+            );
+            let k = match (one.last_phase(), both.last_phase()) {
+                (Phase::Thompson(k), Phase::Thompson(m)) if k == m => k,
+                other => panic!("expected the same sampled member, got {other:?}"),
+            };
+            // Started from the best row, the one-sided plan stays below the valley; the
+            // two-sided plan takes the side the member scores higher in this context.
+            assert!(a.trajectory[1] < 0.0, "{a:?}");
+            assert!(b.trajectory[1] > 0.0, "{b:?}");
+            let value = |l: &SequentialBandit, w: &[f64]| {
+                let x: Vec<f32> = [-0.5].iter().chain(w).map(|&v| v as f32).collect();
+                l.ensembles[0].predict(Head::Member(k), &x, 1).unwrap()[0]
+            };
+            assert!(value(&both, &b.trajectory) > value(&both, &a.trajectory));
+            one.observe(&ctx, &a.trajectory, 0.0).unwrap();
+            both.observe(&ctx, &b.trajectory, 2.0).unwrap();
+        }
+    }
+
+    #[test]
+    fn thompson_gripper_sides_changes_nothing_without_a_gripper_on_both_sides_of_0() {
+        let run = |sides: bool, gripper: Option<usize>, low: f64| {
+            let mut c = config(1, 2, 1, vec![50], 5);
+            c.gripper_index = gripper;
+            c.waypoint_low[1] = low;
+            c.plan.thompson_gripper_sides = sides;
+            let mut b = SequentialBandit::new(c).unwrap();
+            for e in 0..40 {
+                let ctx = [0.04 * e as f64 - 0.8];
+                let plan = b.plan(&ctx, true).unwrap();
+                b.observe(&ctx, &plan.trajectory, -plan.trajectory[0].powi(2))
+                    .unwrap();
+            }
+            let mut b = SequentialBandit::from_bytes(&b.to_bytes().unwrap()).unwrap();
+            b.config.plan.thompson_gripper_sides = false;
+            b
+        };
+        assert_eq!(run(true, None, -1.0), run(false, None, -1.0));
+        assert_eq!(run(true, Some(1), 0.0), run(false, Some(1), 0.0));
+        assert_ne!(run(true, Some(1), -1.0), run(false, Some(1), -1.0));
     }
 
     #[test]
