@@ -281,6 +281,14 @@ pub struct Settings {
     /// of them try it. No random draw is added.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_sides: bool,
+    /// Keeps `thompson_gripper_flip_prob`'s flip (drawn as without it) only where the
+    /// waypoint's dataset holds no row with the other gripper sign near the planned
+    /// waypoint: within 0.1 of it (normalised units, a twentieth of the box's width) in
+    /// every other coordinate of the waypoint. A flip asks what the same place earns with
+    /// the hand the other way; once some episode has answered, the models know, and a
+    /// further flip there only spends an episode.
+    #[serde(deserialize_with = "strict_bool")]
+    pub thompson_gripper_flip_untried: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -386,6 +394,7 @@ impl Settings {
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
+            thompson_gripper_flip_untried: false,
             seed: 0,
         }
     }
@@ -472,6 +481,8 @@ pub struct PlanConfig {
     pub thompson_gripper_flip_myopic: bool,
     /// Added in state format 12.
     pub thompson_gripper_sides: bool,
+    /// Added in state format 13.
+    pub thompson_gripper_flip_untried: bool,
 }
 
 impl Default for PlanConfig {
@@ -489,6 +500,7 @@ impl Default for PlanConfig {
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
+            thompson_gripper_flip_untried: false,
         }
     }
 }
@@ -501,6 +513,42 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 12 stored it (read as a learner whose Thompson flips, if
+/// any, are kept wherever they are drawn: `thompson_gripper_flip_untried` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV12 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+    pub thompson_gripper_flip_prob: f64,
+    pub thompson_gripper_flip_myopic: bool,
+    pub thompson_gripper_sides: bool,
+}
+
+impl From<PlanConfigV12> for PlanConfig {
+    fn from(v: PlanConfigV12) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
+            thompson_gripper_sides: v.thompson_gripper_sides,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -868,6 +916,7 @@ impl BanditConfig {
             thompson_gripper_flip_prob,
             thompson_gripper_flip_myopic,
             thompson_gripper_sides,
+            thompson_gripper_flip_untried,
             seed,
         } = settings;
         Self {
@@ -923,6 +972,7 @@ impl BanditConfig {
                 thompson_gripper_flip_prob,
                 thompson_gripper_flip_myopic,
                 thompson_gripper_sides,
+                thompson_gripper_flip_untried,
             },
         }
     }
@@ -977,6 +1027,7 @@ impl BanditConfig {
             thompson_gripper_flip_prob: self.plan.thompson_gripper_flip_prob,
             thompson_gripper_flip_myopic: self.plan.thompson_gripper_flip_myopic,
             thompson_gripper_sides: self.plan.thompson_gripper_sides,
+            thompson_gripper_flip_untried: self.plan.thompson_gripper_flip_untried,
             seed: self.seed,
         }
     }
@@ -1342,6 +1393,7 @@ mod tests {
             thompson_gripper_flip_prob: 0.125,
             thompson_gripper_flip_myopic: true,
             thompson_gripper_sides: true,
+            thompson_gripper_flip_untried: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -182,6 +182,22 @@ impl Dataset {
         best.map(|(r, _)| r)
     }
 
+    /// Whether some row's last waypoint (normalised) lies within [`TRIED_RADIUS`] of `w` in
+    /// every coordinate but `g` (the gripper, with the normalised value of workspace 0 as
+    /// `g`'s second element) and commands the gripper on the same side of 0 as `w`.
+    fn tried_near(&self, w: &[f64], (g, zero): (usize, f64)) -> bool {
+        let (n, d) = (self.len(), w.len());
+        (0..n).any(|r| {
+            let row = &self.x[(r + 1) * self.input_dim - d..(r + 1) * self.input_dim];
+            (f64::from(row[g]) > zero) == (w[g] > zero)
+                && row
+                    .iter()
+                    .zip(w)
+                    .enumerate()
+                    .all(|(m, (&v, &u))| m == g || (f64::from(v) - u).abs() <= TRIED_RADIUS)
+        })
+    }
+
     /// The last `n` inputs of the best row ([`Dataset::best_row`]): its last waypoint (`n`
     /// = the waypoint's dimension: "the best waypoint seen so far") or its whole trajectory.
     fn best_tail(&self, n: usize, w: f32) -> Option<Vec<f64>> {
@@ -194,6 +210,10 @@ impl Dataset {
         })
     }
 }
+
+/// How near (normalised units, in each coordinate: a twentieth of the box's width) a row's
+/// waypoint counts as the same place for `thompson_gripper_flip_untried`.
+const TRIED_RADIUS: f64 = 0.1;
 
 /// The return of an observed episode: its total, or the return of each executed segment
 /// (waypoint by waypoint, in order: their sum is the total). A waypoint learned on its
@@ -610,6 +630,14 @@ impl SequentialBandit {
         Ok(best.map(|m| m.x).unwrap_or_default())
     }
 
+    /// The gripper coordinate and the normalised value that splits its two signs: where 0
+    /// (workspace units) lies, or the box's lower end (every command one sign) where the
+    /// box does not hold 0 inside. Needs `gripper_index`.
+    fn gripper_sign_index(&self) -> (usize, f64) {
+        let g = self.config.gripper_index.unwrap_or(0);
+        self.gripper_zero().unwrap_or((g, -1.0))
+    }
+
     /// The gripper coordinate and where 0 (workspace units) lies in its normalised range,
     /// where the box holds 0 strictly inside; None otherwise.
     fn gripper_zero(&self) -> Option<(usize, f64)> {
@@ -866,11 +894,17 @@ impl SequentialBandit {
                         w
                     };
                     // `thompson_gripper_flip_prob` (no draw at 0): the waypoint learned
-                    // with its gripper command flipped, the last in `w`.
+                    // with its gripper command flipped, the last in `w`; with
+                    // `thompson_gripper_flip_untried` only where that is new.
                     let p = self.thompson_flip_prob(i);
                     if p > 0.0 && rng.random_bool(p) {
                         if let Some(flipped) = self.gripper_command_flipped(&w, w.len() / d - 1) {
-                            w = flipped;
+                            let last = &flipped[flipped.len() - d..];
+                            if !c.plan.thompson_gripper_flip_untried
+                                || !self.datasets[i].tried_near(last, self.gripper_sign_index())
+                            {
+                                w = flipped;
+                            }
                         }
                     }
                     w
@@ -2142,6 +2176,64 @@ pub(super) mod tests {
         never.config.plan = myopic.config.plan;
         assert_eq!(never, myopic);
         assert_ne!(run(1.0, false), run(0.0, false));
+    }
+
+    #[test]
+    fn tried_near_asks_for_the_same_gripper_side_within_the_radius_in_every_other_coordinate() {
+        // Rows of [context, waypoint (x, y, gripper)].
+        let mut data = Dataset::with_later(4, 0);
+        data.push(&[0.9, 0.2, -0.3, 0.5], 1.0, &[]);
+        data.push(&[-0.9, -0.6, 0.6, -0.5], 1.0, &[]);
+        let at = |w: &[f64]| data.tried_near(w, (2, 0.0));
+        assert!(at(&[0.25, -0.35, 0.1]));
+        assert!(at(&[0.2 + TRIED_RADIUS, -0.3 - TRIED_RADIUS, 1.0]));
+        assert!(!at(&[0.2, -0.3, -0.1]), "the other side of the gripper");
+        assert!(!at(&[0.31, -0.3, 0.5]), "x beyond the radius");
+        assert!(!at(&[0.2, -0.41, 0.5]), "y beyond the radius");
+        assert!(at(&[-0.6, 0.6, -1.0]));
+        // The split between the sides is where workspace 0 lies.
+        assert!(!data.tried_near(&[0.2, -0.3, 0.7], (2, 0.6)));
+        assert!(!Dataset::with_later(4, 0).tried_near(&[0.0, 0.0, 0.0], (2, 0.0)));
+    }
+
+    #[test]
+    fn thompson_gripper_flip_untried_keeps_a_flip_only_where_the_other_side_is_new() {
+        let run = |untried: bool| {
+            let mut c = config(1, 3, 1, vec![80], 5);
+            c.gripper_index = Some(2);
+            c.random_episodes = 15;
+            c.plan.thompson_gripper_flip_prob = 1.0;
+            c.plan.thompson_gripper_flip_untried = untried;
+            let mut b = SequentialBandit::new(c).unwrap();
+            let (mut plans, mut kept, mut blocked) = (Vec::new(), 0, 0);
+            for e in 0..60 {
+                let ctx = [0.03 * e as f64 - 0.9];
+                let plan = b.plan(&ctx, true).unwrap();
+                if untried && matches!(b.last_phase(), Phase::Thompson(_)) {
+                    let w = &plan.trajectory;
+                    let flip = b.gripper_command_flipped(w, 0).unwrap();
+                    let split = b.gripper_sign_index();
+                    // Kept: the plan's side was new there; blocked: the other side was not.
+                    if !b.datasets[0].tried_near(w, split) {
+                        kept += 1;
+                    } else {
+                        assert!(b.datasets[0].tried_near(&flip, split), "{w:?}");
+                        blocked += 1;
+                    }
+                }
+                let r = -(plan.trajectory[0] - 0.3).powi(2) - plan.trajectory[1].powi(2);
+                b.observe(&ctx, &plan.trajectory, r).unwrap();
+                plans.push(plan.trajectory);
+            }
+            (plans, kept, blocked)
+        };
+        let (always, _, _) = run(false);
+        let (untried, kept, blocked) = run(true);
+        // The same draws: the random episodes and the first Thompson plan (nothing of
+        // the other side near it yet) are the same; later flips are kept only where new.
+        assert_eq!(always[..16], untried[..16]);
+        assert!(kept >= 1 && blocked >= 1, "kept {kept}, blocked {blocked}");
+        assert_ne!(always, untried);
     }
 
     /// A one-waypoint learner with `thompson_gripper_sides` as given, after 60 observed

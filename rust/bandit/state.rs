@@ -15,10 +15,11 @@
 //! (`PlanConfig::whole_return_weight`), 9 (`PlanConfig::gripper_flip_starts`), 10
 //! (`PlanConfig::thompson_gripper_flip_prob`), 11
 //! (`PlanConfig::thompson_gripper_flip_myopic`), 12
-//! (`PlanConfig::thompson_gripper_sides`). Older data
+//! (`PlanConfig::thompson_gripper_sides`), 13
+//! (`PlanConfig::thompson_gripper_flip_untried`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -28,15 +29,16 @@
 //! `whole_return_weight`, read as 0: the prefix return alone until `whole_return_after`,
 //! 8 from 9 by the missing `gripper_flip_starts`, read as off, 9 from 10 by the
 //! missing `thompson_gripper_flip_prob`, read as 0, 10 from 11 by the missing
-//! `thompson_gripper_flip_myopic`, read as off, and 11 from 12 by the missing
-//! `thompson_gripper_sides`, read as off).
+//! `thompson_gripper_flip_myopic`, read as off, 11 from 12 by the missing
+//! `thompson_gripper_sides`, read as off, and 12 from 13 by the missing
+//! `thompson_gripper_flip_untried`, read as off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
 use super::config::{
-    PlanConfigV10, PlanConfigV11, PlanConfigV3, PlanConfigV4, PlanConfigV5, PlanConfigV6,
-    PlanConfigV7, PlanConfigV8, PlanConfigV9,
+    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV3, PlanConfigV4, PlanConfigV5,
+    PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
 };
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
@@ -45,7 +47,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 12;
+pub const STATE_FORMAT_VERSION: u32 = 13;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -85,6 +87,8 @@ type SequentialBanditV9 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConf
 type SequentialBanditV10 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV10, Dataset>;
 /// Version 11: a `PlanConfig` without `thompson_gripper_sides`.
 type SequentialBanditV11 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV11, Dataset>;
+/// Version 12: a `PlanConfig` without `thompson_gripper_flip_untried`.
+type SequentialBanditV12 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV12, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -178,6 +182,12 @@ impl OldPlan for PlanConfigV10 {
 }
 
 impl OldPlan for PlanConfigV11 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
+impl OldPlan for PlanConfigV12 {
     fn upgrade(self) -> PlanConfig {
         self.into()
     }
@@ -278,6 +288,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             11 => bincode::deserialize::<SequentialBanditV11>(payload)
+                .map_err(malformed)?
+                .into(),
+            12 => bincode::deserialize::<SequentialBanditV12>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -480,6 +493,7 @@ mod tests {
             thompson_gripper_flip_prob: plan.thompson_gripper_flip_prob,
             thompson_gripper_flip_myopic: plan.thompson_gripper_flip_myopic,
             thompson_gripper_sides: plan.thompson_gripper_sides,
+            thompson_gripper_flip_untried: plan.thompson_gripper_flip_untried,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -557,6 +571,7 @@ mod tests {
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
+            thompson_gripper_flip_untried: false,
         };
         let bytes = golden_learner(plan).to_bytes().unwrap();
         assert_eq!(
@@ -569,9 +584,33 @@ mod tests {
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
     /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
-    /// in format version 12 (the same learner as version 11 wrote in 8803 bytes:
-    /// `rust/testdata/bandit-v11.bin`; 1 more for `thompson_gripper_sides`).
-    const GOLDEN: (usize, u32, u64) = (8804, 0x5967_ee39, 0x0c19_cbab_6fc6_3ca2);
+    /// in format version 13 (the same learner as version 12 wrote in 8804 bytes:
+    /// `rust/testdata/bandit-v12.bin`; 1 more for `thompson_gripper_flip_untried`).
+    const GOLDEN: (usize, u32, u64) = (8805, 0x7ee8_93c8, 0xb6ed_9a6e_012d_5778);
+
+    /// `rust/testdata/bandit-v12.bin` is the golden learner with `joint_plan`,
+    /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
+    /// `whole_return_weight` 0.25 as the version-12 engine wrote it (commit 4990538; its
+    /// golden test pinned the same length, CRC-32 and FNV-1a): it loads with
+    /// `thompson_gripper_flip_untried` off and plans and learns as it did.
+    #[test]
+    fn version_12_learners_load_and_continue_as_they_would_have() {
+        let v12: &[u8] = include_bytes!("../testdata/bandit-v12.bin");
+        assert_eq!(
+            (v12.len(), crc32fast::hash(v12), fnv1a64(v12)),
+            (8804, 0x5967_ee39, 0x0c19_cbab_6fc6_3ca2)
+        );
+        let plan = PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        };
+        let loaded = loads_and_continues_as_it_would_have(v12, 12, plan);
+        assert!(!loaded.config().plan.thompson_gripper_flip_untried);
+    }
 
     /// `rust/testdata/bandit-v11.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
@@ -771,6 +810,7 @@ mod tests {
             thompson_gripper_flip_prob: 0.0,
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
+            thompson_gripper_flip_untried: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
