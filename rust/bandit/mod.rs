@@ -607,11 +607,10 @@ impl SequentialBandit {
             return self.maximize_tail(j, head, prefix, &starts, it);
         };
         let d = self.config.waypoint_dim();
-        let mut best: Option<Maximum> = None;
-        for (side_lo, side_hi) in [(-1.0, zero), (zero, 1.0)] {
+        let on_side = |(side_lo, side_hi): (f64, f64)| -> Result<Maximum> {
             let (mut lo, mut hi) = (vec![-1.0; d], vec![1.0; d]);
             (lo[g], hi[g]) = (side_lo, side_hi);
-            let on_side: Vec<Vec<f64>> = starts
+            let starts: Vec<Vec<f64>> = starts
                 .iter()
                 .map(|s| {
                     let mut s = s.clone();
@@ -622,20 +621,23 @@ impl SequentialBandit {
                     s
                 })
                 .collect();
-            let m = self.maximize_tail_in(j, head, prefix, &on_side, (&lo, &hi), it)?;
-            if best.as_ref().is_none_or(|b| m.value > b.value) {
-                best = Some(m);
-            }
-        }
-        Ok(best.map(|m| m.x).unwrap_or_default())
+            self.maximize_tail_in(j, head, prefix, &starts, (&lo, &hi), it)
+        };
+        let below = on_side((-1.0, zero))?;
+        let above = on_side((zero, 1.0))?;
+        Ok(if above.value > below.value {
+            above.x
+        } else {
+            below.x
+        })
     }
 
     /// The gripper coordinate and the normalised value that splits its two signs: where 0
-    /// (workspace units) lies, or the box's lower end (every command one sign) where the
-    /// box does not hold 0 inside. Needs `gripper_index`.
-    fn gripper_sign_index(&self) -> (usize, f64) {
-        let g = self.config.gripper_index.unwrap_or(0);
-        self.gripper_zero().unwrap_or((g, -1.0))
+    /// (workspace units) lies, or the box's lower end (a flip clips onto it) where the box
+    /// does not hold 0 inside; None without a gripper coordinate.
+    fn gripper_sign_split(&self) -> Option<(usize, f64)> {
+        let g = self.config.gripper_index?;
+        Some(self.gripper_zero().unwrap_or((g, -1.0)))
     }
 
     /// The gripper coordinate and where 0 (workspace units) lies in its normalised range,
@@ -900,9 +902,11 @@ impl SequentialBandit {
                     if p > 0.0 && rng.random_bool(p) {
                         if let Some(flipped) = self.gripper_command_flipped(&w, w.len() / d - 1) {
                             let last = &flipped[flipped.len() - d..];
-                            if !c.plan.thompson_gripper_flip_untried
-                                || !self.datasets[i].tried_near(last, self.gripper_sign_index())
-                            {
+                            let tried = c.plan.thompson_gripper_flip_untried
+                                && self
+                                    .gripper_sign_split()
+                                    .is_some_and(|split| self.datasets[i].tried_near(last, split));
+                            if !tried {
                                 w = flipped;
                             }
                         }
@@ -2212,7 +2216,7 @@ pub(super) mod tests {
                 if untried && matches!(b.last_phase(), Phase::Thompson(_)) {
                     let w = &plan.trajectory;
                     let flip = b.gripper_command_flipped(w, 0).unwrap();
-                    let split = b.gripper_sign_index();
+                    let split = b.gripper_sign_split().unwrap();
                     // Kept: the plan's side was new there; blocked: the other side was not.
                     if !b.datasets[0].tried_near(w, split) {
                         kept += 1;
