@@ -278,7 +278,12 @@ pub struct Settings {
     /// higher. A local maximiser does not cross the sign, so without it the member is
     /// asked only about the side its starts lie on; with it the posterior itself chooses
     /// the gripper, and where its members disagree about a sign no data has scored, some
-    /// of them try it. No random draw is added.
+    /// of them try it. No random draw is added. With `joint_plan` (on in the default) and a
+    /// waypoint after the first, the member then re-chooses the whole trajectory, started
+    /// from this plan among its usual starts (the best trajectory seen, perturbed and
+    /// random ones) by a local maximisation that again does not cross the sign: the sides
+    /// choose the first waypoint's gripper, and a later waypoint's only through the start
+    /// they give that maximisation.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_sides: bool,
     /// Keeps `thompson_gripper_flip_prob`'s flip (drawn as without it) only where the

@@ -518,6 +518,21 @@ mod tests {
             .collect()
     }
 
+    /// The planner of the golden learner since format 8: `joint_plan`, `execute_tail` and
+    /// `carry_tail_episodes` on, `whole_return_after` 0.5 and `whole_return_weight` 0.25,
+    /// every other setting at its default (what `golden_bytes_do_not_drift` pins, and what
+    /// the testdata files of formats 8 and later hold).
+    fn golden_plan() -> PlanConfig {
+        PlanConfig {
+            joint_plan: true,
+            execute_tail: true,
+            carry_tail_episodes: true,
+            whole_return_after: 0.5,
+            whole_return_weight: 0.25,
+            ..PlanConfig::default()
+        }
+    }
+
     /// Two waypoints, a freeze and member resets behind it.
     fn golden_learner(plan: PlanConfig) -> SequentialBandit {
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
@@ -559,21 +574,7 @@ mod tests {
     /// learners no longer load as they were, or learning changed.
     #[test]
     fn golden_bytes_do_not_drift() {
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            learn_on_prefix: false,
-            whole_return_after: 0.5,
-            carried_skips_random: false,
-            whole_return_weight: 0.25,
-            gripper_flip_starts: false,
-            thompson_gripper_flip_prob: 0.0,
-            thompson_gripper_flip_myopic: false,
-            thompson_gripper_sides: false,
-            thompson_gripper_flip_untried: false,
-        };
-        let bytes = golden_learner(plan).to_bytes().unwrap();
+        let bytes = golden_learner(golden_plan()).to_bytes().unwrap();
         assert_eq!(
             (bytes.len(), crc32fast::hash(&bytes), fnv1a64(&bytes)),
             GOLDEN
@@ -600,14 +601,7 @@ mod tests {
             (v12.len(), crc32fast::hash(v12), fnv1a64(v12)),
             (8804, 0x5967_ee39, 0x0c19_cbab_6fc6_3ca2)
         );
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            whole_return_after: 0.5,
-            whole_return_weight: 0.25,
-            ..PlanConfig::default()
-        };
+        let plan = golden_plan();
         let loaded = loads_and_continues_as_it_would_have(v12, 12, plan);
         assert!(!loaded.config().plan.thompson_gripper_flip_untried);
     }
@@ -624,14 +618,7 @@ mod tests {
             (v11.len(), crc32fast::hash(v11), fnv1a64(v11)),
             (8803, 0x564b_aef7, 0x576e_7585_0f76_5c6c)
         );
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            whole_return_after: 0.5,
-            whole_return_weight: 0.25,
-            ..PlanConfig::default()
-        };
+        let plan = golden_plan();
         let loaded = loads_and_continues_as_it_would_have(v11, 11, plan);
         assert!(!loaded.config().plan.thompson_gripper_sides);
     }
@@ -648,14 +635,7 @@ mod tests {
             (v10.len(), crc32fast::hash(v10), fnv1a64(v10)),
             (8802, 0xe660_2340, 0x6425_cd6b_284d_e730)
         );
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            whole_return_after: 0.5,
-            whole_return_weight: 0.25,
-            ..PlanConfig::default()
-        };
+        let plan = golden_plan();
         let loaded = loads_and_continues_as_it_would_have(v10, 10, plan);
         assert!(!loaded.config().plan.thompson_gripper_flip_myopic);
     }
@@ -672,14 +652,7 @@ mod tests {
             (v9.len(), crc32fast::hash(v9), fnv1a64(v9)),
             (8794, 0xebf6_7b8d, 0xceff_a4b8_085e_d6a3)
         );
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            whole_return_after: 0.5,
-            whole_return_weight: 0.25,
-            ..PlanConfig::default()
-        };
+        let plan = golden_plan();
         let loaded = loads_and_continues_as_it_would_have(v9, 9, plan);
         assert_eq!(loaded.config().plan.thompson_gripper_flip_prob, 0.0);
     }
@@ -696,14 +669,7 @@ mod tests {
             (v8.len(), crc32fast::hash(v8), fnv1a64(v8)),
             (8793, 0xc753_97e8, 0xb684_bb60_a6d2_308c)
         );
-        let plan = PlanConfig {
-            joint_plan: true,
-            execute_tail: true,
-            carry_tail_episodes: true,
-            whole_return_after: 0.5,
-            whole_return_weight: 0.25,
-            ..PlanConfig::default()
-        };
+        let plan = golden_plan();
         let loaded = loads_and_continues_as_it_would_have(v8, 8, plan);
         assert!(!loaded.config().plan.gripper_flip_starts);
     }
