@@ -306,6 +306,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         ({"thompson_gripper_flip_myopic": 1}, TypeError, "thompson_gripper_flip_myopic: "),
         ({"thompson_gripper_sides": "on"}, TypeError, "thompson_gripper_sides: "),
         ({"thompson_gripper_flip_untried": 0}, TypeError, "thompson_gripper_flip_untried: "),
+        ({"thompson_gripper_flip_until_worse": None}, TypeError, "thompson_gripper_flip_until"),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -363,6 +364,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "thompson_gripper_flip_myopic": False,
         "thompson_gripper_sides": False,
         "thompson_gripper_flip_untried": False,
+        "thompson_gripper_flip_until_worse": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

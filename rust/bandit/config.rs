@@ -294,6 +294,17 @@ pub struct Settings {
     /// further flip there only spends an episode.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_flip_untried: bool,
+    /// Keeps `thompson_gripper_flip_prob`'s flip (drawn as without it) until the episodes
+    /// near the planned waypoint have shown the other gripper sign worse there: it is
+    /// dropped once at least 3 rows of the flipped sign lie within 0.1 of the waypoint
+    /// (normalised units, in every other coordinate) and their mean whole return is no
+    /// higher than that of the rows of the plan's own sign there (or no such row exists).
+    /// The whole return, not the prefix target, because a flip is drawn for what a grasp
+    /// earns after the waypoint's own segment. Unlike `thompson_gripper_flip_untried`, one
+    /// try does not end the flips at a place: a grasp that pays keeps being tried until the
+    /// models take it up.
+    #[serde(deserialize_with = "strict_bool")]
+    pub thompson_gripper_flip_until_worse: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -400,6 +411,7 @@ impl Settings {
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
+            thompson_gripper_flip_until_worse: false,
             seed: 0,
         }
     }
@@ -488,6 +500,8 @@ pub struct PlanConfig {
     pub thompson_gripper_sides: bool,
     /// Added in state format 13.
     pub thompson_gripper_flip_untried: bool,
+    /// Added in state format 14.
+    pub thompson_gripper_flip_until_worse: bool,
 }
 
 impl Default for PlanConfig {
@@ -506,6 +520,7 @@ impl Default for PlanConfig {
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
+            thompson_gripper_flip_until_worse: false,
         }
     }
 }
@@ -518,6 +533,44 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 13 stored it (read as a learner whose Thompson flips, if
+/// any, are not gated by the returns near them: `thompson_gripper_flip_until_worse` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV13 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+    pub thompson_gripper_flip_prob: f64,
+    pub thompson_gripper_flip_myopic: bool,
+    pub thompson_gripper_sides: bool,
+    pub thompson_gripper_flip_untried: bool,
+}
+
+impl From<PlanConfigV13> for PlanConfig {
+    fn from(v: PlanConfigV13) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
+            thompson_gripper_sides: v.thompson_gripper_sides,
+            thompson_gripper_flip_untried: v.thompson_gripper_flip_untried,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -922,6 +975,7 @@ impl BanditConfig {
             thompson_gripper_flip_myopic,
             thompson_gripper_sides,
             thompson_gripper_flip_untried,
+            thompson_gripper_flip_until_worse,
             seed,
         } = settings;
         Self {
@@ -978,6 +1032,7 @@ impl BanditConfig {
                 thompson_gripper_flip_myopic,
                 thompson_gripper_sides,
                 thompson_gripper_flip_untried,
+                thompson_gripper_flip_until_worse,
             },
         }
     }
@@ -1033,6 +1088,7 @@ impl BanditConfig {
             thompson_gripper_flip_myopic: self.plan.thompson_gripper_flip_myopic,
             thompson_gripper_sides: self.plan.thompson_gripper_sides,
             thompson_gripper_flip_untried: self.plan.thompson_gripper_flip_untried,
+            thompson_gripper_flip_until_worse: self.plan.thompson_gripper_flip_until_worse,
             seed: self.seed,
         }
     }
@@ -1399,6 +1455,7 @@ mod tests {
             thompson_gripper_flip_myopic: true,
             thompson_gripper_sides: true,
             thompson_gripper_flip_untried: true,
+            thompson_gripper_flip_until_worse: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -182,20 +182,43 @@ impl Dataset {
         best.map(|(r, _)| r)
     }
 
-    /// Whether some row's last waypoint (normalised) lies within [`TRIED_RADIUS`] of `w` in
+    /// The rows whose last waypoint (normalised) lies within [`TRIED_RADIUS`] of `w` in
     /// every coordinate but `g` (the gripper, with the normalised value of workspace 0 as
-    /// `g`'s second element) and commands the gripper on the same side of 0 as `w`.
-    fn tried_near(&self, w: &[f64], (g, zero): (usize, f64)) -> bool {
-        let (n, d) = (self.len(), w.len());
-        (0..n).any(|r| {
+    /// `g`'s second element), each with whether it commands the gripper on the same side
+    /// of 0 as `w`.
+    fn rows_near<'a>(
+        &'a self,
+        w: &'a [f64],
+        (g, zero): (usize, f64),
+    ) -> impl Iterator<Item = (usize, bool)> + 'a {
+        let d = w.len();
+        (0..self.len()).filter_map(move |r| {
             let row = &self.x[(r + 1) * self.input_dim - d..(r + 1) * self.input_dim];
-            (f64::from(row[g]) > zero) == (w[g] > zero)
-                && row
-                    .iter()
-                    .zip(w)
-                    .enumerate()
-                    .all(|(m, (&v, &u))| m == g || (f64::from(v) - u).abs() <= TRIED_RADIUS)
+            row.iter()
+                .zip(w)
+                .enumerate()
+                .all(|(m, (&v, &u))| m == g || (f64::from(v) - u).abs() <= TRIED_RADIUS)
+                .then(|| (r, (f64::from(row[g]) > zero) == (w[g] > zero)))
         })
+    }
+
+    /// Whether some row near `w` ([`Dataset::rows_near`]) commands the gripper on `w`'s side.
+    fn tried_near(&self, w: &[f64], split: (usize, f64)) -> bool {
+        self.rows_near(w, split).any(|(_, same)| same)
+    }
+
+    /// Whether the rows near `w` ([`Dataset::rows_near`]) have shown `w`'s gripper side no
+    /// better than the other there: at least [`FLIP_EVIDENCE`] of them on `w`'s side, and
+    /// their mean whole return (the last later return; the target without later returns)
+    /// no higher than that of the rows on the other side, or no row on the other side.
+    fn side_shown_worse(&self, w: &[f64], split: (usize, f64)) -> bool {
+        let whole = self.learned(1.0);
+        let (mut n, mut sum) = ([0usize; 2], [0.0f64; 2]);
+        for (r, same) in self.rows_near(w, split) {
+            n[usize::from(same)] += 1;
+            sum[usize::from(same)] += f64::from(whole[r]);
+        }
+        n[1] >= FLIP_EVIDENCE && (n[0] == 0 || sum[1] / n[1] as f64 <= sum[0] / n[0] as f64)
     }
 
     /// The last `n` inputs of the best row ([`Dataset::best_row`]): its last waypoint (`n`
@@ -212,8 +235,13 @@ impl Dataset {
 }
 
 /// How near (normalised units, in each coordinate: a twentieth of the box's width) a row's
-/// waypoint counts as the same place for `thompson_gripper_flip_untried`.
+/// waypoint counts as the same place for `thompson_gripper_flip_untried` and
+/// `thompson_gripper_flip_until_worse`.
 const TRIED_RADIUS: f64 = 0.1;
+
+/// How many episodes of a gripper sign near a place `thompson_gripper_flip_until_worse`
+/// asks for before it judges the sign there by their returns.
+const FLIP_EVIDENCE: usize = 3;
 
 /// The return of an observed episode: its total, or the return of each executed segment
 /// (waypoint by waypoint, in order: their sum is the total). A waypoint learned on its
@@ -897,16 +925,20 @@ impl SequentialBandit {
                     };
                     // `thompson_gripper_flip_prob` (no draw at 0): the waypoint learned
                     // with its gripper command flipped, the last in `w`; with
-                    // `thompson_gripper_flip_untried` only where that is new.
+                    // `thompson_gripper_flip_untried` only where that is new, with
+                    // `thompson_gripper_flip_until_worse` until it has been shown worse.
                     let p = self.thompson_flip_prob(i);
                     if p > 0.0 && rng.random_bool(p) {
                         if let Some(flipped) = self.gripper_command_flipped(&w, w.len() / d - 1) {
                             let last = &flipped[flipped.len() - d..];
-                            let tried = c.plan.thompson_gripper_flip_untried
-                                && self
-                                    .gripper_sign_split()
-                                    .is_some_and(|split| self.datasets[i].tried_near(last, split));
-                            if !tried {
+                            let data = &self.datasets[i];
+                            let dropped = self.gripper_sign_split().is_some_and(|split| {
+                                (c.plan.thompson_gripper_flip_untried
+                                    && data.tried_near(last, split))
+                                    || (c.plan.thompson_gripper_flip_until_worse
+                                        && data.side_shown_worse(last, split))
+                            });
+                            if !dropped {
                                 w = flipped;
                             }
                         }
@@ -2238,6 +2270,92 @@ pub(super) mod tests {
         assert_eq!(always[..16], untried[..16]);
         assert!(kept >= 1 && blocked >= 1, "kept {kept}, blocked {blocked}");
         assert_ne!(always, untried);
+    }
+
+    #[test]
+    fn side_shown_worse_asks_for_three_rows_of_the_side_no_better_than_the_other() {
+        // Rows of [context, waypoint (x, y, gripper)]; later returns [segment, whole].
+        let rows = |closed: &[f32], open: &[f32]| {
+            let mut data = Dataset::with_later(4, 2);
+            for &v in closed {
+                data.push(&[0.0, 0.1, 0.1, 0.5], 0.0, &[0.0, v]);
+            }
+            for &v in open {
+                data.push(&[0.0, 0.15, 0.05, -0.5], 9.0, &[9.0, v]);
+            }
+            // Far from the place: never counted.
+            data.push(&[0.0, 0.9, 0.9, 0.5], 0.0, &[0.0, -9.0]);
+            data
+        };
+        let closed = [0.12, 0.08, 1.0];
+        let worse = |data: &Dataset| data.side_shown_worse(&closed, (2, 0.0));
+        assert!(
+            !worse(&rows(&[1.0, 1.0], &[2.0])),
+            "two rows of the side are no evidence"
+        );
+        assert!(worse(&rows(&[1.0, 1.0, 1.0], &[2.0])));
+        assert!(worse(&rows(&[2.0, 2.0, 2.0], &[2.0])), "equal is no better");
+        assert!(!worse(&rows(&[2.0, 2.0, 2.5], &[2.0, 2.0])));
+        // The whole return decides, not the prefix target (9 on the open rows).
+        assert!(!worse(&rows(&[3.0, 3.0, 3.0], &[2.0])));
+        assert!(
+            worse(&rows(&[3.0, 3.0, 3.0], &[])),
+            "no row of the other side near"
+        );
+        // Without later returns the targets decide.
+        let mut data = Dataset::with_later(4, 0);
+        for v in [1.0, 1.0, 1.0] {
+            data.push(&[0.0, 0.1, 0.1, 0.5], v, &[]);
+        }
+        data.push(&[0.0, 0.1, 0.1, -0.5], 0.5, &[]);
+        assert!(!data.side_shown_worse(&closed, (2, 0.0)));
+        assert!(
+            !data.side_shown_worse(&[0.1, 0.1, -1.0], (2, 0.0)),
+            "one open row"
+        );
+        // The split between the sides is where workspace 0 lies: all four below 0.6.
+        assert!(data.side_shown_worse(&[0.1, 0.1, -1.0], (2, 0.6)));
+    }
+
+    #[test]
+    fn thompson_gripper_flip_until_worse_drops_a_flip_only_where_its_side_scored_no_better() {
+        // The return prefers an open gripper (below 0): flips to closed are shown worse.
+        let run = |until_worse: bool| {
+            let mut c = config(1, 3, 1, vec![80], 5);
+            c.gripper_index = Some(2);
+            c.random_episodes = 15;
+            c.plan.thompson_gripper_flip_prob = 1.0;
+            c.plan.thompson_gripper_flip_until_worse = until_worse;
+            let mut b = SequentialBandit::new(c).unwrap();
+            let (mut plans, mut alternative_worse) = (Vec::new(), 0);
+            for e in 0..60 {
+                let ctx = [0.03 * e as f64 - 0.9];
+                let plan = b.plan(&ctx, true).unwrap();
+                if until_worse && matches!(b.last_phase(), Phase::Thompson(_)) {
+                    // Every Thompson plan is flipped unless the flip was shown worse: a
+                    // side shown worse runs only where the other one was shown worse too.
+                    let (w, split) = (&plan.trajectory, b.gripper_sign_split().unwrap());
+                    let other = b.gripper_command_flipped(w, 0).unwrap();
+                    let data = &b.datasets[0];
+                    assert!(
+                        !data.side_shown_worse(w, split) || data.side_shown_worse(&other, split),
+                        "{w:?}"
+                    );
+                    alternative_worse += usize::from(data.side_shown_worse(&other, split));
+                }
+                let t = &plan.trajectory;
+                let r = -(t[0] - 0.3).powi(2) - t[1].powi(2) - f64::from(t[2] > 0.0);
+                b.observe(&ctx, t, r).unwrap();
+                plans.push(plan.trajectory);
+            }
+            (plans, alternative_worse)
+        };
+        let (always, _) = run(false);
+        let (gated, alternative_worse) = run(true);
+        // The same draws: the two runs part only where the gate drops a flip.
+        assert_eq!(always[..16], gated[..16]);
+        assert!(alternative_worse >= 1);
+        assert_ne!(always, gated);
     }
 
     /// A one-waypoint learner with `thompson_gripper_sides` as given, after 60 observed

@@ -16,10 +16,11 @@
 //! (`PlanConfig::thompson_gripper_flip_prob`), 11
 //! (`PlanConfig::thompson_gripper_flip_myopic`), 12
 //! (`PlanConfig::thompson_gripper_sides`), 13
-//! (`PlanConfig::thompson_gripper_flip_untried`). Older data
+//! (`PlanConfig::thompson_gripper_flip_untried`), 14
+//! (`PlanConfig::thompson_gripper_flip_until_worse`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12,13}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -30,15 +31,16 @@
 //! 8 from 9 by the missing `gripper_flip_starts`, read as off, 9 from 10 by the
 //! missing `thompson_gripper_flip_prob`, read as 0, 10 from 11 by the missing
 //! `thompson_gripper_flip_myopic`, read as off, 11 from 12 by the missing
-//! `thompson_gripper_sides`, read as off, and 12 from 13 by the missing
-//! `thompson_gripper_flip_untried`, read as off).
+//! `thompson_gripper_sides`, read as off, 12 from 13 by the missing
+//! `thompson_gripper_flip_untried`, read as off, and 13 from 14 by the missing
+//! `thompson_gripper_flip_until_worse`, read as off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
 use super::config::{
-    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV3, PlanConfigV4, PlanConfigV5,
-    PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
+    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV13, PlanConfigV3, PlanConfigV4,
+    PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
 };
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
@@ -47,7 +49,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 13;
+pub const STATE_FORMAT_VERSION: u32 = 14;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -89,6 +91,8 @@ type SequentialBanditV10 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanCon
 type SequentialBanditV11 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV11, Dataset>;
 /// Version 12: a `PlanConfig` without `thompson_gripper_flip_untried`.
 type SequentialBanditV12 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV12, Dataset>;
+/// Version 13: a `PlanConfig` without `thompson_gripper_flip_until_worse`.
+type SequentialBanditV13 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV13, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -193,6 +197,12 @@ impl OldPlan for PlanConfigV12 {
     }
 }
 
+impl OldPlan for PlanConfigV13 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
 impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy, D: Into<Dataset>>
     From<SequentialBanditOld<E, M, P, D>> for SequentialBandit
 {
@@ -291,6 +301,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             12 => bincode::deserialize::<SequentialBanditV12>(payload)
+                .map_err(malformed)?
+                .into(),
+            13 => bincode::deserialize::<SequentialBanditV13>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -494,6 +507,7 @@ mod tests {
             thompson_gripper_flip_myopic: plan.thompson_gripper_flip_myopic,
             thompson_gripper_sides: plan.thompson_gripper_sides,
             thompson_gripper_flip_untried: plan.thompson_gripper_flip_untried,
+            thompson_gripper_flip_until_worse: plan.thompson_gripper_flip_until_worse,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -583,11 +597,25 @@ mod tests {
         assert_eq!(loaded.to_bytes().unwrap(), bytes);
     }
 
-    /// (length, CRC-32, FNV-1a-64) of `golden_learner(joint_plan, execute_tail and
-    /// carry_tail_episodes on, whole_return_after 0.5, whole_return_weight 0.25).to_bytes()`
-    /// in format version 13 (the same learner as version 12 wrote in 8804 bytes:
-    /// `rust/testdata/bandit-v12.bin`; 1 more for `thompson_gripper_flip_untried`).
-    const GOLDEN: (usize, u32, u64) = (8805, 0x7ee8_93c8, 0xb6ed_9a6e_012d_5778);
+    /// (length, CRC-32, FNV-1a-64) of `golden_learner(golden_plan()).to_bytes()` in format
+    /// version 14 (the same learner as version 13 wrote in 8805 bytes:
+    /// `rust/testdata/bandit-v13.bin`; 1 more for `thompson_gripper_flip_until_worse`).
+    const GOLDEN: (usize, u32, u64) = (8806, 0x248b_83eb, 0x8599_0061_275f_9983);
+
+    /// `rust/testdata/bandit-v13.bin` is the golden learner with `golden_plan()` as the
+    /// version-13 engine wrote it (commit 589df34; its golden test pinned the same length,
+    /// CRC-32 and FNV-1a): it loads with `thompson_gripper_flip_until_worse` off and plans
+    /// and learns as it did.
+    #[test]
+    fn version_13_learners_load_and_continue_as_they_would_have() {
+        let v13: &[u8] = include_bytes!("../testdata/bandit-v13.bin");
+        assert_eq!(
+            (v13.len(), crc32fast::hash(v13), fnv1a64(v13)),
+            (8805, 0x7ee8_93c8, 0xb6ed_9a6e_012d_5778)
+        );
+        let loaded = loads_and_continues_as_it_would_have(v13, 13, golden_plan());
+        assert!(!loaded.config().plan.thompson_gripper_flip_until_worse);
+    }
 
     /// `rust/testdata/bandit-v12.bin` is the golden learner with `joint_plan`,
     /// `execute_tail` and `carry_tail_episodes` on, `whole_return_after` 0.5 and
@@ -777,6 +805,7 @@ mod tests {
             thompson_gripper_flip_myopic: false,
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
+            thompson_gripper_flip_until_worse: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
