@@ -328,6 +328,16 @@ def test_named_hostile_files_are_value_errors(agent_zip, tmp_path):
         with pytest.raises(ValueError):
             ThompsonEnsemble.load(path)
         zips.append(("agent", str(path)))
+    # A member marked encrypted (bit 0 of its central-directory flags): zipfile itself
+    # would raise a RuntimeError asking for a password.
+    raw = bytearray(write_zip(tmp_path / "encrypted.zip", meta, blob).read_bytes())
+    at = raw.index(b"PK\x01\x02")  # agent.json's central-directory entry, the first
+    raw[at + 8] |= 0x1
+    encrypted = tmp_path / "encrypted.zip"
+    encrypted.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=r"agent\.json is marked encrypted"):
+        ThompsonEnsemble.load(encrypted)
+    zips.append(("agent", str(encrypted)))
     bomb = write_zip(tmp_path / "bomb.zip", b" " * (64 << 20), blob)
     assert bomb.stat().st_size < 1 << 20
     with pytest.raises(ValueError, match="limit"):

@@ -1177,6 +1177,9 @@ def _read_member(zf: zipfile.ZipFile, name: str, cap: int) -> bytes:
     """The inflated bytes of member ``name``, at most ``cap`` of them (the declared size is
     not trusted: the read itself is bounded). The member's CRC is checked by the read."""
     info = zf.getinfo(name)
+    if info.flag_bits & 0x1:
+        # zipfile would ask for a password (a RuntimeError); this package never encrypts.
+        raise _LoadError(f"{name} is marked encrypted, which no waypoint_rl agent file is")
     if info.file_size > cap:
         raise _LoadError(f"{name} declares {info.file_size} bytes, above the limit of {cap}")
     with zf.open(info) as f:
