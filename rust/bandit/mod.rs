@@ -2232,15 +2232,21 @@ pub(super) mod tests {
         assert!(!Dataset::with_later(4, 0).tried_near(&[0.0, 0.0, 0.0], (2, 0.0)));
     }
 
+    /// A one-waypoint learner over (x, y, gripper) that flips every Thompson plan's gripper
+    /// (`thompson_gripper_flip_prob` = 1) after 15 random episodes, with `set` applied.
+    fn flip_learner(set: impl FnOnce(&mut PlanConfig)) -> SequentialBandit {
+        let mut c = config(1, 3, 1, vec![80], 5);
+        c.gripper_index = Some(2);
+        c.random_episodes = 15;
+        c.plan.thompson_gripper_flip_prob = 1.0;
+        set(&mut c.plan);
+        SequentialBandit::new(c).unwrap()
+    }
+
     #[test]
     fn thompson_gripper_flip_untried_keeps_a_flip_only_where_the_other_side_is_new() {
         let run = |untried: bool| {
-            let mut c = config(1, 3, 1, vec![80], 5);
-            c.gripper_index = Some(2);
-            c.random_episodes = 15;
-            c.plan.thompson_gripper_flip_prob = 1.0;
-            c.plan.thompson_gripper_flip_untried = untried;
-            let mut b = SequentialBandit::new(c).unwrap();
+            let mut b = flip_learner(|plan| plan.thompson_gripper_flip_untried = untried);
             let (mut plans, mut kept, mut blocked) = (Vec::new(), 0, 0);
             for e in 0..60 {
                 let ctx = [0.03 * e as f64 - 0.9];
@@ -2321,12 +2327,7 @@ pub(super) mod tests {
     fn thompson_gripper_flip_until_worse_drops_a_flip_only_where_its_side_scored_no_better() {
         // The return prefers an open gripper (below 0): flips to closed are shown worse.
         let run = |until_worse: bool| {
-            let mut c = config(1, 3, 1, vec![80], 5);
-            c.gripper_index = Some(2);
-            c.random_episodes = 15;
-            c.plan.thompson_gripper_flip_prob = 1.0;
-            c.plan.thompson_gripper_flip_until_worse = until_worse;
-            let mut b = SequentialBandit::new(c).unwrap();
+            let mut b = flip_learner(|plan| plan.thompson_gripper_flip_until_worse = until_worse);
             let (mut plans, mut alternative_worse) = (Vec::new(), 0);
             for e in 0..60 {
                 let ctx = [0.03 * e as f64 - 0.9];
