@@ -382,6 +382,11 @@ def test_agent_settings_are_the_learners_less_those_the_agent_sets():
         "execute_tail": True,
         "carry_tail_episodes": True,
         "learn_on_prefix": True,
+        "whole_return_after": 0.5,
+        "carried_skips_random": True,
+        "thompson_gripper_flip_prob": 0.2,
+        "thompson_gripper_flip_myopic": True,
+        "thompson_gripper_flip_until_worse": True,
     }
     assert json.dumps(default_settings()) == json.dumps(ours)
     assert json.dumps(ThompsonEnsemble(reach_env(), seed=0).settings) == json.dumps(ours)

@@ -248,7 +248,7 @@ def test_config_reports_the_authors_defaults_under_the_paper_method():
     assert cfg["prior_scale"] == 0.0
 
 
-def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_tail():
+def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_tail_and_flips():
     paper = SequentialBandit.default_settings("paper")
     ours = SequentialBandit.default_settings()
     assert SequentialBandit.methods() == ["default", "paper"]
@@ -262,6 +262,11 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_and_
         "execute_tail": True,
         "carry_tail_episodes": True,
         "learn_on_prefix": True,
+        "whole_return_after": 0.5,
+        "carried_skips_random": True,
+        "thompson_gripper_flip_prob": 0.2,
+        "thompson_gripper_flip_myopic": True,
+        "thompson_gripper_flip_until_worse": True,
     }
     bounds = ([0.0], [1.0], [-1.0] * 4, [1.0] * 4)
     assert SequentialBandit(*bounds).config()["prior_scale"] == 3.0

@@ -331,7 +331,13 @@ impl Default for Settings {
     /// prefix (`learn_on_prefix`), every episode carried to the later waypoints' datasets
     /// with its return up to each of them (`carry_tail_episodes`), so the whole-trajectory
     /// model starts from every episode run so far (README "The default learner and the
-    /// paper's").
+    /// paper's"). Since then, every waypoint but the last learns the whole return for
+    /// the second half of its phase (`whole_return_after` 0.5), a carried phase samples
+    /// its posterior from its first interaction (`carried_skips_random`), and a fifth of
+    /// the Thompson plans flip the gripper where the target is still the prefix return,
+    /// until the episodes near a place show the flipped side no better
+    /// (`thompson_gripper_flip_prob` 0.2, `thompson_gripper_flip_myopic`,
+    /// `thompson_gripper_flip_until_worse`; README "The fifth change").
     fn default() -> Self {
         Self {
             random_episodes: 30,
@@ -342,6 +348,11 @@ impl Default for Settings {
             execute_tail: true,
             carry_tail_episodes: true,
             learn_on_prefix: true,
+            whole_return_after: 0.5,
+            carried_skips_random: true,
+            thompson_gripper_flip_prob: 0.2,
+            thompson_gripper_flip_myopic: true,
+            thompson_gripper_flip_until_worse: true,
             ..Self::paper()
         }
     }
