@@ -28,7 +28,14 @@ FORBIDDEN = tuple(
     )
 )
 
-DOCS = ("README.md", "method.md", "authors-settings.md", "library-quirks.md", "departures.md")
+DOCS = (
+    "README.md",
+    "method.md",
+    "authors-settings.md",
+    "library-quirks.md",
+    "departures.md",
+    "learner-development.md",
+)
 PAPER = "Waypoint-Based Reinforcement Learning for Robot Manipulation Tasks"
 
 

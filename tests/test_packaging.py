@@ -166,6 +166,7 @@ def test_the_sdist_holds_the_sources_and_docs_and_a_wheel_builds_from_it(tmp_pat
         "docs/authors-settings.md",
         "docs/library-quirks.md",
         "docs/departures.md",
+        "docs/learner-development.md",
     ):
         assert needed in names, needed
     assert not any(n.endswith(".so") for n in names), "a compiled extension in the sdist"

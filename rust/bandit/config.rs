@@ -337,7 +337,7 @@ impl Default for Settings {
     /// the Thompson plans flip the gripper where the target is still the prefix return,
     /// until the episodes near a place show the flipped side no better
     /// (`thompson_gripper_flip_prob` 0.2, `thompson_gripper_flip_myopic`,
-    /// `thompson_gripper_flip_until_worse`; README "The fifth change").
+    /// `thompson_gripper_flip_until_worse`; docs/learner-development.md, "The fifth change").
     fn default() -> Self {
         Self {
             random_episodes: 30,
