@@ -173,7 +173,10 @@ def assert_set_up_as_the_presets(tasks: list[dict]) -> None:
         assert t["task"] in PRESETS, t["task"]
         p = preset(t["task"])
         got = (t["num_waypoints"], t["anchors"], t["anchor_box"], t["success_bonus"])
-        want = (p["num_waypoints"], list(p["anchors"]), p.get("anchor_box", 0.2))
+        # the suites file reads "workspace" (the plain box) as no anchor
+        anchors = [None if a == "workspace" else a for a in p["anchors"]]
+        box = p.get("anchor_box", 0.2)
+        want = (p["num_waypoints"], anchors, list(box) if isinstance(box, tuple) else box)
         assert got == (*want, p["success_bonus"]), t["task"]
         assert t["steps_per_waypoint"] == 50, t["task"]
 
@@ -187,6 +190,18 @@ def test_learning_suite_is_set_up_as_the_presets():
 
 def test_mt10_suite_is_set_up_as_the_presets_so_they_cannot_drift():
     assert_set_up_as_the_presets(load_suites()["metaworld-mt10"].tasks)
+
+
+def test_heldout_suite_is_every_fourth_task_outside_mt10_set_up_as_the_presets():
+    from waypoint_rl.robots.metaworld import TASKS
+
+    suites = load_suites()
+    mt10 = {t["task"] for t in suites["metaworld-mt10"].tasks}
+    heldout = suites["metaworld-heldout"].tasks
+    outside = sorted(set(TASKS) - mt10)
+    assert len(outside) == 40
+    assert [t["task"] for t in heldout] == outside[::4]
+    assert_set_up_as_the_presets(heldout)
 
 
 def test_malformed_suite_names_the_key(tmp_path: Path):
