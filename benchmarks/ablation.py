@@ -1,7 +1,8 @@
 """An ablation table from ``benchmarks/diagnose.py`` runs or bench sweeps: one row per
 set-up, one change at a time, each with its evaluation success per task (mean over seeds,
 and per seed) and rliable's probability of improvement over the row before (stratified
-bootstrap 95 % CI over the common tasks and seeds).
+bootstrap 95 % CI over the common tasks and seeds). A bench row's settings name its commits
+and CPU models, and the table says so when its rows ran on more than one CPU model.
 
 Reproduce (each row is ``NAME=DIR``, a diagnose ``--out`` folder, or
 ``NAME=FILE.jsonl:AGENT``, that agent's finished runs in a bench results file; in ablation
@@ -39,6 +40,9 @@ def load(source: str) -> dict[str, Any]:
         ]
         meta = {"settings": {"bench": f"{path}:{agent}", "overrides": sorted(overrides)}}
         meta["settings"]["commits"] = [c[:7] for c in commits]
+        meta["settings"]["cpus"] = sorted(
+            {(r.get("machine") or {}).get("cpu_model") or "?" for r in records}
+        )
         return {"meta": meta, "runs": runs}
     data = json.loads((Path(source) / "diagnosis.json").read_text())
     return {"meta": data["meta"], "runs": data["runs"]}
@@ -136,6 +140,17 @@ def main(argv: list[str] | None = None) -> int:
             + f" | {100 * x.mean():.0f} % | {poi} | {base} |"
         )
         previous = x
+    cpus = sorted(
+        {c for _, row in rows for c in (row["meta"].get("settings") or {}).get("cpus", [])}
+    )
+    if len(cpus) > 1:
+        lines += [
+            "",
+            f"The rows ran on {len(cpus)} CPU models ({', '.join(cpus)}). A simulation's "
+            "floating point can depend on the CPU (robosuite's does: the same learner and seed "
+            "return differently from the first episode), so a difference between rows on "
+            "different CPUs is not only a difference between their settings.",
+        ]
     text = "\n".join(lines) + "\n"
     (out / "ablation.md").write_text(text)
     print(text)

@@ -330,3 +330,38 @@ def test_tail_guess_writes_a_row_per_first_and_second_waypoint(tmp_path):
     # a success-only return is never negative and carries the bonus of each success
     assert all(r["mean_return"] >= 500 * r["success"] for r in data["rows"])
     assert data["meta"]["git"] and "| success | uniform | tail |" in text
+
+
+def test_ablation_of_bench_rows_names_their_cpus(tmp_path):
+    """Bench rows (``FILE.jsonl:AGENT``): the settings name each row's commits and CPU
+    models, and rows from two CPU models get the note that they differ by more than their
+    settings; rows from one CPU model do not."""
+
+    def write(name, cpu, successes):
+        path = tmp_path / f"{name}.jsonl"
+        records = [
+            {
+                "status": "ok",
+                "suite": "s",
+                "task": "push-v3",
+                "agent": "ours",
+                "seed": seed,
+                "config": {"overrides": {"prior_scale": 1.0}},
+                "git": {"commit": "0123456789abcdef", "dirty": False},
+                "machine": {"cpu_model": cpu},
+                "eval": {"success_rate": rate},
+            }
+            for seed, rate in enumerate(successes)
+        ]
+        path.write_text("".join(json.dumps(r) + "\n" for r in records))
+        return f"{name}={path}:ours"
+
+    a = write("a", "CPU one", [0.5, 0.5])
+    b = write("b", "CPU two", [1.0, 1.0])
+    c = write("c", "CPU one", [1.0, 1.0])
+    text = run("ablation.py", a, b, "--out", str(tmp_path / "two"))
+    assert '"cpus": ["CPU one"]' in text and '"cpus": ["CPU two"]' in text
+    assert '"commits": ["0123456"]' in text and "| 100 % (100, 100) |" in text
+    assert "The rows ran on 2 CPU models (CPU one, CPU two)" in text
+    text = run("ablation.py", a, c, "--out", str(tmp_path / "one"))
+    assert "CPU models" not in text and "1.00 [" in text
