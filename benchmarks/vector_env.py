@@ -6,7 +6,10 @@ start of Thompson sampling, planning and training as a real run does — once on
 env (K = 1) and once on a Gymnasium vector env of K sub-envs for each K in ``--ks``
 (``--vectorization async``: one process per sub-env). The configurations run in turn,
 round-robin, ``--repeats`` times; the report is the median seconds per training episode
-of each and its ratio to K = 1 measured in the same run. Every run learns the same
+of each and its ratio to K = 1 measured in the same run, beside the CPU seconds an episode
+costs in the learner's process (every thread) and in the sub-env processes (the
+simulators), and the floor they set: that CPU time spread over the usable cores, as a ratio
+to K = 1's wall-clock (no overlap of the same work can beat it). Every run learns the same
 episodes (the same seeds, so the same contexts); K = 1 on a vector env is checked to be
 the single env's learner, byte for byte.
 
@@ -46,18 +49,38 @@ def make(task: str, k: int, vectorization: str) -> Any:
     return gym.make_vec(env_id, num_envs=k, vectorization_mode=vectorization, **preset(task))
 
 
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def worker_cpu_s(env: Any) -> float:
+    """CPU seconds (user + system) the sub-env processes of an async vector env have used so
+    far, from ``/proc/PID/stat`` (0 for an env without worker processes)."""
+    total = 0.0
+    for proc in getattr(env, "processes", None) or []:
+        with open(f"/proc/{proc.pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / _TICK  # utime, stime
+    return total
+
+
 def time_one(task: str, k: int, vectorization: str, episodes: int, seed: int) -> dict[str, Any]:
-    """Seconds per training episode over the first ``episodes`` (K = 0: a single env)."""
+    """Seconds per training episode over the first ``episodes`` (K = 0: a single env), and
+    the CPU seconds per episode of this process (the learner, every thread; with K = 0 the
+    simulator too) and of the sub-env processes (the simulators) over the same episodes."""
     env = make(task, k, vectorization)
     try:
         agent = ThompsonEnsemble(env, seed=seed)
+        cpu0, workers0 = time.process_time(), worker_cpu_s(env)
         start = time.perf_counter()
         agent.learn(total_episodes=episodes)
         wall = time.perf_counter() - start
+        cpu, workers = time.process_time() - cpu0, worker_cpu_s(env) - workers0
         return {
             "k": k,
             "wall_s": wall,
             "s_per_episode": wall / episodes,
+            "main_cpu_s_per_episode": cpu / episodes,
+            "workers_cpu_s_per_episode": workers / episodes,
             "learner": agent.bandit.to_bytes(),
             "phases": sorted({r["phase"] for r in agent.episode_log}),
         }
@@ -89,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     if one != single:
         raise SystemExit("K = 1 on a vector env differs from the single env: a bug")
     times: dict[int, list[float]] = {k: [] for k in ks}
+    main_cpu: dict[int, list[float]] = {k: [] for k in ks}
+    workers_cpu: dict[int, list[float]] = {k: [] for k in ks}
     phases: dict[int, list[str]] = {}
     for rep in range(args.repeats):
         for k in ks if rep % 2 == 0 else ks[::-1]:
@@ -96,19 +121,47 @@ def main(argv: list[str] | None = None) -> int:
                 args.task, 0 if k == 1 else k, args.vectorization, args.episodes, args.seed
             )
             times[k].append(r["s_per_episode"])
+            main_cpu[k].append(r["main_cpu_s_per_episode"])
+            workers_cpu[k].append(r["workers_cpu_s_per_episode"])
             phases[k] = r["phases"]
-            print(f"repeat {rep}: K = {k}: {r['s_per_episode']:.3f} s per episode", flush=True)
+            print(
+                f"repeat {rep}: K = {k}: {r['s_per_episode']:.3f} s per episode, CPU s per "
+                f"episode {r['main_cpu_s_per_episode']:.3f} here + "
+                f"{r['workers_cpu_s_per_episode']:.3f} in the sub-envs",
+                flush=True,
+            )
     base = statistics.median(times[1])
+    cores = len(os.sched_getaffinity(0))
     rows = []
     print()
-    print("| K | s per training episode (median) | all repeats | ratio to K = 1 |")
-    print("|---:|---:|---|---:|")
+    print(
+        "| K | s per training episode (median) | all repeats | ratio to K = 1 | CPU s per "
+        "episode: learner process | sub-env processes | floor: CPU / cores, ratio to K = 1 |"
+    )
+    print("|---:|---:|---|---:|---:|---:|---:|")
     for k in ks:
         med = statistics.median(times[k])
+        here, there = statistics.median(main_cpu[k]), statistics.median(workers_cpu[k])
+        floor = (here + there) / cores
         rows.append(
-            {"k": k, "median_s_per_episode": med, "s_per_episode": times[k], "ratio": med / base}
+            {
+                "k": k,
+                "median_s_per_episode": med,
+                "s_per_episode": times[k],
+                "ratio": med / base,
+                "main_cpu_s_per_episode": main_cpu[k],
+                "workers_cpu_s_per_episode": workers_cpu[k],
+                "floor_ratio": floor / base,
+            }
         )
-        print(f"| {k} | {med:.3f} | {', '.join(f'{t:.3f}' for t in times[k])} | {med / base:.2f} |")
+        print(
+            f"| {k} | {med:.3f} | {', '.join(f'{t:.3f}' for t in times[k])} | "
+            f"{med / base:.2f} | {here:.3f} | {there:.3f} | {floor / base:.2f} |"
+        )
+    print(
+        f"\nfloor: the CPU seconds an episode costs (learner and simulators, medians) spread "
+        f"over the {cores} usable cores; no schedule of the same work runs faster"
+    )
     out = {
         "benchmark": "vector_env",
         "config": config,

@@ -234,6 +234,28 @@ def test_vector_env_timing_records_every_repeat_and_the_ratio(tmp_path):
     assert all(len(r["s_per_episode"]) == 1 and r["s_per_episode"][0] > 0 for r in rows.values())
     assert data["config"]["vectorization"] == "sync" and "commit" in data["git"]
     assert "| 2 |" in text
+    # A sync vector env steps its sub-envs in this process: all the CPU time is counted here,
+    # and the floor is that time over the usable cores, against K = 1's wall-clock.
+    cores = len(os.sched_getaffinity(0))
+    for r in rows.values():
+        assert r["workers_cpu_s_per_episode"] == [0.0] and r["main_cpu_s_per_episode"][0] > 0
+        assert r["floor_ratio"] == pytest.approx(
+            r["main_cpu_s_per_episode"][0] / cores / rows[1]["median_s_per_episode"]
+        )
+
+
+def test_vector_env_timing_counts_the_async_sub_envs_cpu_time(tmp_path):
+    out = tmp_path / "vec.json"
+    run(
+        "vector_env.py",
+        *("--task", "reach-v3", "--ks", "1,2", "--episodes", "10", "--repeats", "1"),
+        *("--vectorization", "async", "--json", str(out)),
+    )
+    rows = {r["k"]: r for r in json.loads(out.read_text())["rows"]}
+    # K = 1 is a single env in this process; K = 2 simulates in two worker processes, whose
+    # CPU time (read from /proc) is what the learner's process no longer spends.
+    assert rows[1]["workers_cpu_s_per_episode"] == [0.0]
+    assert rows[2]["workers_cpu_s_per_episode"][0] > 0
 
 
 def test_agent_speed_quick_records_what_ran(tmp_path):
