@@ -305,6 +305,16 @@ pub struct Settings {
     /// models take it up.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_flip_until_worse: bool,
+    /// With `thompson_gripper_flip_myopic`, the last waypoint flips too, at the full
+    /// `thompson_gripper_flip_prob` (and under `thompson_gripper_flip_until_worse`'s gate,
+    /// where that is on); every earlier waypoint flips as `thompson_gripper_flip_myopic`
+    /// says. The last waypoint learns the whole return, so no myopia hides a grasp there;
+    /// but where the task ends by letting go (a stack, a placement), the release is the
+    /// last waypoint's gripper sign, and nothing else in its phase tries the other sign at
+    /// a good place on purpose. Without `thompson_gripper_flip_myopic` every waypoint flips
+    /// at the full probability already, and this setting changes nothing.
+    #[serde(deserialize_with = "strict_bool")]
+    pub thompson_gripper_flip_last: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -423,6 +433,7 @@ impl Settings {
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
+            thompson_gripper_flip_last: false,
             seed: 0,
         }
     }
@@ -513,6 +524,8 @@ pub struct PlanConfig {
     pub thompson_gripper_flip_untried: bool,
     /// Added in state format 14.
     pub thompson_gripper_flip_until_worse: bool,
+    /// Added in state format 15.
+    pub thompson_gripper_flip_last: bool,
 }
 
 impl Default for PlanConfig {
@@ -532,6 +545,7 @@ impl Default for PlanConfig {
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
+            thompson_gripper_flip_last: false,
         }
     }
 }
@@ -544,6 +558,46 @@ impl PlanConfig {
         self.execute_tail
             && self.carry_tail_episodes
             && (!self.learn_on_prefix || self.carried_skips_random)
+    }
+}
+
+/// [`PlanConfig`] as state format 14 stored it (read as a learner whose last waypoint
+/// flips as `thompson_gripper_flip_myopic` says: `thompson_gripper_flip_last` off).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanConfigV14 {
+    pub joint_plan: bool,
+    pub execute_tail: bool,
+    pub carry_tail_episodes: bool,
+    pub learn_on_prefix: bool,
+    pub whole_return_after: f64,
+    pub carried_skips_random: bool,
+    pub whole_return_weight: f64,
+    pub gripper_flip_starts: bool,
+    pub thompson_gripper_flip_prob: f64,
+    pub thompson_gripper_flip_myopic: bool,
+    pub thompson_gripper_sides: bool,
+    pub thompson_gripper_flip_untried: bool,
+    pub thompson_gripper_flip_until_worse: bool,
+}
+
+impl From<PlanConfigV14> for PlanConfig {
+    fn from(v: PlanConfigV14) -> Self {
+        Self {
+            joint_plan: v.joint_plan,
+            execute_tail: v.execute_tail,
+            carry_tail_episodes: v.carry_tail_episodes,
+            learn_on_prefix: v.learn_on_prefix,
+            whole_return_after: v.whole_return_after,
+            carried_skips_random: v.carried_skips_random,
+            whole_return_weight: v.whole_return_weight,
+            gripper_flip_starts: v.gripper_flip_starts,
+            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
+            thompson_gripper_sides: v.thompson_gripper_sides,
+            thompson_gripper_flip_untried: v.thompson_gripper_flip_untried,
+            thompson_gripper_flip_until_worse: v.thompson_gripper_flip_until_worse,
+            ..PlanConfig::default()
+        }
     }
 }
 
@@ -987,6 +1041,7 @@ impl BanditConfig {
             thompson_gripper_sides,
             thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse,
+            thompson_gripper_flip_last,
             seed,
         } = settings;
         Self {
@@ -1044,6 +1099,7 @@ impl BanditConfig {
                 thompson_gripper_sides,
                 thompson_gripper_flip_untried,
                 thompson_gripper_flip_until_worse,
+                thompson_gripper_flip_last,
             },
         }
     }
@@ -1100,6 +1156,7 @@ impl BanditConfig {
             thompson_gripper_sides: self.plan.thompson_gripper_sides,
             thompson_gripper_flip_untried: self.plan.thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse: self.plan.thompson_gripper_flip_until_worse,
+            thompson_gripper_flip_last: self.plan.thompson_gripper_flip_last,
             seed: self.seed,
         }
     }
@@ -1467,6 +1524,7 @@ mod tests {
             thompson_gripper_sides: true,
             thompson_gripper_flip_untried: true,
             thompson_gripper_flip_until_worse: true,
+            thompson_gripper_flip_last: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());

@@ -1402,11 +1402,15 @@ impl SequentialBandit {
     /// The probability that the Thompson plan of waypoint `i`'s next episode flips its
     /// gripper: `thompson_gripper_flip_prob`, with `thompson_gripper_flip_myopic` times the
     /// prefix return's share of the target that episode joins (0 for the last waypoint and
-    /// for a waypoint learned on the whole return).
+    /// for a waypoint learned on the whole return), the last waypoint's at the full
+    /// probability again with `thompson_gripper_flip_last`.
     fn thompson_flip_prob(&self, i: usize) -> f64 {
         let c = &self.config;
         let p = c.plan.thompson_gripper_flip_prob;
         if !c.plan.thompson_gripper_flip_myopic || p == 0.0 {
+            return p;
+        }
+        if c.plan.thompson_gripper_flip_last && i + 1 == c.num_waypoints {
             return p;
         }
         if !self.learns_on_prefix(i) {
@@ -2187,6 +2191,43 @@ pub(super) mod tests {
         every.config.plan.thompson_gripper_flip_myopic = false;
         assert_eq!(every.thompson_flip_prob(0), 0.5);
         assert_eq!(mk(tail, 1).thompson_flip_prob(0), 0.0);
+    }
+
+    #[test]
+    fn thompson_gripper_flip_last_flips_the_last_waypoint_at_the_full_probability() {
+        let mk = |t: usize, myopic: bool, last: bool| {
+            let mut c = config(1, 2, t, vec![20; t], 3);
+            c.gripper_index = Some(1);
+            c.plan = PlanConfig {
+                joint_plan: true,
+                execute_tail: true,
+                carry_tail_episodes: true,
+                learn_on_prefix: true,
+                whole_return_after: 0.5,
+                whole_return_weight: 0.25,
+                thompson_gripper_flip_prob: 0.5,
+                thompson_gripper_flip_myopic: myopic,
+                thompson_gripper_flip_last: last,
+                ..PlanConfig::default()
+            };
+            SequentialBandit::new(c).unwrap()
+        };
+        // The last waypoint (of 2, and a task's only one) flips at the full probability;
+        // an earlier one keeps the myopic share (0.75 of 0.5 on its prefix target).
+        assert_eq!(mk(2, true, true).thompson_flip_prob(1), 0.5);
+        assert_eq!(mk(1, true, true).thompson_flip_prob(0), 0.5);
+        assert_eq!(mk(2, true, true).thompson_flip_prob(0), 0.375);
+        // Without it the myopic rule gives the last waypoint none; without the myopic rule
+        // every waypoint flips at the full probability either way.
+        assert_eq!(mk(2, true, false).thompson_flip_prob(1), 0.0);
+        for last in [false, true] {
+            assert_eq!(mk(2, false, last).thompson_flip_prob(0), 0.5);
+            assert_eq!(mk(2, false, last).thompson_flip_prob(1), 0.5);
+        }
+        // At probability 0 nothing is drawn, with or without it.
+        let mut zero = mk(2, true, true);
+        zero.config.plan.thompson_gripper_flip_prob = 0.0;
+        assert_eq!(zero.thompson_flip_prob(1), 0.0);
     }
 
     #[test]

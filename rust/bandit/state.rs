@@ -17,10 +17,11 @@
 //! (`PlanConfig::thompson_gripper_flip_myopic`), 12
 //! (`PlanConfig::thompson_gripper_sides`), 13
 //! (`PlanConfig::thompson_gripper_flip_untried`), 14
-//! (`PlanConfig::thompson_gripper_flip_until_worse`). Older data
+//! (`PlanConfig::thompson_gripper_flip_until_worse`), 15
+//! (`PlanConfig::thompson_gripper_flip_last`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12,13}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12,13,14}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -32,15 +33,16 @@
 //! missing `thompson_gripper_flip_prob`, read as 0, 10 from 11 by the missing
 //! `thompson_gripper_flip_myopic`, read as off, 11 from 12 by the missing
 //! `thompson_gripper_sides`, read as off, 12 from 13 by the missing
-//! `thompson_gripper_flip_untried`, read as off, and 13 from 14 by the missing
-//! `thompson_gripper_flip_until_worse`, read as off).
+//! `thompson_gripper_flip_untried`, read as off, 13 from 14 by the missing
+//! `thompson_gripper_flip_until_worse`, read as off, and 14 from 15 by the missing
+//! `thompson_gripper_flip_last`, read as off).
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
 use super::config::{
-    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV13, PlanConfigV3, PlanConfigV4,
-    PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
+    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV13, PlanConfigV14, PlanConfigV3,
+    PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
 };
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
@@ -49,7 +51,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 14;
+pub const STATE_FORMAT_VERSION: u32 = 15;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -93,6 +95,8 @@ type SequentialBanditV11 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanCon
 type SequentialBanditV12 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV12, Dataset>;
 /// Version 13: a `PlanConfig` without `thompson_gripper_flip_until_worse`.
 type SequentialBanditV13 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV13, Dataset>;
+/// Version 14: a `PlanConfig` without `thompson_gripper_flip_last`.
+type SequentialBanditV14 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV14, Dataset>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -203,6 +207,12 @@ impl OldPlan for PlanConfigV13 {
     }
 }
 
+impl OldPlan for PlanConfigV14 {
+    fn upgrade(self) -> PlanConfig {
+        self.into()
+    }
+}
+
 impl<E: Into<EnsembleConfig>, M: Into<Ensemble>, P: OldPlan + Copy, D: Into<Dataset>>
     From<SequentialBanditOld<E, M, P, D>> for SequentialBandit
 {
@@ -304,6 +314,9 @@ impl SequentialBandit {
                 .map_err(malformed)?
                 .into(),
             13 => bincode::deserialize::<SequentialBanditV13>(payload)
+                .map_err(malformed)?
+                .into(),
+            14 => bincode::deserialize::<SequentialBanditV14>(payload)
                 .map_err(malformed)?
                 .into(),
             _ => bincode::deserialize(payload).map_err(malformed)?,
@@ -508,6 +521,7 @@ mod tests {
             thompson_gripper_sides: plan.thompson_gripper_sides,
             thompson_gripper_flip_untried: plan.thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse: plan.thompson_gripper_flip_until_worse,
+            thompson_gripper_flip_last: plan.thompson_gripper_flip_last,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -598,9 +612,24 @@ mod tests {
     }
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(golden_plan()).to_bytes()` in format
-    /// version 14 (the same learner as version 13 wrote in 8805 bytes:
-    /// `rust/testdata/bandit-v13.bin`; 1 more for `thompson_gripper_flip_until_worse`).
-    const GOLDEN: (usize, u32, u64) = (8806, 0x248b_83eb, 0x8599_0061_275f_9983);
+    /// version 15 (the same learner as version 14 wrote in 8806 bytes:
+    /// `rust/testdata/bandit-v14.bin`; 1 more for `thompson_gripper_flip_last`).
+    const GOLDEN: (usize, u32, u64) = (8807, 0x1042_dafe, 0xe274_36b9_e100_08c8);
+
+    /// `rust/testdata/bandit-v14.bin` is the golden learner with `golden_plan()` as the
+    /// version-14 engine wrote it (commit ca84157; its golden test pinned the same length,
+    /// CRC-32 and FNV-1a): it loads with `thompson_gripper_flip_last` off and plans and
+    /// learns as it did.
+    #[test]
+    fn version_14_learners_load_and_continue_as_they_would_have() {
+        let v14: &[u8] = include_bytes!("../testdata/bandit-v14.bin");
+        assert_eq!(
+            (v14.len(), crc32fast::hash(v14), fnv1a64(v14)),
+            (8806, 0x248b_83eb, 0x8599_0061_275f_9983)
+        );
+        let loaded = loads_and_continues_as_it_would_have(v14, 14, golden_plan());
+        assert!(!loaded.config().plan.thompson_gripper_flip_last);
+    }
 
     /// `rust/testdata/bandit-v13.bin` is the golden learner with `golden_plan()` as the
     /// version-13 engine wrote it (commit 589df34; its golden test pinned the same length,
@@ -806,6 +835,7 @@ mod tests {
             thompson_gripper_sides: false,
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
+            thompson_gripper_flip_last: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
