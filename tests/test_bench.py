@@ -246,6 +246,32 @@ def test_cli_names_the_suites_and_agents_on_a_bad_name(capsys, tmp_path: Path):
     assert not Path(out).exists()
 
 
+@pytest.mark.parametrize(
+    ("pair", "agent", "key"),
+    [
+        ("ours.thompson_gripper_flip_lst=true", "ours", "thompson_gripper_flip_lst"),
+        ("ours-paper.n_member=3", "ours-paper", "n_member"),
+        ("sac-wp.net_arc=[64]", "sac-wp", "net_arc"),
+    ],
+)
+def test_cli_refuses_an_unknown_set_key_before_any_run(capsys, tmp_path: Path, pair, agent, key):
+    from waypoint_rl.cli import main
+
+    out = tmp_path / "r.jsonl"
+    for dry in ([], ["--dry-run"]):
+        with pytest.raises(SystemExit) as e:
+            main(["bench", "--suite", "metaworld-smoke", "--agents", agent, "--set", pair,
+                  "--out", str(out), "--no-progress", *dry])  # fmt: skip
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert f"--set: unknown key(s) ['{key}'] for agent '{agent}'" in err, err
+        assert not out.exists()
+    # A known key plans as before.
+    args = ["bench", "--suite", "metaworld-smoke", "--agents", "ours", "--dry-run"]
+    assert main([*args, "--set", "ours.n_members=3", "--out", str(out)]) == 0
+    assert "2 runs, 0 done, 2 to run" in capsys.readouterr().out
+
+
 # ---------------------------------------------------------------------------- sweeps
 def test_sweep_runs_every_task_agent_seed_once_on_two_workers(suite, markers, tmp_path):
     out = tmp_path / "results.jsonl"

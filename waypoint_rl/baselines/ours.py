@@ -48,6 +48,13 @@ from waypoint_rl.baselines.types import EpisodeRecord
 _VECTOR: dict[str, Any] = {"num_envs": 1, "vectorization": "async"}
 
 
+def hyperparameter_names(method: str = "default") -> list[str]:
+    """The keys the ``ours`` agent (``method="paper"``: ``ours-paper``) takes in
+    ``overrides``, sorted: the learner's settings the agent does not set itself, the vector
+    env's (``num_envs``, ``vectorization``) and ``budget``."""
+    return sorted({**default_settings(method), **_VECTOR, "budget": None})
+
+
 def greedy_plan(agent: Any, env: Any, context: Any, num_waypoints: int) -> list[np.ndarray]:
     """The ``num_waypoints`` normalised waypoints ``agent`` (a ThompsonEnsemble) executes
     greedily from ``context`` on ``env``: its ensemble means, then, for waypoints not
@@ -79,9 +86,7 @@ class OursAgent(BenchAgent):
         self.method = method
         self.name = "ours" if method == "default" else f"ours-{method}"
         # Check the keys now; the values are resolved once the budget is known.
-        resolve_config(
-            self.name, {**default_settings(method), **_VECTOR, "budget": None}, overrides
-        )
+        resolve_config(self.name, dict.fromkeys(hyperparameter_names(method)), overrides)
         self._overrides = dict(overrides or {})
         if budget is not None and "budget" not in self._overrides:
             self._overrides["budget"] = budget

@@ -22,7 +22,7 @@ from waypoint_rl.baselines.base import BenchAgent
 from waypoint_rl.baselines.tasks import TaskSpec
 from waypoint_rl.evaluation import check_count
 
-__all__ = ["AGENTS", "make_agent"]
+__all__ = ["AGENTS", "hyperparameter_names", "make_agent"]
 
 #: Every agent :func:`make_agent` builds.
 AGENTS: tuple[str, ...] = (
@@ -77,3 +77,25 @@ def make_agent(
     from waypoint_rl.baselines.sb3 import SB3Agent
 
     return SB3Agent(name, task, seed, overrides)
+
+
+def hyperparameter_names(name: str, task: TaskSpec) -> list[str]:
+    """The keys agent ``name`` takes in ``overrides`` on ``task``, sorted: what
+    :func:`make_agent` checks them against, without building the agent or its envs (the
+    bench checks ``--set`` with it before a sweep starts)."""
+    if not isinstance(name, str) or name not in AGENTS:
+        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
+    if name in ("ours", "ours-paper"):
+        from waypoint_rl.baselines.ours import hyperparameter_names as ours_names
+
+        return ours_names("paper" if name == "ours-paper" else "default")
+    from waypoint_rl._extras import require
+
+    what = f"the {name!r} agent"
+    require("torch", "baselines", what)
+    if name.startswith("rsl-"):
+        require("rsl_rl", "baselines", what)
+        from waypoint_rl.baselines.rsl import default_config
+    else:
+        from waypoint_rl.baselines.sb3 import default_config
+    return sorted(default_config(name, task))

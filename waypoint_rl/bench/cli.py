@@ -88,7 +88,10 @@ def add_parsers(sub: Any) -> None:
         action="append",
         default=[],
         metavar="AGENT.KEY=VALUE",
-        help="an agent hyperparameter, e.g. --set ours.n_members=5 (repeatable; JSON values)",
+        help=(
+            "an agent hyperparameter, e.g. --set ours.n_members=5 (repeatable; JSON values; "
+            "a key the agent does not take is refused before any run starts)"
+        ),
     )
     p.add_argument("--dry-run", action="store_true", help="show what would run, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -201,6 +204,31 @@ def cmd_list(suites_file: str | None) -> int:
     return 0
 
 
+def check_override_keys(
+    suite: Any, overrides: dict[str, dict[str, Any]], tasks: list[str] | None
+) -> None:
+    """Refuse, before any run starts, a ``--set`` key that an agent does not take (each
+    agent checked on the first task it would run, since the library baselines' keys are the
+    same on every task): a typo in an hours-long sweep fails here, not in every run."""
+    from waypoint_rl.baselines.registry import hyperparameter_names
+    from waypoint_rl.bench.suites import task_spec
+
+    if not overrides:
+        return
+    selected = [t for t in suite.tasks if tasks is None or t["task"] in tasks]
+    if not selected:
+        return  # plan_runs names the unknown --tasks
+    spec = task_spec(dict(selected[0]))
+    for agent, values in overrides.items():
+        allowed = hyperparameter_names(agent, spec)
+        unknown = sorted(set(values) - set(allowed))
+        if unknown:
+            raise ValueError(
+                f"--set: unknown key(s) {unknown} for agent {agent!r}; its hyperparameters "
+                f"are {allowed}"
+            )
+
+
 def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command: str) -> int:
     """``waypoint-rl bench``."""
     from waypoint_rl.bench.runner import (
@@ -236,6 +264,7 @@ def cmd_bench(args: argparse.Namespace, parser: argparse.ArgumentParser, command
         parser.error(f"--agents: unknown agent(s) {unknown}; the agents are {list(known)}")
     overrides = parse_overrides(args.set, agents)
     seeds = parse_seeds(args.seeds if args.seeds is not None else suite.seeds)
+    check_override_keys(suite, overrides, _split(args.tasks))
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     if args.dry_run:
         from waypoint_rl.bench.results import done_keys, read_records
