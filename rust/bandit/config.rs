@@ -561,348 +561,76 @@ impl PlanConfig {
     }
 }
 
-/// [`PlanConfig`] as state format 14 stored it (read as a learner whose last waypoint
-/// flips as `thompson_gripper_flip_myopic` says: `thompson_gripper_flip_last` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV14 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-    pub thompson_gripper_flip_prob: f64,
-    pub thompson_gripper_flip_myopic: bool,
-    pub thompson_gripper_sides: bool,
-    pub thompson_gripper_flip_untried: bool,
-    pub thompson_gripper_flip_until_worse: bool,
+/// Lists the fields of [`PlanConfig`] in declaration order (the byte format's order) once,
+/// for [`PlanConfigPrefix`]'s reader; the exhaustive pattern makes a field added to
+/// `PlanConfig` but not here a compile error.
+macro_rules! plan_fields {
+    ($reader:ident) => {
+        $reader!(
+            joint_plan,
+            execute_tail,
+            carry_tail_episodes,
+            learn_on_prefix,
+            whole_return_after,
+            carried_skips_random,
+            whole_return_weight,
+            gripper_flip_starts,
+            thompson_gripper_flip_prob,
+            thompson_gripper_flip_myopic,
+            thompson_gripper_sides,
+            thompson_gripper_flip_untried,
+            thompson_gripper_flip_until_worse,
+            thompson_gripper_flip_last
+        )
+    };
 }
 
-impl From<PlanConfigV14> for PlanConfig {
-    fn from(v: PlanConfigV14) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
-            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
-            thompson_gripper_sides: v.thompson_gripper_sides,
-            thompson_gripper_flip_untried: v.thompson_gripper_flip_untried,
-            thompson_gripper_flip_until_worse: v.thompson_gripper_flip_until_worse,
-            ..PlanConfig::default()
+/// [`PlanConfig`] as an older state format stored it: its first `FIELDS` fields (every
+/// format since 3 appended its new settings at the end), the later ones read as
+/// [`PlanConfig::default`]'s, the paper's planner, whose value of each setting is the
+/// behaviour of the engines before it existed (the format history in [`super::state`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanConfigPrefix<const FIELDS: usize>(pub PlanConfig);
+
+impl<'de, const FIELDS: usize> Deserialize<'de> for PlanConfigPrefix<FIELDS> {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        struct PrefixVisitor<const N: usize>;
+
+        impl<'de, const N: usize> Visitor<'de> for PrefixVisitor<N> {
+            type Value = PlanConfigPrefix<N>;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "the first {N} fields of a planner configuration")
+            }
+
+            fn visit_seq<A: SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                let mut plan = PlanConfig::default();
+                let mut read = 0;
+                macro_rules! read_fields {
+                    ($($name:ident),*) => {
+                        let PlanConfig { $($name: _),* } = plan;
+                        $(
+                            if read < N {
+                                plan.$name = seq
+                                    .next_element()?
+                                    .ok_or_else(|| de::Error::invalid_length(read, &self))?;
+                                read += 1;
+                            }
+                        )*
+                    };
+                }
+                plan_fields!(read_fields);
+                if read < N {
+                    return Err(de::Error::invalid_length(read, &self));
+                }
+                Ok(PlanConfigPrefix(plan))
+            }
         }
-    }
-}
 
-/// [`PlanConfig`] as state format 13 stored it (read as a learner whose Thompson flips, if
-/// any, are not gated by the returns near them: `thompson_gripper_flip_until_worse` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV13 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-    pub thompson_gripper_flip_prob: f64,
-    pub thompson_gripper_flip_myopic: bool,
-    pub thompson_gripper_sides: bool,
-    pub thompson_gripper_flip_untried: bool,
-}
-
-impl From<PlanConfigV13> for PlanConfig {
-    fn from(v: PlanConfigV13) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
-            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
-            thompson_gripper_sides: v.thompson_gripper_sides,
-            thompson_gripper_flip_untried: v.thompson_gripper_flip_untried,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 12 stored it (read as a learner whose Thompson flips, if
-/// any, are kept wherever they are drawn: `thompson_gripper_flip_untried` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV12 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-    pub thompson_gripper_flip_prob: f64,
-    pub thompson_gripper_flip_myopic: bool,
-    pub thompson_gripper_sides: bool,
-}
-
-impl From<PlanConfigV12> for PlanConfig {
-    fn from(v: PlanConfigV12) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
-            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
-            thompson_gripper_sides: v.thompson_gripper_sides,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 11 stored it (read as a learner whose Thompson plans
-/// keep the gripper on their starts' side: `thompson_gripper_sides` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV11 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-    pub thompson_gripper_flip_prob: f64,
-    pub thompson_gripper_flip_myopic: bool,
-}
-
-impl From<PlanConfigV11> for PlanConfig {
-    fn from(v: PlanConfigV11) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
-            thompson_gripper_flip_myopic: v.thompson_gripper_flip_myopic,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 10 stored it (read as a learner whose Thompson flips, if
-/// any, are drawn in every phase: `thompson_gripper_flip_myopic` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV10 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-    pub thompson_gripper_flip_prob: f64,
-}
-
-impl From<PlanConfigV10> for PlanConfig {
-    fn from(v: PlanConfigV10) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            thompson_gripper_flip_prob: v.thompson_gripper_flip_prob,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 9 stored it (read as a learner whose Thompson sampling
-/// never flips the gripper: `thompson_gripper_flip_prob` 0).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV9 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-    pub gripper_flip_starts: bool,
-}
-
-impl From<PlanConfigV9> for PlanConfig {
-    fn from(v: PlanConfigV9) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            gripper_flip_starts: v.gripper_flip_starts,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 8 stored it (read as a learner whose maximisations start
-/// on one side of the gripper only: `gripper_flip_starts` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV8 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-    pub whole_return_weight: f64,
-}
-
-impl From<PlanConfigV8> for PlanConfig {
-    fn from(v: PlanConfigV8) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            whole_return_weight: v.whole_return_weight,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 7 stored it (read as a learner whose targets before
-/// `whole_return_after` are the prefix return alone: `whole_return_weight` 0).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV7 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-    pub carried_skips_random: bool,
-}
-
-impl From<PlanConfigV7> for PlanConfig {
-    fn from(v: PlanConfigV7) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            carried_skips_random: v.carried_skips_random,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 6 stored it (read as a learner whose carried phase keeps
-/// its random episodes: `carried_skips_random` off).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct PlanConfigV6 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-    pub whole_return_after: f64,
-}
-
-impl From<PlanConfigV6> for PlanConfig {
-    fn from(v: PlanConfigV6) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            whole_return_after: v.whole_return_after,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 5 stored it (read as a learner that keeps the prefix
-/// return to the end of each phase: `whole_return_after` 1).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PlanConfigV5 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-    pub learn_on_prefix: bool,
-}
-
-impl From<PlanConfigV5> for PlanConfig {
-    fn from(v: PlanConfigV5) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            learn_on_prefix: v.learn_on_prefix,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 4 stored it (read as a learner without
-/// `learn_on_prefix`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PlanConfigV4 {
-    pub joint_plan: bool,
-    pub execute_tail: bool,
-    pub carry_tail_episodes: bool,
-}
-
-impl From<PlanConfigV4> for PlanConfig {
-    fn from(v: PlanConfigV4) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            execute_tail: v.execute_tail,
-            carry_tail_episodes: v.carry_tail_episodes,
-            ..PlanConfig::default()
-        }
-    }
-}
-
-/// [`PlanConfig`] as state format 3 stored it (read as a learner without `execute_tail`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PlanConfigV3 {
-    pub joint_plan: bool,
-}
-
-impl From<PlanConfigV3> for PlanConfig {
-    fn from(v: PlanConfigV3) -> Self {
-        Self {
-            joint_plan: v.joint_plan,
-            ..Self::default()
-        }
+        deserializer.deserialize_tuple(FIELDS, PrefixVisitor::<FIELDS>)
     }
 }
 
@@ -1542,5 +1270,58 @@ mod tests {
             c.settings().episodes_per_waypoint,
             Episodes::PerWaypoint(vec![4; 3])
         );
+    }
+
+    /// `PlanConfigPrefix` reads the fields in `PlanConfig`'s declaration order (the byte
+    /// format's): each setting changed alone comes back as itself from all the fields, and
+    /// from the first `n` fields every setting after the `n`-th reads as the default's.
+    #[test]
+    fn plan_config_prefixes_read_fields_in_declaration_order() {
+        type Set = fn(&mut PlanConfig);
+        let changes: [Set; 14] = [
+            |p| p.joint_plan = true,
+            |p| p.execute_tail = true,
+            |p| p.carry_tail_episodes = true,
+            |p| p.learn_on_prefix = true,
+            |p| p.whole_return_after = 0.25,
+            |p| p.carried_skips_random = true,
+            |p| p.whole_return_weight = 0.5,
+            |p| p.gripper_flip_starts = true,
+            |p| p.thompson_gripper_flip_prob = 0.75,
+            |p| p.thompson_gripper_flip_myopic = true,
+            |p| p.thompson_gripper_sides = true,
+            |p| p.thompson_gripper_flip_untried = true,
+            |p| p.thompson_gripper_flip_until_worse = true,
+            |p| p.thompson_gripper_flip_last = true,
+        ];
+        let all = |p: &PlanConfig| {
+            let bytes = bincode::serialize(p).unwrap();
+            bincode::deserialize::<PlanConfigPrefix<14>>(&bytes)
+                .unwrap()
+                .0
+        };
+        let mut every = PlanConfig::default();
+        for (i, change) in changes.iter().enumerate() {
+            let mut one = PlanConfig::default();
+            change(&mut one);
+            assert_ne!(one, PlanConfig::default(), "change {i}");
+            assert_eq!(all(&one), one, "field {i} alone");
+            change(&mut every);
+        }
+        assert_eq!(all(&every), every);
+        // The first three fields, then whatever follows (the rest of a stored learner).
+        let bytes = bincode::serialize(&every).unwrap();
+        let three: PlanConfigPrefix<3> = bincode::deserialize(&bytes).unwrap();
+        let mut expected = PlanConfig::default();
+        for change in &changes[..3] {
+            change(&mut expected);
+        }
+        assert_eq!(three.0, expected);
+        // More fields than a PlanConfig has, or fewer bytes than the fields: an error.
+        assert!(bincode::deserialize::<PlanConfigPrefix<15>>(
+            &[bytes.clone(), vec![0; 64]].concat()
+        )
+        .is_err());
+        assert!(bincode::deserialize::<PlanConfigPrefix<14>>(&bytes[..bytes.len() - 1]).is_err());
     }
 }

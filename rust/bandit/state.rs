@@ -40,10 +40,7 @@
 use rand_pcg::Pcg64;
 use serde::Deserialize;
 
-use super::config::{
-    PlanConfigV10, PlanConfigV11, PlanConfigV12, PlanConfigV13, PlanConfigV14, PlanConfigV3,
-    PlanConfigV4, PlanConfigV5, PlanConfigV6, PlanConfigV7, PlanConfigV8, PlanConfigV9,
-};
+use super::config::PlanConfigPrefix;
 use super::{BanditConfig, Dataset, Phase, PlanConfig, SequentialBandit};
 use crate::ensemble::{v1 as ensemble_v1, Ensemble, EnsembleConfig};
 use crate::error::{Error, Result};
@@ -73,30 +70,10 @@ struct SequentialBanditOld<E, M, P = (), D = DatasetV4> {
 type SequentialBanditV1 = SequentialBanditOld<ensemble_v1::EnsembleConfig, ensemble_v1::Ensemble>;
 /// Version 2: today's reward models, no `PlanConfig`.
 type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
-/// Version 3: a `PlanConfig` without `execute_tail`.
-type SequentialBanditV3 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV3>;
-/// Version 4: a `PlanConfig` without `learn_on_prefix`.
-type SequentialBanditV4 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV4>;
-/// Version 5: a `PlanConfig` without `whole_return_after`, today's datasets.
-type SequentialBanditV5 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV5, Dataset>;
-/// Version 6: a `PlanConfig` without `carried_skips_random`.
-type SequentialBanditV6 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV6, Dataset>;
-/// Version 7: a `PlanConfig` without `whole_return_weight`.
-type SequentialBanditV7 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV7, Dataset>;
-/// Version 8: a `PlanConfig` without `gripper_flip_starts`.
-type SequentialBanditV8 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV8, Dataset>;
-/// Version 9: a `PlanConfig` without `thompson_gripper_flip_prob`.
-type SequentialBanditV9 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV9, Dataset>;
-/// Version 10: a `PlanConfig` without `thompson_gripper_flip_myopic`.
-type SequentialBanditV10 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV10, Dataset>;
-/// Version 11: a `PlanConfig` without `thompson_gripper_sides`.
-type SequentialBanditV11 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV11, Dataset>;
-/// Version 12: a `PlanConfig` without `thompson_gripper_flip_untried`.
-type SequentialBanditV12 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV12, Dataset>;
-/// Version 13: a `PlanConfig` without `thompson_gripper_flip_until_worse`.
-type SequentialBanditV13 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV13, Dataset>;
-/// Version 14: a `PlanConfig` without `thompson_gripper_flip_last`.
-type SequentialBanditV14 = SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigV14, Dataset>;
+/// Versions 3 to 14: a `PlanConfig` of its first `F` fields (`PlanConfigPrefix`), with the
+/// datasets `D` of that version.
+type SequentialBanditPlan<const F: usize, D = Dataset> =
+    SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigPrefix<F>, D>;
 
 /// A dataset as versions 1 to 4 stored it: no later returns.
 #[derive(Deserialize)]
@@ -141,75 +118,9 @@ impl OldPlan for () {
     }
 }
 
-impl OldPlan for PlanConfigV3 {
+impl<const F: usize> OldPlan for PlanConfigPrefix<F> {
     fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV4 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV5 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV6 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV7 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV8 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV9 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV10 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV11 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV12 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV13 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
-    }
-}
-
-impl OldPlan for PlanConfigV14 {
-    fn upgrade(self) -> PlanConfig {
-        self.into()
+        self.0
     }
 }
 
@@ -276,49 +187,27 @@ impl SequentialBandit {
             ));
         }
         let malformed = |e: bincode::Error| Error::Decode(format!("malformed state: {e}"));
+        fn old<T: serde::de::DeserializeOwned + Into<SequentialBandit>>(
+            payload: &[u8],
+        ) -> bincode::Result<SequentialBandit> {
+            bincode::deserialize::<T>(payload).map(Into::into)
+        }
+        // Each version's planner fields: 1 in format 3, 3 in 4, then one more per format.
         let state: SequentialBandit = match version {
-            1 => bincode::deserialize::<SequentialBanditV1>(payload)
-                .map_err(malformed)?
-                .into(),
-            2 => bincode::deserialize::<SequentialBanditV2>(payload)
-                .map_err(malformed)?
-                .into(),
-            3 => bincode::deserialize::<SequentialBanditV3>(payload)
-                .map_err(malformed)?
-                .into(),
-            4 => bincode::deserialize::<SequentialBanditV4>(payload)
-                .map_err(malformed)?
-                .into(),
-            5 => bincode::deserialize::<SequentialBanditV5>(payload)
-                .map_err(malformed)?
-                .into(),
-            6 => bincode::deserialize::<SequentialBanditV6>(payload)
-                .map_err(malformed)?
-                .into(),
-            7 => bincode::deserialize::<SequentialBanditV7>(payload)
-                .map_err(malformed)?
-                .into(),
-            8 => bincode::deserialize::<SequentialBanditV8>(payload)
-                .map_err(malformed)?
-                .into(),
-            9 => bincode::deserialize::<SequentialBanditV9>(payload)
-                .map_err(malformed)?
-                .into(),
-            10 => bincode::deserialize::<SequentialBanditV10>(payload)
-                .map_err(malformed)?
-                .into(),
-            11 => bincode::deserialize::<SequentialBanditV11>(payload)
-                .map_err(malformed)?
-                .into(),
-            12 => bincode::deserialize::<SequentialBanditV12>(payload)
-                .map_err(malformed)?
-                .into(),
-            13 => bincode::deserialize::<SequentialBanditV13>(payload)
-                .map_err(malformed)?
-                .into(),
-            14 => bincode::deserialize::<SequentialBanditV14>(payload)
-                .map_err(malformed)?
-                .into(),
+            1 => old::<SequentialBanditV1>(payload).map_err(malformed)?,
+            2 => old::<SequentialBanditV2>(payload).map_err(malformed)?,
+            3 => old::<SequentialBanditPlan<1, DatasetV4>>(payload).map_err(malformed)?,
+            4 => old::<SequentialBanditPlan<3, DatasetV4>>(payload).map_err(malformed)?,
+            5 => old::<SequentialBanditPlan<4>>(payload).map_err(malformed)?,
+            6 => old::<SequentialBanditPlan<5>>(payload).map_err(malformed)?,
+            7 => old::<SequentialBanditPlan<6>>(payload).map_err(malformed)?,
+            8 => old::<SequentialBanditPlan<7>>(payload).map_err(malformed)?,
+            9 => old::<SequentialBanditPlan<8>>(payload).map_err(malformed)?,
+            10 => old::<SequentialBanditPlan<9>>(payload).map_err(malformed)?,
+            11 => old::<SequentialBanditPlan<10>>(payload).map_err(malformed)?,
+            12 => old::<SequentialBanditPlan<11>>(payload).map_err(malformed)?,
+            13 => old::<SequentialBanditPlan<12>>(payload).map_err(malformed)?,
+            14 => old::<SequentialBanditPlan<13>>(payload).map_err(malformed)?,
             _ => bincode::deserialize(payload).map_err(malformed)?,
         };
         state
