@@ -313,6 +313,7 @@ def test_the_default_method_differs_from_the_paper_in_schedule_priors_plans_tail
         ({"thompson_gripper_flip_untried": 0}, TypeError, "thompson_gripper_flip_untried: "),
         ({"thompson_gripper_flip_until_worse": None}, TypeError, "thompson_gripper_flip_until"),
         ({"thompson_gripper_flip_last": "yes"}, TypeError, "thompson_gripper_flip_last: "),
+        ({"noise_last_only": 1}, TypeError, "noise_last_only: "),
         ({"seed": 2**64}, ValueError, "seed: "),
     ],
 )
@@ -372,6 +373,7 @@ def test_default_settings_are_the_authors_and_what_the_constructor_uses():
         "thompson_gripper_flip_untried": False,
         "thompson_gripper_flip_until_worse": False,
         "thompson_gripper_flip_last": False,
+        "noise_last_only": False,
         "seed": 0,
     }
     assert type(d["episodes_per_waypoint"]) is int and type(d["lr"]) is float

@@ -315,6 +315,15 @@ pub struct Settings {
     /// at the full probability already, and this setting changes nothing.
     #[serde(deserialize_with = "strict_bool")]
     pub thompson_gripper_flip_last: bool,
+    /// The mean-plus-noise phase (`[thompson_episodes, noise_episodes)`) on the last
+    /// waypoint alone: every earlier waypoint samples its posterior until `noise_episodes`
+    /// instead, and the last one runs the schedule as written. The paper's local search
+    /// around the mean perturbs the position and flips the gripper (`noise_prob`,
+    /// `noise_sigma`, `gripper_flip_prob`); on the last waypoint it searches around the
+    /// release (a stack, a placement) without taking Thompson episodes from the earlier
+    /// waypoints. Changes nothing where `noise_episodes <= thompson_episodes`.
+    #[serde(deserialize_with = "strict_bool")]
+    pub noise_last_only: bool,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -434,6 +443,7 @@ impl Settings {
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
             thompson_gripper_flip_last: false,
+            noise_last_only: false,
             seed: 0,
         }
     }
@@ -526,6 +536,8 @@ pub struct PlanConfig {
     pub thompson_gripper_flip_until_worse: bool,
     /// Added in state format 15.
     pub thompson_gripper_flip_last: bool,
+    /// Added in state format 16.
+    pub noise_last_only: bool,
 }
 
 impl Default for PlanConfig {
@@ -546,6 +558,7 @@ impl Default for PlanConfig {
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
             thompson_gripper_flip_last: false,
+            noise_last_only: false,
         }
     }
 }
@@ -580,7 +593,8 @@ macro_rules! plan_fields {
             thompson_gripper_sides,
             thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse,
-            thompson_gripper_flip_last
+            thompson_gripper_flip_last,
+            noise_last_only
         )
     };
 }
@@ -770,6 +784,7 @@ impl BanditConfig {
             thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse,
             thompson_gripper_flip_last,
+            noise_last_only,
             seed,
         } = settings;
         Self {
@@ -828,6 +843,7 @@ impl BanditConfig {
                 thompson_gripper_flip_untried,
                 thompson_gripper_flip_until_worse,
                 thompson_gripper_flip_last,
+                noise_last_only,
             },
         }
     }
@@ -885,6 +901,7 @@ impl BanditConfig {
             thompson_gripper_flip_untried: self.plan.thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse: self.plan.thompson_gripper_flip_until_worse,
             thompson_gripper_flip_last: self.plan.thompson_gripper_flip_last,
+            noise_last_only: self.plan.noise_last_only,
             seed: self.seed,
         }
     }
@@ -1253,6 +1270,7 @@ mod tests {
             thompson_gripper_flip_untried: true,
             thompson_gripper_flip_until_worse: true,
             thompson_gripper_flip_last: true,
+            noise_last_only: true,
             seed: 13,
         };
         let c = BanditConfig::from_settings(bounds(1, 2), s.clone());
@@ -1278,7 +1296,8 @@ mod tests {
     #[test]
     fn plan_config_prefixes_read_fields_in_declaration_order() {
         type Set = fn(&mut PlanConfig);
-        let changes: [Set; 14] = [
+        const FIELDS: usize = 15;
+        let changes: [Set; FIELDS] = [
             |p| p.joint_plan = true,
             |p| p.execute_tail = true,
             |p| p.carry_tail_episodes = true,
@@ -1293,10 +1312,11 @@ mod tests {
             |p| p.thompson_gripper_flip_untried = true,
             |p| p.thompson_gripper_flip_until_worse = true,
             |p| p.thompson_gripper_flip_last = true,
+            |p| p.noise_last_only = true,
         ];
         let all = |p: &PlanConfig| {
             let bytes = bincode::serialize(p).unwrap();
-            bincode::deserialize::<PlanConfigPrefix<14>>(&bytes)
+            bincode::deserialize::<PlanConfigPrefix<FIELDS>>(&bytes)
                 .unwrap()
                 .0
         };
@@ -1318,10 +1338,12 @@ mod tests {
         }
         assert_eq!(three.0, expected);
         // More fields than a PlanConfig has, or fewer bytes than the fields: an error.
-        assert!(bincode::deserialize::<PlanConfigPrefix<15>>(
+        assert!(bincode::deserialize::<PlanConfigPrefix<{ FIELDS + 1 }>>(
             &[bytes.clone(), vec![0; 64]].concat()
         )
         .is_err());
-        assert!(bincode::deserialize::<PlanConfigPrefix<14>>(&bytes[..bytes.len() - 1]).is_err());
+        assert!(
+            bincode::deserialize::<PlanConfigPrefix<FIELDS>>(&bytes[..bytes.len() - 1]).is_err()
+        );
     }
 }

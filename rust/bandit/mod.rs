@@ -469,7 +469,11 @@ impl SequentialBandit {
         let carried = c.plan.carried_starts_trained() && self.waypoint > 0;
         if (e < c.random_episodes && !carried) || !trained {
             Phase::Random
-        } else if e < c.thompson_episodes {
+        } else if e < c.thompson_episodes
+            || (c.plan.noise_last_only
+                && self.waypoint + 1 < c.num_waypoints
+                && e < c.noise_episodes)
+        {
             Phase::Thompson(0)
         } else if e < c.noise_episodes {
             Phase::MeanNoise
@@ -2716,6 +2720,39 @@ pub(super) mod tests {
         assert_eq!(names, expect);
         assert!(b.done());
         assert_eq!(b.plan(&[0.0], true).unwrap().phase, Phase::Done);
+    }
+
+    /// With `noise_last_only` the waypoints before the last sample their posterior through
+    /// the noise phase; the last one runs the schedule as written, as every waypoint does
+    /// without it.
+    #[test]
+    fn noise_last_only_keeps_the_noise_phase_for_the_last_waypoint() {
+        for last_only in [false, true] {
+            let mut c = config(1, 2, 2, vec![20, 20], 0);
+            c.random_episodes = 5;
+            c.thompson_episodes = 10;
+            c.noise_episodes = 15;
+            c.min_samples = 3;
+            c.plan.noise_last_only = last_only;
+            let mut b = SequentialBandit::new(c).unwrap();
+            let mut names = Vec::new();
+            for e in 0..40 {
+                let plan = b.plan(&[0.0], true).unwrap();
+                names.push(plan.phase.name());
+                b.observe(&[0.0], &plan.trajectory, e as f64 * 0.01)
+                    .unwrap();
+            }
+            let expect: Vec<&str> = (0..40)
+                .map(|e| match (e / 20, e % 20) {
+                    (_, 0..=4) => "random",
+                    (_, 5..=9) => "thompson",
+                    (0, 10..=14) if last_only => "thompson",
+                    (_, 10..=14) => "mean+noise",
+                    _ => "mean",
+                })
+                .collect();
+            assert_eq!(names, expect, "noise_last_only {last_only}");
+        }
     }
 
     #[test]

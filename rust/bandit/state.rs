@@ -18,10 +18,10 @@
 //! (`PlanConfig::thompson_gripper_sides`), 13
 //! (`PlanConfig::thompson_gripper_flip_untried`), 14
 //! (`PlanConfig::thompson_gripper_flip_until_worse`), 15
-//! (`PlanConfig::thompson_gripper_flip_last`). Older data
+//! (`PlanConfig::thompson_gripper_flip_last`), 16 (`PlanConfig::noise_last_only`). Older data
 //! still loads, as a learner without the later features that continues exactly as it would
 //! have
-//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12,13,14}.bin`, the golden learner as each of those engines
+//! (`rust/testdata/bandit-v{1,2,3,4,5,6,7,8,9,10,11,12,13,14,15}.bin`, the golden learner as each of those engines
 //! wrote it, are the committed tests of it; version 2 differs from 3 only by the missing
 //! `PlanConfig`, read as the paper's, 3 from 4 by the two missing settings, read as off,
 //! 4 from 5 by the missing `learn_on_prefix`, read as off, and the datasets' missing
@@ -34,8 +34,12 @@
 //! `thompson_gripper_flip_myopic`, read as off, 11 from 12 by the missing
 //! `thompson_gripper_sides`, read as off, 12 from 13 by the missing
 //! `thompson_gripper_flip_untried`, read as off, 13 from 14 by the missing
-//! `thompson_gripper_flip_until_worse`, read as off, and 14 from 15 by the missing
-//! `thompson_gripper_flip_last`, read as off).
+//! `thompson_gripper_flip_until_worse`, read as off, 14 from 15 by the missing
+//! `thompson_gripper_flip_last`, read as off, and 15 from 16 by the missing
+//! `noise_last_only`, read as off). Formats 3 to 15 differ only in how many of
+//! `PlanConfig`'s fields they hold (each appended its own at the end), so one reader,
+//! `PlanConfigPrefix`, reads them all; a new planner setting is a field at the end of
+//! `PlanConfig`, its name at the end of `plan_fields!`, and one line here.
 
 use rand_pcg::Pcg64;
 use serde::Deserialize;
@@ -48,7 +52,7 @@ use crate::limits;
 
 const MAGIC: &[u8; 8] = b"WPRLBNDT";
 /// Version of the byte format written by [`SequentialBandit::to_bytes`].
-pub const STATE_FORMAT_VERSION: u32 = 15;
+pub const STATE_FORMAT_VERSION: u32 = 16;
 /// The oldest version [`SequentialBandit::from_bytes`] reads.
 const OLDEST_READABLE: u32 = 1;
 
@@ -70,7 +74,7 @@ struct SequentialBanditOld<E, M, P = (), D = DatasetV4> {
 type SequentialBanditV1 = SequentialBanditOld<ensemble_v1::EnsembleConfig, ensemble_v1::Ensemble>;
 /// Version 2: today's reward models, no `PlanConfig`.
 type SequentialBanditV2 = SequentialBanditOld<EnsembleConfig, Ensemble>;
-/// Versions 3 to 14: a `PlanConfig` of its first `F` fields (`PlanConfigPrefix`), with the
+/// Versions 3 to 15: a `PlanConfig` of its first `F` fields (`PlanConfigPrefix`), with the
 /// datasets `D` of that version.
 type SequentialBanditPlan<const F: usize, D = Dataset> =
     SequentialBanditOld<EnsembleConfig, Ensemble, PlanConfigPrefix<F>, D>;
@@ -208,6 +212,7 @@ impl SequentialBandit {
             12 => old::<SequentialBanditPlan<11>>(payload).map_err(malformed)?,
             13 => old::<SequentialBanditPlan<12>>(payload).map_err(malformed)?,
             14 => old::<SequentialBanditPlan<13>>(payload).map_err(malformed)?,
+            15 => old::<SequentialBanditPlan<14>>(payload).map_err(malformed)?,
             _ => bincode::deserialize(payload).map_err(malformed)?,
         };
         state
@@ -411,6 +416,7 @@ mod tests {
             thompson_gripper_flip_untried: plan.thompson_gripper_flip_untried,
             thompson_gripper_flip_until_worse: plan.thompson_gripper_flip_until_worse,
             thompson_gripper_flip_last: plan.thompson_gripper_flip_last,
+            noise_last_only: plan.noise_last_only,
             seed: 12345,
         };
         BanditConfig::from_settings(bounds, settings)
@@ -501,9 +507,24 @@ mod tests {
     }
 
     /// (length, CRC-32, FNV-1a-64) of `golden_learner(golden_plan()).to_bytes()` in format
-    /// version 15 (the same learner as version 14 wrote in 8806 bytes:
-    /// `rust/testdata/bandit-v14.bin`; 1 more for `thompson_gripper_flip_last`).
-    const GOLDEN: (usize, u32, u64) = (8807, 0x1042_dafe, 0xe274_36b9_e100_08c8);
+    /// version 16 (the same learner as version 15 wrote in 8807 bytes:
+    /// `rust/testdata/bandit-v15.bin`; 1 more for `noise_last_only`).
+    const GOLDEN: (usize, u32, u64) = (8808, 0x607b_afec, 0xd60c_85ea_b098_f64e);
+
+    /// `rust/testdata/bandit-v15.bin` is the golden learner with `golden_plan()` as the
+    /// version-15 engine wrote it (commit 64b3890's format; its golden test pinned the same
+    /// length, CRC-32 and FNV-1a): it loads with `noise_last_only` off and plans and learns
+    /// as it did.
+    #[test]
+    fn version_15_learners_load_and_continue_as_they_would_have() {
+        let v15: &[u8] = include_bytes!("../testdata/bandit-v15.bin");
+        assert_eq!(
+            (v15.len(), crc32fast::hash(v15), fnv1a64(v15)),
+            (8807, 0x1042_dafe, 0xe274_36b9_e100_08c8)
+        );
+        let loaded = loads_and_continues_as_it_would_have(v15, 15, golden_plan());
+        assert!(!loaded.config().plan.noise_last_only);
+    }
 
     /// `rust/testdata/bandit-v14.bin` is the golden learner with `golden_plan()` as the
     /// version-14 engine wrote it (commit ca84157; its golden test pinned the same length,
@@ -725,6 +746,7 @@ mod tests {
             thompson_gripper_flip_untried: false,
             thompson_gripper_flip_until_worse: false,
             thompson_gripper_flip_last: false,
+            noise_last_only: false,
         };
         let mut b = SequentialBandit::new(golden_config(plan)).unwrap();
         for e in 0..4 {
