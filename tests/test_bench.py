@@ -272,6 +272,23 @@ def test_cli_refuses_an_unknown_set_key_before_any_run(capsys, tmp_path: Path, p
     assert "2 runs, 0 done, 2 to run" in capsys.readouterr().out
 
 
+def test_every_agents_set_keys_are_the_same_on_every_task_of_every_suite():
+    # check_override_keys checks --set against a suite's first task only: that is sound
+    # while no agent's keys depend on the task (the library baselines' defaults vary in value
+    # by task, not in keys). This fails the day one does.
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("rsl_rl")
+    from waypoint_rl.baselines import AGENTS
+    from waypoint_rl.baselines.registry import hyperparameter_names
+    from waypoint_rl.bench.suites import get_suite, list_suites, task_spec
+
+    specs = [task_spec(dict(t)) for name in list_suites() for t in get_suite(name).tasks]
+    assert {s.suite_env for s in specs} >= {"metaworld", "robosuite"}
+    for agent in AGENTS:
+        keys = {tuple(hyperparameter_names(agent, s)) for s in specs}
+        assert len(keys) == 1, (agent, keys)
+
+
 # ---------------------------------------------------------------------------- sweeps
 def test_sweep_runs_every_task_agent_seed_once_on_two_workers(suite, markers, tmp_path):
     out = tmp_path / "results.jsonl"

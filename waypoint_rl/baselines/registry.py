@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from waypoint_rl.baselines.base import BenchAgent
@@ -37,6 +38,45 @@ AGENTS: tuple[str, ...] = (
 )
 
 
+def _check_name(name: Any) -> str:
+    if not isinstance(name, str) or name not in AGENTS:
+        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
+    return name
+
+
+def _backend(name: str) -> tuple[Callable[..., BenchAgent], Callable[[TaskSpec], list[str]]]:
+    """Agent ``name``'s constructor ``(task, seed, overrides, budget)`` and the keys it takes
+    on a task, importing its module (and checking its extra's libraries) on first use: the
+    one place that knows which module builds which agent."""
+    if name in ("ours", "ours-paper"):
+        from waypoint_rl.baselines.ours import OursAgent
+        from waypoint_rl.baselines.ours import hyperparameter_names as ours_names
+
+        method = "paper" if name == "ours-paper" else "default"
+        return (
+            lambda task, seed, overrides, budget: OursAgent(
+                task, seed, overrides, budget=budget, method=method
+            ),
+            lambda task: ours_names(method),
+        )
+    from waypoint_rl._extras import require
+
+    what = f"the {name!r} agent"
+    require("torch", "baselines", what)
+    if name.startswith("rsl-"):
+        require("rsl_rl", "baselines", what)
+        from waypoint_rl.baselines.rsl import RslPPOAgent as AgentClass
+        from waypoint_rl.baselines.rsl import default_config
+    else:
+        require("stable_baselines3", "baselines", what)
+        from waypoint_rl.baselines.sb3 import SB3Agent as AgentClass
+        from waypoint_rl.baselines.sb3 import default_config
+    return (
+        lambda task, seed, overrides, budget: AgentClass(name, task, seed, overrides),
+        lambda task: sorted(default_config(name, task)),
+    )
+
+
 def make_agent(
     name: str,
     task: TaskSpec,
@@ -52,50 +92,19 @@ def make_agent(
     ``ours`` sizes its per-waypoint schedule by it (``budget // num_waypoints`` episodes per
     waypoint; without it, by its first ``train`` call); the library baselines ignore it.
     """
-    if not isinstance(name, str) or name not in AGENTS:
-        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
+    name = _check_name(name)
     if not isinstance(task, TaskSpec):
         raise ValueError(f"task: expected a TaskSpec, got {type(task).__name__}")
     seed = check_count("seed", seed)
     if budget is not None:
         budget = check_count("budget", budget)
-    if name in ("ours", "ours-paper"):
-        from waypoint_rl.baselines.ours import OursAgent
-
-        method = "paper" if name == "ours-paper" else "default"
-        return OursAgent(task, seed, overrides, budget=budget, method=method)
-    from waypoint_rl._extras import require
-
-    what = f"the {name!r} agent"
-    require("torch", "baselines", what)
-    if name.startswith("rsl-"):
-        require("rsl_rl", "baselines", what)
-        from waypoint_rl.baselines.rsl import RslPPOAgent
-
-        return RslPPOAgent(name, task, seed, overrides)
-    require("stable_baselines3", "baselines", what)
-    from waypoint_rl.baselines.sb3 import SB3Agent
-
-    return SB3Agent(name, task, seed, overrides)
+    build, _ = _backend(name)
+    return build(task, seed, overrides, budget)
 
 
 def hyperparameter_names(name: str, task: TaskSpec) -> list[str]:
     """The keys agent ``name`` takes in ``overrides`` on ``task``, sorted: what
     :func:`make_agent` checks them against, without building the agent or its envs (the
     bench checks ``--set`` with it before a sweep starts)."""
-    if not isinstance(name, str) or name not in AGENTS:
-        raise ValueError(f"name: expected one of {list(AGENTS)}, got {name!r}")
-    if name in ("ours", "ours-paper"):
-        from waypoint_rl.baselines.ours import hyperparameter_names as ours_names
-
-        return ours_names("paper" if name == "ours-paper" else "default")
-    from waypoint_rl._extras import require
-
-    what = f"the {name!r} agent"
-    require("torch", "baselines", what)
-    if name.startswith("rsl-"):
-        require("rsl_rl", "baselines", what)
-        from waypoint_rl.baselines.rsl import default_config
-    else:
-        from waypoint_rl.baselines.sb3 import default_config
-    return sorted(default_config(name, task))
+    _, names = _backend(_check_name(name))
+    return names(task)
