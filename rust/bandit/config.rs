@@ -502,7 +502,8 @@ pub struct BanditConfig<E = EnsembleConfig, P = PlanConfig> {
     pub return_scale: f64,
     pub normalize_returns: bool,
     pub seed: u64,
-    /// `joint_plan` (added in state format 3) and `execute_tail` (format 4).
+    /// The planner's settings (from state format 3; each format since appended its own:
+    /// [`PlanConfigPrefix`]).
     pub plan: P,
 }
 
